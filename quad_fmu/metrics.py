@@ -1,0 +1,109 @@
+"""Tracking metrics of a closed-loop result (a structured array of quad_fmu.records)."""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .names import OUTPUT_NAMES, REFERENCE_NAMES
+from .references import Step
+
+#: A run counts as diverged when the position error ends above this [m] ...
+DIVERGED_POSITION_ERROR = 10.0
+#: ... or roll or pitch ever leaves (-pi/2, pi/2) (the vehicle flipped).
+DIVERGED_TILT = math.pi / 2
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Tracking quality of one run.
+
+    Attributes
+    ----------
+    rmse : dict
+        Root-mean-square error of each output x, y, z [m], psi [rad].
+    max_error : dict
+        Largest absolute error of each output.
+    max_position_error : float
+        Largest Euclidean position error [m].
+    settling_time : dict
+        Per step ("x@1.0" etc.): time from the step until the output stays
+        within ``band`` of the step size around the new value [s]; None if it
+        never settles before the next step of that output or the end of the run.
+    diverged : bool
+        Non-finite state, the run stopped early, final position error above
+        DIVERGED_POSITION_ERROR, or a roll/pitch beyond +-90 degrees.
+    """
+
+    rmse: dict
+    max_error: dict
+    max_position_error: float
+    settling_time: dict
+    diverged: bool
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def settling_time(time: np.ndarray, value: np.ndarray, step_time: float, target: float,
+                  size: float, end_time: float, band: float = 0.02) -> float | None:
+    """Time after ``step_time`` from which |value - target| <= band |size| up to end_time."""
+    window = (time >= step_time) & (time < end_time)
+    if not window.any() or size == 0.0:
+        return None
+    t, v = time[window], value[window]
+    outside = np.nonzero(~(np.abs(v - target) <= band * abs(size)))[0]
+    if len(outside) == 0:
+        return 0.0
+    if outside[-1] == len(t) - 1:
+        return None
+    return float(t[outside[-1] + 1] - step_time)
+
+
+def _step_table(steps: tuple[Step, ...], start: dict[str, float], stop: float):
+    """(output, time, target, size, until) for each step."""
+    out = []
+    for name in OUTPUT_NAMES:
+        own = [s for s in steps if s.output == name]
+        prev = start[name]
+        for i, s in enumerate(own):
+            until = own[i + 1].time if i + 1 < len(own) else stop + 1e-9
+            out.append((name, s.time, s.value, s.value - prev, until))
+            prev = s.value
+    return out
+
+
+def tracking_metrics(result: np.ndarray, steps: tuple[Step, ...] = (), *,
+                     stop: float | None = None, band: float = 0.02) -> Metrics:
+    """RMSE, max error, settling times and divergence of a result.
+
+    Parameters
+    ----------
+    result : structured array with the state and reference columns.
+    steps : the reference's steps (``Reference.steps``), for settling times.
+    stop : float, optional
+        The time the run was meant to reach; a result ending earlier diverged.
+    band : float
+        Settling band as a fraction of each step's size.
+    """
+    t = result["time"]
+    err = {n: result[n] - result[r] for n, r in zip(OUTPUT_NAMES, REFERENCE_NAMES)}
+    finite = all(np.all(np.isfinite(e)) for e in err.values())
+    rmse = {n: float(np.sqrt(np.mean(e ** 2))) for n, e in err.items()}
+    max_error = {n: float(np.max(np.abs(e))) for n, e in err.items()}
+    pos = np.sqrt(err["x"] ** 2 + err["y"] ** 2 + err["z"] ** 2)
+    tilt = max(np.max(np.abs(result["phi"])), np.max(np.abs(result["theta"])))
+    end = float(t[-1])
+    diverged = (not finite or not pos[-1] <= DIVERGED_POSITION_ERROR
+                or not tilt < DIVERGED_TILT
+                or (stop is not None and end < stop - 1e-9))
+    start = {n: float(result[r][0]) for n, r in zip(OUTPUT_NAMES, REFERENCE_NAMES)}
+    first = float(t[0])
+    settle = {}
+    for name, ts, target, size, until in _step_table(steps, start, end):
+        if ts <= first:
+            continue
+        settle[f"{name}@{ts:g}"] = settling_time(t, result[name], ts, target, size,
+                                                 min(until, end + 1e-9), band)
+    return Metrics(rmse, max_error, float(np.max(pos)), settle, bool(diverged))

@@ -1,0 +1,128 @@
+"""Vehicle parameters of the quadrotor and the two presets of the design page."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+from .errors import ParameterError
+
+#: Default rotor-speed limit as a multiple of the hover rotor speed (the paper gives none).
+W_MAX_HOVER_RATIO = 2.0
+
+
+@dataclass(frozen=True)
+class VehicleParams:
+    """Physical constants of the quadrotor (paper eq. 4-5).
+
+    Attributes
+    ----------
+    b : float
+        Lift constant [N s^2]: a rotor at speed w lifts b w^2.
+    l : float
+        Distance from a rotor to the centre of mass [m].
+    d : float
+        Drag (yaw-torque) constant [N m s^2].
+    m : float
+        Mass [kg].
+    g : float
+        Gravitational acceleration [m/s^2].
+    Ix, Iy, Iz : float
+        Principal moments of inertia [kg m^2].
+    w_max : float or None
+        Largest rotor speed [rad/s], used only where rotor limits are switched on.
+        ``None`` (the default) means ``W_MAX_HOVER_RATIO`` times the hover speed.
+
+    Raises
+    ------
+    ParameterError
+        If a value is not finite, if m, Ix, Iy, Iz, b, l, d or w_max is not
+        positive, or if w_max does not exceed the hover rotor speed.
+    """
+
+    b: float
+    l: float
+    d: float
+    m: float
+    g: float
+    Ix: float
+    Iy: float
+    Iz: float
+    w_max: float | None = None
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name == "w_max" and value is None:
+                continue
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise ParameterError(f"{f.name} must be a number, got {value!r}") from None
+            if not math.isfinite(value):
+                raise ParameterError(f"{f.name} must be finite, got {value!r}")
+            if f.name != "g" and value <= 0.0:
+                raise ParameterError(f"{f.name} must be positive, got {value!r}")
+            object.__setattr__(self, f.name, value)
+        hover = self.hover_speed
+        if self.w_max is None:
+            object.__setattr__(self, "w_max", W_MAX_HOVER_RATIO * hover)
+        elif self.w_max <= hover:
+            raise ParameterError(
+                f"w_max must exceed the hover rotor speed {hover:.6g} rad/s, got {self.w_max!r}"
+            )
+
+    @property
+    def hover_thrust(self) -> float:
+        """Thrust that holds the vehicle level at rest, m g [N]."""
+        return self.m * self.g
+
+    @property
+    def hover_speed(self) -> float:
+        """Rotor speed at hover, sqrt(m g / (4 b)) [rad/s] (0 if g <= 0)."""
+        return math.sqrt(max(self.m * self.g, 0.0) / (4.0 * self.b))
+
+    def replace(self, **changes: float) -> "VehicleParams":
+        """A copy with some values changed (validated again)."""
+        return replace(self, **changes)
+
+    def as_dict(self) -> dict[str, float]:
+        """The parameters by name, w_max resolved."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+#: The paper's simulation (VCCA 2015, section 3).
+VCCA2015 = VehicleParams(b=2.98e-6, l=0.3, d=1.14e-7, m=0.05, g=9.81, Ix=0.1, Iy=0.1, Iz=0.02)
+
+#: Luukkonen, "Modelling and control of quadcopter", Aalto University, 2011.
+LUUKKONEN2011 = VehicleParams(
+    b=2.98e-6, l=0.225, d=1.14e-7, m=0.468, g=9.81, Ix=4.856e-3, Iy=4.856e-3, Iz=8.801e-3
+)
+
+PRESETS: dict[str, VehicleParams] = {"vcca2015": VCCA2015, "luukkonen2011": LUUKKONEN2011}
+
+#: Units of the parameters, in FMI unit syntax.
+PARAMETER_UNITS: dict[str, str] = {
+    "b": "N.s2", "l": "m", "d": "N.m.s2", "m": "kg", "g": "m/s2",
+    "Ix": "kg.m2", "Iy": "kg.m2", "Iz": "kg.m2", "w_max": "rad/s",
+}
+PARAMETER_DESCRIPTIONS: dict[str, str] = {
+    "b": "rotor lift constant",
+    "l": "distance from a rotor to the centre of mass",
+    "d": "rotor drag (yaw torque) constant",
+    "m": "vehicle mass",
+    "g": "gravitational acceleration",
+    "Ix": "moment of inertia about the body x axis",
+    "Iy": "moment of inertia about the body y axis",
+    "Iz": "moment of inertia about the body z axis",
+    "w_max": "largest rotor speed (with rotor limits on)",
+}
+
+
+def preset(name: str) -> VehicleParams:
+    """The preset of that name (``vcca2015`` or ``luukkonen2011``)."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        raise ParameterError(
+            f"unknown preset {name!r}; known: {', '.join(PRESETS)}"
+        ) from None

@@ -1,0 +1,186 @@
+"""The simulated vehicle: actuator model plus eq. 5 integrated with the input held.
+
+:class:`Actuator` turns a commanded u into the u the airframe feels:
+
+- ideal (``rotor_limits=False``, the paper's case): u as commanded;
+- rotor limits: u mapped to w^2 (eq. 4), clipped to [0, w_max^2], optionally
+  lagged by a first-order motor model of time constant ``tau_motor``
+  (dw/dt = (w_cmd - w) / tau, solved exactly over a held command), mapped back.
+
+:class:`Plant` integrates eq. 5 over a communication step h with the command
+held (zero-order hold), by classical Runge-Kutta 4 with ceil(h / max_step)
+equal inner steps. It accepts any h >= 0.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .checks import finite_vector
+from .dynamics import f, hover_input, mixer, rotor_squares
+from .errors import InputError, ParameterError
+from .names import FORCE_NAMES, INPUT_NAMES, N_INPUTS, N_STATES, STATE_NAMES
+from .params import VCCA2015, VehicleParams
+
+#: Default largest inner integration step [s]; see tests for its accuracy.
+DEFAULT_MAX_STEP = 0.005
+
+
+class Actuator:
+    """Maps a commanded u to the applied u, with optional rotor limits and lag.
+
+    Parameters
+    ----------
+    params : VehicleParams
+    rotor_limits : bool
+    tau_motor : float
+        Motor time constant [s]; 0 means no lag. Used with rotor limits only.
+    w_max : float or (4,) array, optional
+        Per-rotor speed limit [rad/s]; ``params.w_max`` if None.
+    """
+
+    def __init__(self, params: VehicleParams = VCCA2015, *, rotor_limits: bool = False,
+                 tau_motor: float = 0.0, w_max: float | np.ndarray | None = None) -> None:
+        if not (math.isfinite(tau_motor) and tau_motor >= 0.0):
+            raise ParameterError(f"tau_motor must be finite and >= 0, got {tau_motor!r}")
+        w_max = params.w_max if w_max is None else w_max
+        w_max_arr = np.asarray(w_max, dtype=float) * np.ones(N_INPUTS)
+        if not np.all(np.isfinite(w_max_arr)) or np.any(w_max_arr <= 0.0):
+            raise ParameterError(f"w_max must be positive and finite, got {w_max!r}")
+        self.params = params
+        self.rotor_limits = bool(rotor_limits)
+        self.tau_motor = float(tau_motor)
+        self.w_max = w_max_arr
+        self._M = mixer(params)
+        self.reset()
+
+    def reset(self, u: np.ndarray | None = None) -> None:
+        """Rotors settled at the speeds for u (hover if None)."""
+        u = hover_input(self.params) if u is None else u
+        self.w = self._target(u)
+        self._w_cmd = self.w.copy()
+        self._u_cmd = self._M @ (self.w * self.w) if self.rotor_limits else np.array(u, float)
+        self.saturated = False
+
+    def _target(self, u: np.ndarray) -> np.ndarray:
+        w2 = rotor_squares(u, self.params)
+        top = np.square(self.w_max) if self.rotor_limits else np.inf
+        return np.sqrt(np.clip(w2, 0.0, top))
+
+    def command(self, u: np.ndarray) -> None:
+        """Hold a new command from now on."""
+        self._u_cmd = np.array(u, dtype=float)
+        w2 = rotor_squares(u, self.params)
+        self.saturated = bool(np.any((w2 < 0.0) | (w2 > np.square(self.w_max))))
+        self._w_cmd = self._target(u)
+        if not self.lagged:
+            self.w = self._w_cmd.copy()
+
+    @property
+    def lagged(self) -> bool:
+        return self.rotor_limits and self.tau_motor > 0.0
+
+    def applied(self, s: float) -> np.ndarray:
+        """The u acting s seconds after the current time, under the held command."""
+        if not self.rotor_limits:
+            return self._u_cmd
+        w = self._w_cmd + (self.w - self._w_cmd) * math.exp(-s / self.tau_motor) \
+            if self.lagged else self._w_cmd
+        return self._M @ (w * w)
+
+    def advance(self, h: float) -> None:
+        """Move the motor state h seconds on."""
+        if self.lagged:
+            self.w = self._w_cmd + (self.w - self._w_cmd) * math.exp(-h / self.tau_motor)
+
+    def get_state(self) -> tuple:
+        return (self.w.copy(), self._w_cmd.copy(), self._u_cmd.copy(), self.saturated)
+
+    def set_state(self, state: tuple) -> None:
+        w, w_cmd, u_cmd, sat = state
+        self.w, self._w_cmd, self._u_cmd, self.saturated = w.copy(), w_cmd.copy(), u_cmd.copy(), sat
+
+
+class Plant:
+    """The quadrotor under a held input, advanced one communication step at a time.
+
+    Parameters
+    ----------
+    params : VehicleParams
+    actuator : Actuator, optional
+        Ideal actuator if None.
+    x0 : (12,) array, optional
+        Initial state; at rest at the origin if None.
+    max_step : float
+        Largest inner RK4 step [s].
+    """
+
+    def __init__(self, params: VehicleParams = VCCA2015, actuator: Actuator | None = None,
+                 x0: np.ndarray | None = None, max_step: float = DEFAULT_MAX_STEP) -> None:
+        if not (math.isfinite(max_step) and max_step > 0.0):
+            raise ParameterError(f"max_step must be positive and finite, got {max_step!r}")
+        self.params = params
+        self.actuator = Actuator(params) if actuator is None else actuator
+        self.x0 = np.zeros(N_STATES) if x0 is None else finite_vector("x0", x0, N_STATES,
+                                                                      STATE_NAMES)
+        self.max_step = float(max_step)
+        self.reset()
+
+    def reset(self) -> None:
+        """Back to x0 with the rotors at hover and no external force."""
+        self.x = self.x0.copy()
+        self.force = np.zeros(3)
+        self.actuator.reset()
+
+    @property
+    def rotor_speeds(self) -> np.ndarray:
+        """Speeds [rad/s] the rotors run at now."""
+        return self.actuator.w
+
+    def set_input(self, u: np.ndarray, force: np.ndarray | None = None) -> None:
+        """Command u [N, N m] (and the external force [N]) from now on."""
+        u = finite_vector("u", u, N_INPUTS, INPUT_NAMES)
+        if force is not None:
+            self.force = finite_vector("force", force, 3, FORCE_NAMES)
+        self.actuator.command(u)
+
+    def advance(self, h: float) -> np.ndarray:
+        """Integrate over h seconds with the input held; returns the new state."""
+        if not (math.isfinite(h) and h >= 0.0):
+            raise InputError(f"step size must be finite and >= 0, got {h!r}")
+        if h == 0.0:
+            return self.x
+        n = max(1, math.ceil(h / self.max_step - 1e-9))
+        hs = h / n
+        p, act = self.params, self.actuator
+        force = self.force if self.force.any() else None
+        x = self.x
+        if act.lagged:
+            for i in range(n):
+                s = i * hs
+                k1 = f(x, act.applied(s), p, force)
+                um = act.applied(s + 0.5 * hs)
+                k2 = f(x + 0.5 * hs * k1, um, p, force)
+                k3 = f(x + 0.5 * hs * k2, um, p, force)
+                k4 = f(x + hs * k3, act.applied(s + hs), p, force)
+                x = x + hs / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
+        else:
+            u = act.applied(0.0)
+            for _ in range(n):
+                k1 = f(x, u, p, force)
+                k2 = f(x + 0.5 * hs * k1, u, p, force)
+                k3 = f(x + 0.5 * hs * k2, u, p, force)
+                k4 = f(x + hs * k3, u, p, force)
+                x = x + hs / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
+        act.advance(h)
+        self.x = x
+        return x
+
+    def get_state(self) -> tuple:
+        return (self.x.copy(), self.force.copy(), self.actuator.get_state())
+
+    def set_state(self, state: tuple) -> None:
+        x, force, act = state
+        self.x, self.force = x.copy(), force.copy()
+        self.actuator.set_state(act)

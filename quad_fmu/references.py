@@ -1,0 +1,137 @@
+"""Reference trajectories y_ref(t) = (x, y, z, psi) [m, m, m, rad], each with a name.
+
+A :class:`Reference` is a function of time plus what the metrics need to know
+about it: the steps it makes (for settling times). ``REFERENCES`` holds the
+named ones; :func:`reference` looks one up.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .errors import ScenarioError
+from .names import OUTPUT_NAMES
+
+
+@dataclass(frozen=True)
+class Step:
+    """A step of one output's reference: at ``time`` [s], ``output`` goes to ``value``."""
+
+    time: float
+    output: str
+    value: float
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A named reference trajectory.
+
+    Attributes
+    ----------
+    name, description : str
+    fn : callable
+        t [s] -> (4,) array (x, y, z, psi).
+    steps : tuple of Step
+        The steps of a piecewise-constant reference (empty for smooth ones).
+    """
+
+    name: str
+    description: str
+    fn: Callable[[float], np.ndarray]
+    steps: tuple[Step, ...] = ()
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.fn(t)
+
+    def sample(self, times: np.ndarray) -> np.ndarray:
+        """(len(times), 4) array of the reference at each time."""
+        return np.array([self.fn(float(t)) for t in times]).reshape(len(times), len(OUTPUT_NAMES))
+
+
+def steps_reference(name: str, description: str, steps: tuple[Step, ...],
+                    start: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> Reference:
+    """A piecewise-constant reference from its steps (each holds from its time on)."""
+    index = {n: i for i, n in enumerate(OUTPUT_NAMES)}
+    for s in steps:
+        if s.output not in index:
+            raise ScenarioError(f"step output must be one of {OUTPUT_NAMES}, got {s.output!r}")
+    ordered = tuple(sorted(steps, key=lambda s: s.time))
+
+    def fn(t: float) -> np.ndarray:
+        y = list(start)
+        for s in ordered:
+            if t >= s.time:
+                y[index[s.output]] = s.value
+        return np.array(y)
+
+    return Reference(name, description, fn, ordered)
+
+
+#: The project's reconstruction of the paper's Fig. 3 (its exact signals are not
+#: recoverable from the text): each output steps once, one after the other, so the
+#: "little interconnection effect" between channels shows: x to 1 m at 1 s,
+#: y to 1 m at 2 s, z to 1 m at 3 s, psi to 0.8 rad at 4 s.
+FIG3_STEPS = (Step(1.0, "x", 1.0), Step(2.0, "y", 1.0), Step(3.0, "z", 1.0),
+              Step(4.0, "psi", 0.8))
+
+
+def _hover(t: float) -> np.ndarray:
+    return np.array((0.0, 0.0, 1.0, 0.0))
+
+
+def _circle(t: float, radius: float = 1.0, period: float = 20.0) -> np.ndarray:
+    w = 2.0 * math.pi / period
+    return np.array((radius * math.sin(w * t), radius * (1.0 - math.cos(w * t)), 1.0, 0.0))
+
+
+def _helix(t: float) -> np.ndarray:
+    c = _circle(t)
+    c[2] = 0.05 * t
+    return c
+
+
+def _figure8(t: float, a: float = 1.0, period: float = 20.0) -> np.ndarray:
+    w = 2.0 * math.pi / period
+    return np.array((a * math.sin(w * t), 0.5 * a * math.sin(2.0 * w * t), 1.0, 0.0))
+
+
+def _ramp(t: float, t0: float, t1: float) -> float:
+    """0 before t0, 1 after t1, a smooth (cosine) blend between."""
+    if t <= t0:
+        return 0.0
+    if t >= t1:
+        return 1.0
+    return 0.5 - 0.5 * math.cos(math.pi * (t - t0) / (t1 - t0))
+
+
+def _yaw180(t: float) -> np.ndarray:
+    """Yaw from 0 to pi between 1 s and 6 s while flying 2 m along x, 1 m up."""
+    s = _ramp(t, 1.0, 6.0)
+    return np.array((2.0 * s, 0.0, 1.0 * s, math.pi * s))
+
+
+REFERENCES: dict[str, Reference] = {
+    r.name: r for r in (
+        steps_reference("steps", "reconstruction of the paper's Fig. 3: x 1 m at 1 s, "
+                        "y 1 m at 2 s, z 1 m at 3 s, psi 0.8 rad at 4 s", FIG3_STEPS),
+        steps_reference("hover", "climb to 1 m at 1 s and hold", (Step(1.0, "z", 1.0),)),
+        Reference("circle", "circle of radius 1 m at 1 m altitude, 20 s per turn", _circle),
+        Reference("helix", "the circle, climbing at 0.05 m/s", _helix),
+        Reference("figure8", "figure-eight 2 m by 1 m at 1 m altitude, 20 s per loop",
+                  _figure8),
+        Reference("yaw180", "yaw through 180 degrees (1 s to 6 s) while moving 2 m in x "
+                  "and climbing 1 m", _yaw180),
+    )
+}
+
+
+def reference(name: str) -> Reference:
+    """The named reference; ScenarioError listing the known names otherwise."""
+    try:
+        return REFERENCES[name]
+    except KeyError:
+        raise ScenarioError(
+            f"unknown reference {name!r}; known: {', '.join(REFERENCES)}") from None

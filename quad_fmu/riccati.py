@@ -1,0 +1,168 @@
+"""The continuous algebraic Riccati equation of the controller (paper eq. 14).
+
+    A' L + L A - L B R^-1 B' L + Q = 0,   L = L' > 0,  A - B R^-1 B' L stable.
+
+:func:`solve_care_schur` solves it from scratch (scipy's Schur method).
+:class:`RiccatiSolver` is what the controller calls every step: a Newton-Kleinman
+iteration warm-started from the previous step's solution, checked (converged,
+finite, stabilizing), falling back to the Schur method when a check fails.
+Between two sampling instants A and B change little, so one or two Newton steps
+usually reach the Schur solution to rounding.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+from scipy.linalg.lapack import dgees, dtrsyl
+
+from .errors import QuadFmuError
+
+
+class RiccatiError(QuadFmuError, ArithmeticError):
+    """No stabilizing solution was found."""
+
+
+@dataclass
+class RiccatiSolution:
+    """L (n, n), the gain K = R^-1 B' L (m, n), the relative residual and the method."""
+
+    L: np.ndarray
+    K: np.ndarray
+    residual: float
+    method: str
+
+
+def relative_residual(A, B, Q, R_inv, L) -> float:
+    """||A'L + LA - L B R^-1 B' L + Q||_F over the sum of the terms' norms."""
+    AL = A.T @ L
+    LB = L @ B
+    quad = LB @ R_inv @ LB.T
+    res = AL + AL.T - quad + Q
+    scale = 2.0 * np.linalg.norm(AL) + np.linalg.norm(quad) + np.linalg.norm(Q)
+    return float(np.linalg.norm(res) / scale)
+
+
+def _stabilizing(Acl: np.ndarray) -> bool:
+    return bool(np.all(np.linalg.eigvals(Acl).real < 0.0))
+
+
+def solve_care_schur(A, B, Q, R) -> RiccatiSolution:
+    """Stabilizing solution from scratch (``scipy.linalg.solve_continuous_are``).
+
+    Raises
+    ------
+    RiccatiError
+        If scipy fails, or the result is not finite or not stabilizing.
+    """
+    try:
+        L = scipy.linalg.solve_continuous_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise RiccatiError(f"Schur solver failed: {exc}") from None
+    if not np.all(np.isfinite(L)):
+        raise RiccatiError("Schur solver returned a non-finite solution")
+    L = 0.5 * (L + L.T)
+    R_inv = np.linalg.inv(R)
+    K = R_inv @ B.T @ L
+    if not _stabilizing(A - B @ K):
+        raise RiccatiError("no stabilizing solution (closed loop not Hurwitz)")
+    return RiccatiSolution(L, K, relative_residual(A, B, Q, R_inv, L), "schur")
+
+
+def _lyapunov_stable(Acl: np.ndarray, W: np.ndarray) -> np.ndarray | None:
+    """X with Acl' X + X Acl + W = 0, or None if Acl is not Hurwitz.
+
+    Bartels-Stewart on the real Schur form Acl = U T U'; the diagonal of T
+    carries the real parts of the eigenvalues, which gives the stability check
+    for free.
+    """
+    T, _, _, _, U, _, info = dgees(lambda wr, wi: 0, Acl, compute_v=1, sort_t=0,
+                                   overwrite_a=0)
+    if info != 0 or not np.all(np.diag(T) < 0.0):
+        return None
+    C = -(U.T @ W @ U)
+    Y, scale, info = dtrsyl(T, T, C, trana="T", tranb="N", isgn=1)
+    if info < 0 or not np.isfinite(scale) or scale == 0.0:
+        return None
+    X = U @ (Y / scale) @ U.T
+    return 0.5 * (X + X.T)
+
+
+@dataclass
+class RiccatiSolver:
+    """Warm-started Newton-Kleinman with a Schur fallback.
+
+    Parameters
+    ----------
+    Q : (n, n) array, symmetric positive definite
+    R : (m, m) array, symmetric positive definite
+    tol : float
+        Newton stops when the relative change of L falls below tol. Newton
+        converges quadratically, so the error left in the accepted L is of the
+        order of tol squared: the default 1e-8 leaves rounding.
+    max_iter : int
+        Newton steps before giving up and calling the Schur solver.
+    warm_start : bool
+        False: solve every call from scratch with the Schur method.
+    """
+
+    Q: np.ndarray
+    R: np.ndarray
+    tol: float = 1e-8
+    max_iter: int = 10
+    warm_start: bool = True
+    _R_inv: np.ndarray = field(init=False, repr=False)
+    _L: np.ndarray | None = field(default=None, init=False, repr=False)
+    newton_steps: int = field(default=0, init=False)
+    fallbacks: int = field(default=0, init=False)
+
+    def __post_init__(self) -> None:
+        self._R_inv = np.linalg.inv(self.R)
+
+    def reset(self) -> None:
+        """Forget the warm start and the counters."""
+        self._L = None
+        self.newton_steps = 0
+        self.fallbacks = 0
+
+    @property
+    def warm(self) -> np.ndarray | None:
+        """The solution the next call starts from (None: from scratch)."""
+        return self._L
+
+    @warm.setter
+    def warm(self, L: np.ndarray | None) -> None:
+        self._L = None if L is None else np.array(L, dtype=float)
+
+    def solve(self, A: np.ndarray, B: np.ndarray) -> RiccatiSolution:
+        """The stabilizing solution for (A, B); raises RiccatiError if none."""
+        sol = self._newton(A, B) if (self.warm_start and self._L is not None) else None
+        if sol is None:
+            if self.warm_start and self._L is not None:
+                self.fallbacks += 1
+            sol = solve_care_schur(A, B, self.Q, self.R)
+        self._L = sol.L
+        return sol
+
+    def _newton(self, A, B) -> RiccatiSolution | None:
+        L = self._L
+        BR = B @ self._R_inv
+        for _ in range(self.max_iter):
+            K = BR.T @ L
+            Acl = A - B @ K
+            L_new = _lyapunov_stable(Acl, self.Q + K.T @ self.R @ K)
+            self.newton_steps += 1
+            if L_new is None or not np.all(np.isfinite(L_new)):
+                return None
+            change = np.linalg.norm(L_new - L) / max(np.linalg.norm(L_new), 1e-300)
+            L = L_new
+            if change < self.tol:
+                K = BR.T @ L
+                # The final gain must stabilize too (the last Lyapunov solve
+                # checked the previous one).
+                if not _stabilizing(A - B @ K):
+                    return None
+                return RiccatiSolution(L, K, relative_residual(A, B, self.Q, self._R_inv, L),
+                                       "newton")
+        return None
