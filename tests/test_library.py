@@ -1,0 +1,378 @@
+"""Unit tier: the quad_fmu library on its own (no FMI)."""
+import math
+
+import numpy as np
+import pytest
+
+from quad_fmu import (HoverLQR, InputError, ParameterError, RecedingHorizonController, Status,
+                      VCCA2015, LUUKKONEN2011, VehicleParams, f, hover_input, reference,
+                      rotor_speeds_from_u, simulate, tracking_metrics, u_from_rotor_speeds)
+from quad_fmu.dynamics import hover_state, rotor_squares
+from quad_fmu.linear_models import MODELS, bl1, bl2, output_matrix, sdc
+from quad_fmu.names import N_STATES, STATE_NAMES, State
+from quad_fmu.plant import Actuator, Plant
+from quad_fmu.references import REFERENCES
+from quad_fmu.riccati import solve_care_schur
+
+P = VCCA2015
+
+
+def random_point(rng):
+    x = rng.normal(size=N_STATES)
+    x[[State.phi, State.theta]] *= 0.5
+    u = hover_input(P) + rng.normal(size=4) * np.array([0.2, 0.05, 0.05, 0.05])
+    return x, u
+
+
+def F_matrix(A, B):
+    C = output_matrix()
+    return np.block([[A, B], [C, np.zeros((4, 4))]])
+
+
+# --- parameters -----------------------------------------------------------------------
+
+def test_presets_match_the_design_page():
+    assert (P.b, P.l, P.d, P.m, P.g, P.Ix, P.Iy, P.Iz) == (
+        2.98e-6, 0.3, 1.14e-7, 0.05, 9.81, 0.1, 0.1, 0.02)
+    assert LUUKKONEN2011.m == 0.468 and LUUKKONEN2011.Iz == 8.801e-3
+    assert P.hover_speed == pytest.approx(202.85, abs=0.01)
+    assert LUUKKONEN2011.hover_speed == pytest.approx(620.6, abs=0.1)
+    assert P.w_max == pytest.approx(2 * P.hover_speed)
+
+
+@pytest.mark.parametrize("name", ["b", "l", "d", "m", "Ix", "Iy", "Iz", "w_max"])
+@pytest.mark.parametrize("value", [0.0, -1.0])
+def test_non_positive_parameter_is_refused_by_name(name, value):
+    with pytest.raises(ParameterError, match=rf"^{name} must be positive, got {value}"):
+        P.replace(**{name: value})
+
+
+@pytest.mark.parametrize("name", ["b", "l", "d", "m", "g", "Ix", "Iy", "Iz", "w_max"])
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+def test_non_finite_parameter_is_refused_by_name(name, value):
+    with pytest.raises(ParameterError, match=rf"^{name} must be finite"):
+        P.replace(**{name: value})
+
+
+def test_w_max_must_exceed_hover_speed():
+    with pytest.raises(ParameterError, match="w_max must exceed the hover rotor speed 202.853"):
+        P.replace(w_max=150.0)
+
+
+def test_parameter_that_is_not_a_number():
+    with pytest.raises(ParameterError, match="m must be a number, got 'heavy'"):
+        VehicleParams(b=1, l=1, d=1, m="heavy", g=9.81, Ix=1, Iy=1, Iz=1)
+
+
+# --- dynamics and rotor map -----------------------------------------------------------
+
+def test_f_is_zero_at_hover():
+    assert np.array_equal(f(hover_state(), hover_input(P), P), np.zeros(N_STATES))
+
+
+def test_external_force_accelerates_by_f_over_m():
+    xd = f(hover_state(), hover_input(P), P, np.array([0.1, -0.2, 0.05]))
+    assert xd[State.x_dot] == pytest.approx(0.1 / P.m)
+    assert xd[State.y_dot] == pytest.approx(-0.2 / P.m)
+    assert xd[State.z_dot] == pytest.approx(0.05 / P.m)
+
+
+def test_rotor_map_round_trips():
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        w = rng.uniform(50.0, 400.0, size=4)
+        u = u_from_rotor_speeds(w, P)
+        w_back, saturated = rotor_speeds_from_u(u, P)
+        assert not saturated
+        np.testing.assert_allclose(w_back, w, rtol=1e-12)
+
+
+def test_rotor_map_at_hover_gives_hover_speed():
+    w, sat = rotor_speeds_from_u(hover_input(P), P)
+    np.testing.assert_allclose(w, P.hover_speed, rtol=1e-12)
+    assert not sat
+
+
+def test_rotor_map_clips_and_reports_saturation():
+    u = np.array([P.m * P.g, 0.0, 0.0, 0.8])    # a yaw torque the rotors cannot give
+    assert rotor_squares(u, P).min() < 0
+    w, saturated = rotor_speeds_from_u(u, P)
+    assert saturated and np.all(w >= 0.0) and np.all(w <= P.w_max)
+    w, saturated = rotor_speeds_from_u(np.array([10 * P.m * P.g, 0, 0, 0]), P)
+    assert saturated and np.allclose(w, P.w_max)
+
+
+# --- linear models --------------------------------------------------------------------
+
+def test_bl1_matches_central_finite_differences():
+    rng = np.random.default_rng(42)
+    for _ in range(10):
+        x, u = random_point(rng)
+        A, B, _ = bl1(x, u, P)
+        for j in range(N_STATES):
+            h = 1e-6 * max(1.0, abs(x[j]))
+            dx = np.zeros(N_STATES)
+            dx[j] = h
+            fd = (f(x + dx, u, P) - f(x - dx, u, P)) / (2 * h)
+            np.testing.assert_allclose(A[:, j], fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max(),
+                                       err_msg=f"column {STATE_NAMES[j]}")
+        for j in range(4):
+            h = 1e-6 * max(1.0, abs(u[j]))
+            du = np.zeros(4)
+            du[j] = h
+            fd = (f(x, u + du, P) - f(x, u - du, P)) / (2 * h)
+            np.testing.assert_allclose(B[:, j], fd, rtol=1e-6, atol=1e-9, err_msg=f"u{j + 1}")
+
+
+@pytest.mark.parametrize("name", list(MODELS))
+def test_linear_models_are_exact_at_the_linearization_point(name):
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        x, u = random_point(rng)
+        A, B, e = MODELS[name](x, u, P)
+        np.testing.assert_allclose(A @ x + B @ u + e, f(x, u, P), rtol=0, atol=1e-12)
+
+
+def test_bl1_literal_drops_the_affine_term():
+    x, u = random_point(np.random.default_rng(3))
+    A, B, e = bl1(x, u, P, literal=True)
+    assert not e.any()
+    np.testing.assert_array_equal(A, bl1(x, u, P).A)
+
+
+def test_bl2_makes_F_singular_and_sdc_bl1_do_not():
+    x0, u0 = hover_state(), hover_input(P)
+    A, B, _ = bl2(x0, u0, P)
+    assert np.linalg.matrix_rank(F_matrix(A, B)) < 16
+    for model in (bl1, sdc):
+        A, B, _ = model(x0, u0, P)
+        assert np.linalg.cond(F_matrix(A, B)) < 1e3
+        sol = solve_care_schur(A, B, np.eye(12), np.eye(4))
+        assert np.all(np.linalg.eigvals(A - B @ sol.K).real < 0), model.__name__
+
+
+# --- controller -----------------------------------------------------------------------
+
+def test_controller_holds_hover_at_hover():
+    c = RecedingHorizonController()
+    step = c.step(hover_state(), np.zeros(4))
+    assert step.status is Status.OK
+    np.testing.assert_allclose(step.u, hover_input(P), atol=1e-12)
+    np.testing.assert_allclose(step.w, P.hover_speed, rtol=1e-9)
+
+
+def test_bl2_controller_holds_and_reports_singular_F():
+    c = RecedingHorizonController(model="BL2")
+    step = c.step(hover_state(), np.array([1.0, 0.0, 0.0, 0.0]))
+    assert step.status is Status.SINGULAR_F_HELD
+    np.testing.assert_array_equal(step.u, hover_input(P))
+    assert c.diagnostics.singular_F == 1 and c.diagnostics.held == 1
+    assert not math.isfinite(c.diagnostics.cond_F) or c.diagnostics.cond_F > 1e12
+
+
+def test_riccati_refuses_an_unstabilizable_pair():
+    from quad_fmu.riccati import RiccatiError, RiccatiSolver
+    A = np.diag([1.0, -1.0])                 # the unstable mode gets no input
+    B = np.array([[0.0], [1.0]])
+    with pytest.raises(RiccatiError):
+        solve_care_schur(A, B, np.eye(2), np.eye(1))
+    solver = RiccatiSolver(np.eye(2), np.eye(1))
+    solver.warm = np.eye(2)
+    with pytest.raises(RiccatiError):
+        solver.solve(A, B)
+
+
+def test_controller_holds_when_riccati_fails(monkeypatch):
+    from quad_fmu.riccati import RiccatiError, RiccatiSolver
+
+    def fail(self, A, B):
+        raise RiccatiError("no stabilizing solution")
+
+    c = RecedingHorizonController()
+    c.step(hover_state(), np.array([0.1, 0, 0, 0]))
+    held = c.last.u.copy()
+    monkeypatch.setattr(RiccatiSolver, "solve", fail)
+    step = c.step(hover_state(), np.array([1.0, 0, 0, 0]))
+    assert step.status is Status.RICCATI_FAILED_HELD
+    np.testing.assert_array_equal(step.u, held)
+    assert c.diagnostics.riccati_failed == 1 and c.diagnostics.held == 1
+
+
+def test_newton_riccati_matches_schur():
+    from quad_fmu.riccati import RiccatiSolver
+    rng = np.random.default_rng(5)
+    solver = RiccatiSolver(np.eye(12), np.eye(4))
+    x, u = hover_state(), hover_input(P)
+    for _ in range(20):
+        x = x + 0.02 * rng.normal(size=12)
+        A, B, _ = bl1(x, u, P)
+        fast = solver.solve(A, B)
+        ref = solve_care_schur(A, B, np.eye(12), np.eye(4))
+        np.testing.assert_allclose(fast.L, ref.L, rtol=1e-10, atol=1e-10 * np.abs(ref.L).max())
+        assert fast.residual < 1e-12
+    assert fast.method == "newton"
+
+
+def test_controller_rejects_non_finite_measurement_by_name():
+    c = RecedingHorizonController()
+    x = hover_state()
+    x[State.theta] = math.nan
+    with pytest.raises(InputError, match=r"x\[8\] \(theta\) must be finite"):
+        c.step(x, np.zeros(4))
+    with pytest.raises(InputError, match=r"y_ref\[3\] \(psi_ref\) must be finite"):
+        c.step(hover_state(), np.array([0, 0, 0, math.inf]))
+    with pytest.raises(InputError, match=r"x must have shape \(12,\), found \(4,\)"):
+        c.step(np.zeros(4), np.zeros(4))
+
+
+@pytest.mark.parametrize("name,bad,match", [
+    ("Q", -np.eye(12), "Q must be positive definite"),
+    ("Q", np.eye(4), r"Incompatible dimensions of Q matrix; expected \(12, 12\) but found \(4, 4\)"),
+    ("R", np.diag([1.0, 1.0, 0.0, 1.0]), "R must be positive definite"),
+    ("R", np.array([[1.0, 0.5, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]),
+     "R must be symmetric"),
+    ("R", np.full((4, 4), math.nan), "R must be finite"),
+])
+def test_bad_weights_are_refused_by_name(name, bad, match):
+    with pytest.raises(ParameterError, match=match):
+        RecedingHorizonController(**{name: bad})
+
+
+def test_unknown_model_and_literal_misuse():
+    with pytest.raises(ParameterError, match="model must be one of BL1, BL2, SDC, got 'BL3'"):
+        RecedingHorizonController(model="BL3")
+    with pytest.raises(ParameterError, match="literal applies to model BL1 only"):
+        RecedingHorizonController(model="SDC", literal=True)
+
+
+def test_reset_and_state_restore_reproduce_a_run():
+    c = RecedingHorizonController()
+    ref = np.array([1.0, 0.5, 1.0, 0.3])
+    x = hover_state()
+    for _ in range(3):
+        c.step(x, ref)
+    saved = c.get_state()
+    a = [c.step(x + 0.01 * k, ref).u for k in range(3)]
+    c.set_state(saved)
+    b = [c.step(x + 0.01 * k, ref).u for k in range(3)]
+    np.testing.assert_array_equal(np.array(a), np.array(b))
+    c.reset()
+    assert c.diagnostics.steps == 0
+    np.testing.assert_array_equal(c.last.u, hover_input(P))
+
+
+# --- plant ----------------------------------------------------------------------------
+
+def test_plant_stays_at_hover():
+    plant = Plant()
+    plant.set_input(hover_input(P))
+    for _ in range(100):
+        plant.advance(0.01)
+    np.testing.assert_array_equal(plant.x, np.zeros(12))
+
+
+def test_plant_free_fall_is_exact():
+    plant = Plant()
+    plant.set_input(np.zeros(4))
+    plant.advance(1.0)
+    assert plant.x[State.z] == pytest.approx(-0.5 * P.g, rel=1e-12)
+    assert plant.x[State.z_dot] == pytest.approx(-P.g, rel=1e-12)
+
+
+def test_plant_zero_step_changes_nothing_and_negative_step_is_refused():
+    plant = Plant()
+    plant.set_input(hover_input(P) + 0.1)
+    before = plant.x.copy()
+    plant.advance(0.0)
+    np.testing.assert_array_equal(plant.x, before)
+    with pytest.raises(InputError, match="step size must be finite and >= 0, got -0.01"):
+        plant.advance(-0.01)
+
+
+def test_rotor_limits_clip_what_the_plant_gets():
+    act = Actuator(P, rotor_limits=True)
+    plant = Plant(P, act)
+    plant.set_input(np.array([10 * P.m * P.g, 0.0, 0.0, 0.0]))
+    np.testing.assert_allclose(plant.rotor_speeds, P.w_max)
+    plant.advance(0.1)
+    # thrust 4 b w_max^2 = 4 m g: z_ddot = 3 g
+    assert plant.x[State.z_dot] == pytest.approx(0.1 * 3 * P.g, rel=1e-9)
+
+
+def test_motor_lag_is_first_order():
+    tau = 0.05
+    act = Actuator(P, rotor_limits=True, tau_motor=tau)
+    act.reset()
+    target = 1.5 * P.hover_speed
+    act.command(u_from_rotor_speeds(np.full(4, target), P))
+    act.advance(tau)
+    np.testing.assert_allclose(act.w, target + (P.hover_speed - target) * math.exp(-1),
+                               rtol=1e-12)
+
+
+# --- closed loop ----------------------------------------------------------------------
+
+@pytest.mark.parametrize("model", ["BL1", "SDC"])
+def test_step_references_settle_within_2_percent_in_15_s(model):
+    ref = reference("steps")
+    res = simulate(RecedingHorizonController(model=model), ref, delta=0.01, stop=20.0,
+                   timing="delayed")
+    m = tracking_metrics(res, ref.steps, stop=20.0)
+    assert not m.diverged
+    assert len(m.settling_time) == 4
+    for step, ts in m.settling_time.items():
+        assert ts is not None and ts <= 15.0, f"{model}: {step} settles in {ts}"
+
+
+def test_rotor_limits_saturate_without_raising_or_nan():
+    p = P
+    ctrl = RecedingHorizonController(p, rotor_limits=True)
+    plant = Plant(p, Actuator(p, rotor_limits=True))
+    res = simulate(ctrl, reference("steps"), plant=plant, delta=0.01, stop=20.0)
+    assert ctrl.diagnostics.saturated > 0
+    assert np.any(res["status"] == Status.SATURATED)
+    for name in STATE_NAMES + ("u1", "u2", "u3", "u4"):
+        assert np.all(np.isfinite(res[name])), name
+    # What happens (design page: the paper's weights ask for more than rotors give):
+    # the vehicle is lost; the simulator stops once it is 1 km off, keeping the record.
+    m = tracking_metrics(res, reference("steps").steps, stop=20.0)
+    assert m.diverged
+
+
+def test_large_yaw_rhc_converges_where_hover_lqr_fails():
+    ref = reference("yaw180")
+    rhc = simulate(RecedingHorizonController(), ref, stop=15.0)
+    lqr = simulate(HoverLQR(), ref, stop=15.0)
+    m_rhc = tracking_metrics(rhc, stop=15.0)
+    m_lqr = tracking_metrics(lqr, stop=15.0)
+    assert not m_rhc.diverged
+    final = rhc[-1]
+    assert abs(final["psi"] - math.pi) < 0.02 and abs(final["x"] - 2.0) < 0.05
+    assert m_rhc.max_position_error < 1.5
+    assert m_lqr.diverged or m_lqr.max_position_error > 10 * m_rhc.max_position_error
+
+
+def test_delayed_and_instant_timings_differ_by_one_period():
+    ref = reference("steps")
+    a = simulate(RecedingHorizonController(), ref, stop=0.05, timing="delayed")
+    b = simulate(RecedingHorizonController(), ref, stop=0.05, timing="instant")
+    # Delayed: the first period runs on the initial hover input.
+    np.testing.assert_array_equal(a["u1"][0], P.m * P.g)
+    assert len(a) == len(b) == 6
+    np.testing.assert_array_equal(a["time"], 0.01 * np.arange(6))
+
+
+def test_references_are_named_and_sampled():
+    assert set(REFERENCES) >= {"steps", "hover", "circle", "helix", "figure8", "yaw180"}
+    for name, ref in REFERENCES.items():
+        y = ref.sample(np.linspace(0, 20, 11))
+        assert y.shape == (11, 4) and np.all(np.isfinite(y)), name
+    assert reference("yaw180")(20.0)[3] == pytest.approx(math.pi)
+
+
+def test_settling_time_metric_on_a_known_signal():
+    from quad_fmu.metrics import settling_time
+    t = np.linspace(0, 10, 1001)
+    v = 1 - np.exp(-t)           # reaches 2 % at t = ln 50 = 3.912
+    ts = settling_time(t, v, 0.0, 1.0, 1.0, 11.0)
+    assert ts == pytest.approx(math.log(50), abs=0.011)
