@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 
 import numpy as np
+from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 
 from .checks import finite_vector, weight_matrix
 from .dynamics import hover_input, rotor_speeds_from_u, u_from_rotor_speeds
@@ -61,7 +62,12 @@ class ControlStep:
 
 @dataclass
 class Diagnostics:
-    """Numbers from the last step and counts since construction or reset."""
+    """Numbers from the last step and counts since construction or reset.
+
+    ``cond_F`` is LAPACK's estimate of the 1-norm condition number of F (inf
+    where F is exactly singular); ``riccati_residual`` the relative residual of
+    the Riccati equation (:func:`quad_fmu.riccati.relative_residual`).
+    """
 
     cond_F: float = float("nan")
     riccati_residual: float = float("nan")
@@ -99,7 +105,7 @@ class RecedingHorizonController:
     literal : bool
         BL1 only: drop the affine term e, as the paper prints BL1.
     cond_max : float
-        F with a 2-norm condition number above this counts as singular.
+        F with an estimated 1-norm condition number above this counts as singular.
     warm_start : bool
         Warm-started Newton-Kleinman Riccati solves (False: Schur from scratch
         every step; same result to rounding, slower).
@@ -203,14 +209,19 @@ class RecedingHorizonController:
         F = self._F
         F[:N_STATES, :N_STATES] = A
         F[:N_STATES, N_STATES:] = B
-        d.cond_F = float(np.linalg.cond(F))
+        lu, piv, info = dgetrf(F)
+        if info == 0:
+            rcond, _ = dgecon(lu, np.abs(F).sum(axis=0).max(), norm="1")
+            d.cond_F = 1.0 / rcond if rcond > 0.0 else float("inf")
+        else:
+            d.cond_F = float("inf")
         if not d.cond_F <= self.cond_max:      # also catches inf and nan
             d.singular_F += 1
             return self._hold(Status.SINGULAR_F_HELD)
         rhs = self._rhs
         rhs[:N_STATES] = -e
         rhs[N_STATES:] = y_ref
-        steady = np.linalg.solve(F, rhs)
+        steady, _ = dgetrs(lu, piv, rhs)
         x_s, u_s = steady[:N_STATES], steady[N_STATES:]
         try:
             sol = self._riccati.solve(A, B)

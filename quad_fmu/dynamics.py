@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -61,15 +62,24 @@ def hover_input(p: VehicleParams) -> np.ndarray:
     return np.array((p.hover_thrust, 0.0, 0.0, 0.0))
 
 
-def mixer(p: VehicleParams) -> np.ndarray:
-    """The 4x4 matrix M of eq. 4 with u = M w^2 (w the rotor speeds [rad/s])."""
+@lru_cache(maxsize=32)
+def _rotor_maps(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     b, bl, d = p.b, p.b * p.l, p.d
-    return np.array((
+    M = np.array((
         (b, b, b, b),
         (0.0, -bl, 0.0, bl),
         (-bl, 0.0, bl, 0.0),
         (d, -d, d, -d),
     ))
+    M.flags.writeable = False
+    M_inv = np.linalg.inv(M)
+    M_inv.flags.writeable = False
+    return M, M_inv
+
+
+def mixer(p: VehicleParams) -> np.ndarray:
+    """The 4x4 matrix M of eq. 4 with u = M w^2 (w the rotor speeds [rad/s]); read-only."""
+    return _rotor_maps(p)[0]
 
 
 def u_from_rotor_speeds(w: np.ndarray, p: VehicleParams) -> np.ndarray:
@@ -80,7 +90,7 @@ def u_from_rotor_speeds(w: np.ndarray, p: VehicleParams) -> np.ndarray:
 
 def rotor_squares(u: np.ndarray, p: VehicleParams) -> np.ndarray:
     """The squared rotor speeds w^2 [rad^2/s^2] that produce u; may be negative."""
-    return np.linalg.solve(mixer(p), np.asarray(u, dtype=float))
+    return _rotor_maps(p)[1] @ np.asarray(u, dtype=float)
 
 
 def rotor_speeds_from_u(u: np.ndarray, p: VehicleParams,

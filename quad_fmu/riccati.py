@@ -100,7 +100,7 @@ class RiccatiSolver:
     tol : float
         Newton stops when the relative change of L falls below tol. Newton
         converges quadratically, so the error left in the accepted L is of the
-        order of tol squared: the default 1e-8 leaves rounding.
+        order of tol squared: the default 1e-6 leaves about 1e-12.
     max_iter : int
         Newton steps before giving up and calling the Schur solver.
     warm_start : bool
@@ -109,7 +109,7 @@ class RiccatiSolver:
 
     Q: np.ndarray
     R: np.ndarray
-    tol: float = 1e-8
+    tol: float = 1e-6
     max_iter: int = 10
     warm_start: bool = True
     _R_inv: np.ndarray = field(init=False, repr=False)
@@ -158,11 +158,13 @@ class RiccatiSolver:
             change = np.linalg.norm(L_new - L) / max(np.linalg.norm(L_new), 1e-300)
             L = L_new
             if change < self.tol:
-                K = BR.T @ L
-                # The final gain must stabilize too (the last Lyapunov solve
-                # checked the previous one).
-                if not _stabilizing(A - B @ K):
+                # Kleinman: the previous gain stabilized (checked by the Lyapunov
+                # solve) and L > 0, so the gain of L stabilizes too.
+                try:
+                    np.linalg.cholesky(L)
+                except np.linalg.LinAlgError:
                     return None
+                K = BR.T @ L
                 return RiccatiSolution(L, K, relative_residual(A, B, self.Q, self._R_inv, L),
                                        "newton")
         return None

@@ -38,6 +38,13 @@ def _held(controller) -> int:
     return int(d.held) if d is not None else 0
 
 
+def lost(x: np.ndarray, r: np.ndarray, abort_distance: float) -> bool:
+    """True once the state is not finite or the vehicle is farther than
+    ``abort_distance`` [m] from the reference position."""
+    return not (np.all(np.isfinite(x)) and
+                np.linalg.norm(x[[0, 2, 4]] - r[:3]) <= abort_distance)
+
+
 def check_timing(delta: float, stop: float, timing: str = "delayed") -> int:
     """Validate delta, stop and timing; returns the number of periods."""
     if not (math.isfinite(delta) and delta > 0.0):
@@ -104,8 +111,7 @@ def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *
         r = np.asarray(reference(t), dtype=float)
         fz = zero if force is None else np.asarray(force(t), dtype=float)
         w = plant.rotor_speeds.copy()
-        if not (np.all(np.isfinite(x)) and
-                np.linalg.norm(x[[0, 2, 4]] - r[:3]) <= abort_distance):
+        if lost(x, r, abort_distance):
             record(t, x, w, r, fz, controller.last)
             break
         y = x if measure is None else measure(t, x)
