@@ -1,0 +1,230 @@
+"""The ``quad-fmu`` command: build the FMUs, co-simulate scenarios, inspect FMUs, bench."""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from .errors import QuadFmuError
+
+PLANT_FILE = "QuadrotorPlant.fmu"
+CONTROLLER_FILE = "RHCController.fmu"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad command line as one line, without the usage dump."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be positive and finite, got {text!r}")
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text!r}")
+    return value
+
+
+def _ensure_fmus(fmu_dir: Path, quiet: bool = False) -> tuple[Path, Path]:
+    from .build import build_fmus, fmus_stale
+    if fmus_stale(fmu_dir):
+        if not quiet:
+            print(f"building the FMUs into {fmu_dir}/ ...", file=sys.stderr)
+        build_fmus(fmu_dir)
+    return fmu_dir / PLANT_FILE, fmu_dir / CONTROLLER_FILE
+
+
+def cmd_build(args) -> int:
+    from .build import build_fmus
+    paths = build_fmus(Path(args.out))
+    for path in paths.values():
+        print(path)
+    return 0
+
+
+def cmd_list(args) -> int:
+    from .scenarios import SCENARIOS
+    width = max(len(n) for n in SCENARIOS)
+    print(f"{'scenario':<{width}}  model  delta   stop  description")
+    for s in SCENARIOS.values():
+        print(f"{s.name:<{width}}  {s.model:<5}  {s.delta:<5g}  {s.stop:>4g}  {s.description}")
+    return 0
+
+
+def cmd_info(args) -> int:
+    from fmpy import read_model_description
+    path = Path(args.fmu)
+    if not path.is_file():
+        raise QuadFmuError(f"{path}: no such FMU file")
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:
+        raise QuadFmuError(f"{path}: not a readable FMU: {exc}") from None
+    print(f"{md.modelName} (FMI {md.fmiVersion}, "
+          f"{'co-simulation' if md.coSimulation else 'model exchange'}): {md.description}")
+    if md.defaultExperiment is not None:
+        de = md.defaultExperiment
+        print(f"default experiment: start {de.startTime}, stop {de.stopTime}, "
+              f"step {de.stepSize}")
+    rows = [("name", "causality", "type", "unit", "start", "description")]
+    for v in md.modelVariables:
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else "") or ""
+        rows.append((v.name, v.causality, v.type, unit,
+                     "" if v.start is None else str(v.start), v.description or ""))
+    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+    for r in rows:
+        print("  ".join(c.ljust(w) for c, w in zip(r[:5], widths)) + "  " + r[5])
+    return 0
+
+
+def _summary(result: np.ndarray, sc, run) -> dict:
+    from .metrics import tracking_metrics
+    from .controller import Status
+    m = tracking_metrics(result, sc.ref.steps, stop=sc.stop)
+    status = result["status"]
+    return {
+        "scenario": sc.name,
+        "model": sc.model,
+        "algorithm": run.algorithm,
+        "delta": sc.delta,
+        "stop": sc.stop,
+        "steps": run.steps,
+        **m.as_dict(),
+        "held_steps": int(result["fallbacks"][-1]),
+        "saturated_steps": int(np.count_nonzero(status == Status.SATURATED)),
+        "singular_F_rows": int(np.count_nonzero(status == Status.SINGULAR_F_HELD)),
+        "riccati_failed_rows": int(np.count_nonzero(status == Status.RICCATI_FAILED_HELD)),
+        "wall_time_s": run.wall_time,
+        "load_time_s": run.load_time,
+        "real_time_factor": run.real_time_factor,
+    }
+
+
+def _print_summary(s: dict) -> None:
+    print(f"scenario {s['scenario']}  model {s['model']}  algorithm {s['algorithm']}  "
+          f"delta {s['delta']:g} s  {s['steps']} steps")
+    print(f"{'output':<7}{'RMSE':>10}{'max error':>12}")
+    for name, value in s["rmse"].items():
+        print(f"{name:<7}{value:>10.4g}{s['max_error'][name]:>12.4g}")
+    for step, ts in s["settling_time"].items():
+        print(f"settling {step}: {'not settled' if ts is None else f'{ts:.2f} s'}")
+    print(f"held steps {s['held_steps']}, saturated steps {s['saturated_steps']}, "
+          f"diverged {'yes' if s['diverged'] else 'no'}")
+    print(f"wall time {s['wall_time_s']:.3f} s (FMU loading {s['load_time_s']:.3f} s), "
+          f"real-time factor {s['real_time_factor']:.1f}")
+
+
+def cmd_simulate(args) -> int:
+    from .cosim import CosimError, CosimInterrupted, cosimulate
+    from .plots import plot_inputs, plot_outputs, plot_path
+    from .scenarios import scenario
+    sc = scenario(args.scenario).with_overrides(model=args.model, delta=args.delta,
+                                                stop=args.stop, algorithm=args.algorithm)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    plant_fmu, ctrl_fmu = _ensure_fmus(Path(args.fmu_dir))
+    csv_path = out / "results.csv"
+    try:
+        run = cosimulate(sc, plant_fmu, ctrl_fmu, csv_path=csv_path,
+                         record_every=args.record_every)
+    except CosimInterrupted as exc:
+        print(f"quad-fmu: {exc}", file=sys.stderr)
+        return 130
+    except CosimError as exc:
+        kept = 0 if exc.result is None else len(exc.result)
+        print(f"quad-fmu: error: {exc} ({kept} rows kept in {csv_path})", file=sys.stderr)
+        return 1
+    summary = _summary(run.result, sc, run)
+    (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
+    title = f"{sc.name}: {sc.model}, delta = {sc.delta:g} s, {run.algorithm}"
+    if not args.no_plots:
+        plot_outputs(run.result, out / "outputs.png", title)
+        plot_inputs(run.result, out / "inputs.png", title)
+        plot_path(run.result, out / "path3d.png", title)
+    _print_summary(summary)
+    print(f"results in {out}/: results.csv, metrics.json"
+          + ("" if args.no_plots else ", outputs.png, inputs.png, path3d.png"))
+    return 0
+
+
+def cmd_bench(args) -> int:
+    import bench
+    fmu_dir = Path(args.fmu_dir)
+    plant_fmu, ctrl_fmu = _ensure_fmus(fmu_dir)
+    bench.run_bench(quick=args.quick, out_dir=args.out, plant_fmu=plant_fmu,
+                    controller_fmu=ctrl_fmu)
+    print((Path(args.out) / "bench.md").read_text())
+    return 0
+
+
+def make_parser() -> argparse.ArgumentParser:
+    from .linear_models import MODELS
+    from .scenarios import ALGORITHMS
+    parser = _Parser(prog="quad-fmu", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    p = sub.add_parser("build", help="build QuadrotorPlant.fmu and RHCController.fmu")
+    p.add_argument("--out", default="build", help="folder for the FMUs (default: build)")
+    p.set_defaults(func=cmd_build)
+
+    p = sub.add_parser("simulate", help="co-simulate a scenario through the two FMUs")
+    p.add_argument("--scenario", default="vcca2015-fig3", help="see `quad-fmu list`")
+    p.add_argument("--model", choices=list(MODELS), help="linear model of the controller")
+    p.add_argument("--delta", type=_positive, help="communication period [s]")
+    p.add_argument("--algorithm", choices=list(ALGORITHMS), help="master algorithm")
+    p.add_argument("--stop", type=_positive, help="duration [s]")
+    p.add_argument("--record-every", type=_count, default=1, metavar="N",
+                   help="record every N-th communication point")
+    p.add_argument("--out", default="out", help="folder for results (default: out)")
+    p.add_argument("--fmu-dir", default="build", help="where the FMUs are (built if missing "
+                   "or older than their sources)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("list", help="list the scenarios")
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("info", help="variables, units and defaults of an FMU")
+    p.add_argument("fmu")
+    p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("bench", help="tracking and speed bench")
+    p.add_argument("--quick", action="store_true", help="fewer repeats, about a minute")
+    p.add_argument("--out", default="out/bench")
+    p.add_argument("--fmu-dir", default="build")
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = make_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except QuadFmuError as exc:
+        print(f"quad-fmu: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("quad-fmu: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
