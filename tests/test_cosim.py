@@ -1,0 +1,203 @@
+"""Integration tier: the FMPy master, through the two built FMUs, and the CLI."""
+import csv
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quad_fmu.cli import main
+from quad_fmu.cosim import CoSimulation, CosimError, cosimulate
+from quad_fmu.metrics import tracking_metrics
+from quad_fmu.names import STATE_NAMES
+from quad_fmu.records import RESULT_COLUMNS
+from quad_fmu.references import Reference, reference
+from quad_fmu.scenarios import SCENARIOS, scenario
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture(scope="module")
+def cosim(built_fmus):
+    with CoSimulation(built_fmus["plant"], built_fmus["controller"]) as cs:
+        yield cs
+
+
+def assert_same_trajectory(a, b, tol=1e-9):
+    assert len(a) == len(b)
+    np.testing.assert_array_equal(a["time"], b["time"])
+    for name in RESULT_COLUMNS[1:]:
+        np.testing.assert_allclose(a[name], b[name], rtol=0, atol=tol, err_msg=name)
+
+
+@pytest.mark.parametrize("name,algorithm", [
+    ("vcca2015-fig3", "jacobi"), ("vcca2015-fig3", "gauss-seidel"), ("gust", "jacobi"),
+    ("mass-mismatch", "jacobi"), ("rotor-limits", "jacobi"), ("yaw180", "gauss-seidel"),
+])
+def test_fmu_path_matches_the_in_process_simulator(cosim, name, algorithm):
+    sc = scenario(name).with_overrides(algorithm=algorithm)
+    run = cosim.run(sc)
+    assert set(run.result.dtype.names) == set(RESULT_COLUMNS)
+    assert_same_trajectory(run.result, sc.simulate())
+
+
+def test_the_paper_figure_through_the_fmus(cosim):
+    sc = scenario("vcca2015-fig3")
+    run = cosim.run(sc)
+    m = tracking_metrics(run.result, sc.ref.steps, stop=sc.stop)
+    assert not m.diverged
+    assert all(ts is not None and ts <= 15.0 for ts in m.settling_time.values()), m
+    assert run.steps == 2000 and len(run.result) == 2001
+    np.testing.assert_allclose(run.result["time"], 0.01 * np.arange(2001), rtol=0, atol=1e-12)
+    # Jacobi: over the first period the plant runs on the controller's initial hover output.
+    assert run.result["u1"][0] == pytest.approx(0.05 * 9.81)
+
+
+def test_records_every_nth_point_and_writes_csv(cosim, tmp_path):
+    sc = scenario("hover").with_overrides(stop=1.0)
+    path = tmp_path / "r.csv"
+    run = cosim.run(sc, record_every=10, csv_path=path)
+    assert len(run.result) == 11
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == run.result.dtype.names
+    assert len(rows) == 12
+    np.testing.assert_allclose([float(r[rows[0].index("z")]) for r in rows[1:]],
+                               run.result["z"], rtol=0, atol=0)
+
+
+def test_fmu_error_mid_run_names_variable_and_time_and_keeps_rows(cosim, tmp_path):
+    steps = reference("steps")
+
+    def bad(t):
+        y = steps(t)
+        if t >= 0.5:
+            y[0] = math.nan
+        return y
+
+    sc = scenario("vcca2015-fig3").with_overrides(
+        reference=Reference("nan-at-half", "x_ref NaN from 0.5 s", bad), stop=2.0)
+    path = tmp_path / "partial.csv"
+    with pytest.raises(CosimError, match=r"RHCController.*t = 0\.5 s.*x_ref") as info:
+        cosim.run(sc, csv_path=path)
+    err = info.value
+    assert err.time == pytest.approx(0.5)
+    assert len(err.result) == 51                 # rows at 0.00 .. 0.50 s
+    with open(path) as fh:
+        rows = list(csv.reader(fh))
+    assert len(rows) == 52 and rows[0][0] == "time"
+    # The instances survive: the next run works.
+    assert not cosim.run(scenario("hover").with_overrides(stop=0.2)).stopped_early
+
+
+def test_plant_passed_as_controller_is_refused_by_name(built_fmus):
+    with pytest.raises(CosimError, match=r"QuadrotorPlant\.fmu: variable 'x' must be an input "
+                                         r"of the controller FMU, but it has causality 'output'"):
+        CoSimulation(built_fmus["controller"], built_fmus["plant"]).close()
+
+
+def test_missing_and_unreadable_files(built_fmus, tmp_path):
+    with pytest.raises(CosimError, match="no such FMU file"):
+        CoSimulation(tmp_path / "none.fmu", built_fmus["controller"])
+    junk = tmp_path / "junk.fmu"
+    junk.write_text("not a zip")
+    with pytest.raises(CosimError, match="junk.fmu: not a readable FMU"):
+        CoSimulation(built_fmus["plant"], junk)
+
+
+def test_bad_parameter_fails_initialization_by_name(cosim):
+    with pytest.raises(CosimError, match=r"QuadrotorPlant.*initialization failed.*\bm\b"):
+        cosim.run(scenario("hover"), plant_parameters_extra={"m": -1.0})
+    assert not cosim.run(scenario("hover").with_overrides(stop=0.1)).stopped_early
+
+
+def test_extracted_folders_are_removed(built_fmus):
+    cs = CoSimulation(built_fmus["plant"], built_fmus["controller"])
+    dirs = [cs.plant.unzipdir, cs.controller.unzipdir]
+    assert all(os.path.isdir(d) for d in dirs)
+    cs.run(scenario("hover").with_overrides(stop=0.1))
+    cs.close()
+    assert not any(os.path.exists(d) for d in dirs)
+
+
+def test_cosimulate_one_shot(built_fmus):
+    run = cosimulate("hover", built_fmus["plant"], built_fmus["controller"])
+    assert run.load_time > 0 and run.wall_time > 0 and run.real_time_factor > 0
+    assert run.result["z"][-1] == pytest.approx(1.0, abs=0.02)
+
+
+# --- CLI --------------------------------------------------------------------------------
+
+def fmu_dir(built_fmus) -> str:
+    return str(Path(built_fmus["plant"]).parent)
+
+
+def test_cli_simulate_writes_results_metrics_and_figures(built_fmus, tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["simulate", "--scenario", "vcca2015-fig3", "--stop", "2", "--out", str(out),
+               "--fmu-dir", fmu_dir(built_fmus)])
+    assert rc == 0
+    for name in ("results.csv", "metrics.json", "outputs.png", "inputs.png", "path3d.png"):
+        assert (out / name).stat().st_size > 0, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["steps"] == 200 and metrics["real_time_factor"] > 0
+    assert set(metrics["rmse"]) == {"x", "y", "z", "psi"}
+    assert "real-time factor" in capsys.readouterr().out
+
+
+def test_cli_user_errors_are_one_line(built_fmus, tmp_path, capsys):
+    assert main(["simulate", "--scenario", "nope", "--fmu-dir", fmu_dir(built_fmus),
+                 "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown scenario 'nope'" in err
+    assert main(["info", str(tmp_path / "missing.fmu")]) == 2
+    assert "missing.fmu: no such FMU file" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as info:
+        main(["simulate", "--delta", "zero"])
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--delta" in err
+
+
+def test_cli_info_lists_variables_with_units(built_fmus, capsys):
+    assert main(["info", str(built_fmus["plant"])]) == 0
+    out = capsys.readouterr().out
+    for text in ("u1", "N", "theta_dot", "rad/s", "Fx_ext", "tau_motor"):
+        assert text in out
+
+
+def test_cli_list_names_every_scenario(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for name in SCENARIOS:
+        assert name in out
+
+
+def test_ctrl_c_keeps_a_readable_csv_and_says_where(built_fmus, tmp_path):
+    out = tmp_path / "long"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "quad_fmu.cli", "simulate", "--scenario", "hover", "--stop",
+         "3600", "--no-plots", "--out", str(out), "--fmu-dir", fmu_dir(built_fmus)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    csv_path = out / "results.csv"
+    deadline = time.time() + 60
+    while time.time() < deadline and not (csv_path.exists() and csv_path.stat().st_size > 20000):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "interrupted at t = " in err and "rows kept" in err
+    with open(csv_path) as fh:
+        rows = list(csv.reader(fh))
+    assert rows[0][0] == "time" and len(rows) > 10
+    assert all(len(r) == len(rows[0]) for r in rows)
+    times = [float(r[0]) for r in rows[1:]]
+    assert times == sorted(times)
+    for r in rows[1:]:
+        [float(v) for v in r]
