@@ -25,7 +25,9 @@ import csv
 import ctypes
 import math
 import shutil
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -127,10 +129,10 @@ class _Unit:
             for name in names:
                 v = self.vars.get(name)
                 if v is None or v.causality != causality:
-                    found = "missing" if v is None else f"a {v.causality}"
+                    found = "is missing" if v is None else f"has causality {v.causality!r}"
                     raise CosimError(
                         f"{self.path}: variable {name!r} must be an {causality} of the {role} "
-                        f"FMU, but it is {found} (is this the {role} FMU?)")
+                        f"FMU, but it {found} (is this the {role} FMU?)")
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
         self.unzipdir = extract(str(self.path))
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
@@ -419,9 +421,18 @@ class CoSimulation:
         k = 0
         t = t0
         current = c
+        # Ctrl-C sets a flag checked between steps, so that it never lands inside
+        # an FMU's own code (a pythonfmu FMU would turn it into an FMU error).
+        interrupted: list[int] = []
+        previous_handler = None
+        if threading.current_thread() is threading.main_thread():
+            previous_handler = signal.signal(signal.SIGINT,
+                                             lambda signum, frame: interrupted.append(signum))
         start = time.perf_counter()
         try:
             for k in range(n + 1):
+                if interrupted:
+                    raise KeyboardInterrupt
                 t = t0 + k * delta
                 r = [float(v) for v in sc.ref(t)]
                 force = [float(v) for v in sc.force(t)] if has_force else [0.0, 0.0, 0.0]
@@ -468,6 +479,8 @@ class CoSimulation:
                 f"{current.path.name}: {exc} at t = {t:.6g} s: {current.last_log()}",
                 result, t) from None
         finally:
+            if previous_handler is not None:
+                signal.signal(signal.SIGINT, previous_handler)
             if bar is not None:
                 bar.close()
         wall = time.perf_counter() - start

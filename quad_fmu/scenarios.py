@@ -19,7 +19,7 @@ from .linear_models import MODELS
 from .names import N_INPUTS, N_STATES
 from .params import PRESETS, VehicleParams, preset
 from .plant import DEFAULT_MAX_STEP, Actuator, Plant
-from .references import REFERENCES, Reference, reference
+from .references import Reference, reference
 from .simulate import TIMINGS, check_timing, simulate
 
 
@@ -47,8 +47,9 @@ class Scenario:
     Attributes
     ----------
     name, description : str
-    reference : str
-        Name of a reference trajectory in :data:`quad_fmu.references.REFERENCES`.
+    reference : str or Reference
+        A reference trajectory, or the name of one in
+        :data:`quad_fmu.references.REFERENCES`.
     preset : str
         Vehicle of the plant (``vcca2015`` or ``luukkonen2011``).
     controller_changes : dict
@@ -73,7 +74,7 @@ class Scenario:
 
     name: str
     description: str
-    reference: str = "steps"
+    reference: str | Reference = "steps"
     preset: str = "vcca2015"
     controller_changes: dict = field(default_factory=dict)
     model: str = "BL1"
@@ -97,8 +98,8 @@ class Scenario:
         if self.preset not in PRESETS:
             raise ParameterError(f"preset must be one of {', '.join(PRESETS)}, "
                                  f"got {self.preset!r}")
-        if self.reference not in REFERENCES:
-            raise ScenarioError(f"unknown reference {self.reference!r}")
+        if not isinstance(self.reference, Reference):
+            reference(self.reference)        # raises ScenarioError listing the names
         check_timing(self.delta, self.stop)
         if len(self.q) != N_STATES or len(self.r) != N_INPUTS:
             raise ParameterError(f"q must have {N_STATES} and r {N_INPUTS} entries")
@@ -114,7 +115,8 @@ class Scenario:
 
     @property
     def ref(self) -> Reference:
-        return reference(self.reference)
+        return self.reference if isinstance(self.reference, Reference) \
+            else reference(self.reference)
 
     @property
     def timing(self) -> str:
