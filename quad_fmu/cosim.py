@@ -86,6 +86,9 @@ def plant_parameters(sc: Scenario) -> dict:
     values = sc.plant_params.as_dict()
     values.update(rotor_limits=sc.rotor_limits, tau_motor=sc.tau_motor)
     values.update({f"{n}_start": float(v) for n, v in zip(STATE_NAMES, sc.x0)})
+    if any(f != 1.0 for f in sc.rotor_fraction):
+        values.update({f"rotor_fraction{i + 1}": float(f)
+                       for i, f in enumerate(sc.rotor_fraction)})
     return values
 
 
@@ -414,6 +417,7 @@ class CoSimulation:
                       for m in c.outputs]
         pf, cf = p.fmu, c.fmu
         gs = algorithm == "gauss-seidel"
+        measure = None if sc.sensor is None else sc.sensor.make()
         n_rows = n // record_every + 2
         recorder = _Recorder(self.columns, self.dtype, n_rows,
                              None if csv_path is None else Path(csv_path))
@@ -441,6 +445,8 @@ class CoSimulation:
                 y = plant_out[:]
                 x = [y[i] for i in state_idx]
                 stop_now = lost(np.array(x), np.array(r), abort_distance)
+                if measure is not None and not stop_now:
+                    x = measure(t, np.array(x)).tolist()
                 current = c
                 if gs and k < n and not stop_now:
                     ctrl_in[:] = x + r

@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 
 from .controller import RecedingHorizonController
+from .disturbances import ConstantWind, GustPulse, SensorModel, Turbulence, no_force
 from .errors import ParameterError, ScenarioError
 from .linear_models import MODELS
 from .names import N_INPUTS, N_STATES
@@ -21,23 +22,6 @@ from .params import PRESETS, VehicleParams, preset
 from .plant import DEFAULT_MAX_STEP, Actuator, Plant
 from .references import Reference, reference
 from .simulate import TIMINGS, check_timing, simulate
-
-
-def _no_force(t: float) -> np.ndarray:
-    return np.zeros(3)
-
-
-def gust_pulse(t: float) -> np.ndarray:
-    """A wind gust: 0.1 N along x and 0.05 N along y (0.2 g and 0.1 g on the
-    vcca2015 vehicle) from 5 s to 7 s, with 0.5 s cosine ramps."""
-    def ramp(a, b):
-        if t <= a:
-            return 0.0
-        if t >= b:
-            return 1.0
-        return 0.5 - 0.5 * math.cos(math.pi * (t - a) / (b - a))
-    s = ramp(5.0, 5.5) - ramp(6.5, 7.0)
-    return np.array((0.1 * s, 0.05 * s, 0.0))
 
 
 @dataclass(frozen=True)
@@ -70,6 +54,15 @@ class Scenario:
         t -> external force (Fx, Fy, Fz) [N] on the plant.
     x0 : tuple
         Initial state of the plant.
+    literal : bool
+        BL1 without its affine term, as the paper prints it.
+    sensor : SensorModel or None
+        Sensor noise / dropout between plant and controller (perfect if None).
+    w_max : float or None
+        Rotor-speed limit of plant and controller [rad/s] (the preset's if None).
+    rotor_fraction : tuple of 4 floats
+        Fraction of w_max each of the plant's rotors reaches (a weak rotor);
+        the controller is not told.
     """
 
     name: str
@@ -85,9 +78,12 @@ class Scenario:
     algorithm: str = "jacobi"
     rotor_limits: bool = False
     tau_motor: float = 0.0
-    force: Callable[[float], np.ndarray] = _no_force
+    force: Callable[[float], np.ndarray] = no_force
     x0: tuple = (0.0,) * N_STATES
     literal: bool = False
+    sensor: SensorModel | None = None
+    w_max: float | None = None
+    rotor_fraction: tuple = (1.0,) * N_INPUTS
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -103,11 +99,18 @@ class Scenario:
         check_timing(self.delta, self.stop)
         if len(self.q) != N_STATES or len(self.r) != N_INPUTS:
             raise ParameterError(f"q must have {N_STATES} and r {N_INPUTS} entries")
+        if len(self.x0) != N_STATES or not np.all(np.isfinite(self.x0)):
+            raise ParameterError(f"x0 must be {N_STATES} finite values")
+        frac = np.asarray(self.rotor_fraction, dtype=float)
+        if frac.shape != (N_INPUTS,) or not np.all((frac > 0) & (frac <= 1)):
+            raise ParameterError(f"rotor_fraction must be {N_INPUTS} values in (0, 1], "
+                                 f"got {self.rotor_fraction!r}")
         self.controller_params  # validates the mismatch
 
     @property
     def plant_params(self) -> VehicleParams:
-        return preset(self.preset)
+        p = preset(self.preset)
+        return p if self.w_max is None else p.replace(w_max=self.w_max)
 
     @property
     def controller_params(self) -> VehicleParams:
@@ -137,15 +140,17 @@ class Scenario:
 
     def make_plant(self, max_step: float = DEFAULT_MAX_STEP) -> Plant:
         p = self.plant_params
-        act = Actuator(p, rotor_limits=self.rotor_limits, tau_motor=self.tau_motor)
+        act = Actuator(p, rotor_limits=self.rotor_limits, tau_motor=self.tau_motor,
+                       w_max=p.w_max * np.asarray(self.rotor_fraction, dtype=float))
         return Plant(p, act, np.array(self.x0, dtype=float), max_step=max_step)
 
     def simulate(self, controller=None, *, record_every: int = 1, **kwargs) -> np.ndarray:
         """Run this scenario in process (no FMU); ``controller`` replaces the RHC."""
         controller = self.make_controller() if controller is None else controller
+        measure = None if self.sensor is None else self.sensor.make()
         return simulate(controller, self.ref, plant=self.make_plant(), delta=self.delta,
                         stop=self.stop, timing=self.timing, force=self.force,
-                        record_every=record_every, **kwargs)
+                        measure=measure, record_every=record_every, **kwargs)
 
 
 #: Master algorithm -> the in-process timing it reproduces.
@@ -161,7 +166,7 @@ _SCENARIOS = (
     Scenario("figure8", "figure-eight at 1 m altitude", reference="figure8", stop=20.0),
     Scenario("yaw180", "yaw through 180 degrees while moving", reference="yaw180", stop=15.0),
     Scenario("gust", "hover at 1 m through a wind gust pulse on Fx_ext/Fy_ext",
-             reference="hover", stop=15.0, force=gust_pulse),
+             reference="hover", stop=15.0, force=GustPulse()),
     Scenario("mass-mismatch", "the step scenario with the controller believing m 20 % high",
              controller_changes={"m": 0.06}),
     Scenario("rotor-limits", "the step scenario with rotor limits (w_max = 2 x hover) on in "
@@ -177,3 +182,69 @@ def scenario(name: str) -> Scenario:
     except KeyError:
         raise ScenarioError(
             f"unknown scenario {name!r}; known: {', '.join(SCENARIOS)}") from None
+
+
+def _deg(a: float) -> float:
+    return math.radians(a)
+
+
+_X0_FAR = (3.0, 0.0, 4.0, 0.0) + (0.0,) * 8              # 5 m from the origin
+_X0_ROLL = (0.0,) * 6 + (_deg(60.0),) + (0.0,) * 5
+_X0_SPIN = (0.0,) * 11 + (5.0,)
+
+
+def _scaled_vehicle(scale: float):
+    def changes(sc: Scenario) -> dict:
+        p = sc.plant_params
+        return {"controller_changes": {k: scale * getattr(p, k) for k in ("m", "Ix", "Iy", "Iz")}}
+    return changes
+
+
+@dataclass(frozen=True)
+class Fault:
+    """A named fault: what it is, and the scenario changes that switch it on."""
+
+    description: str
+    changes: Callable[[Scenario], dict]
+
+
+#: Faults a scenario can switch on (:func:`with_fault`), through the plant's
+#: parameters and inputs or the master; none edits the controller.
+FAULTS: dict[str, Fault] = {
+    "sensor-noise": Fault(
+        "seeded Gaussian noise on every measured state (1 cm, 2 cm/s, 0.3 deg, 0.6 deg/s)",
+        lambda sc: {"sensor": SensorModel((0.01, 0.02) * 3 + (0.005, 0.01) * 3, seed=1)}),
+    "sensor-dropout": Fault("measurement frozen from 3 s to 3.5 s",
+                            lambda sc: {"sensor": SensorModel(dropout=(3.0, 3.5))}),
+    "wind-constant": Fault("constant wind force (0.05, -0.03, 0) N from 2 s",
+                           lambda sc: {"force": ConstantWind((0.05, -0.03, 0.0), start=2.0)}),
+    "wind-gust": Fault("gust pulse (0.1, 0.05, 0) N from 5 s to 7 s",
+                       lambda sc: {"force": GustPulse()}),
+    "wind-turbulence": Fault(
+        "seeded turbulent force, sigma (0.03, 0.03, 0.01) N, tau 0.5 s",
+        lambda sc: {"force": Turbulence(seed=2, delta=sc.delta)}),
+    "mismatch+30": Fault("the controller believes m, Ix, Iy, Iz 30 % high", _scaled_vehicle(1.3)),
+    "mismatch-30": Fault("the controller believes m, Ix, Iy, Iz 30 % low", _scaled_vehicle(0.7)),
+    "motor-lag": Fault("rotor limits on, motor time constant 0.05 s",
+                       lambda sc: {"rotor_limits": True, "tau_motor": 0.05}),
+    "weak-rotor": Fault("rotor limits on, rotor 1 limited to half its speed",
+                        lambda sc: {"rotor_limits": True,
+                                    "rotor_fraction": (0.5, 1.0, 1.0, 1.0)}),
+    "low-rotor-limit": Fault("rotor limits on, w_max only 5 % above hover",
+                             lambda sc: {"rotor_limits": True,
+                                         "w_max": 1.05 * sc.plant_params.hover_speed}),
+    "far-start": Fault("start 5 m from the reference", lambda sc: {"x0": _X0_FAR}),
+    "roll60": Fault("start rolled 60 degrees", lambda sc: {"x0": _X0_ROLL}),
+    "yaw-spin": Fault("start spinning at 5 rad/s in yaw", lambda sc: {"x0": _X0_SPIN}),
+}
+
+
+def with_fault(sc: Scenario, name: str) -> Scenario:
+    """The scenario with a named fault of :data:`FAULTS` switched on."""
+    try:
+        fault = FAULTS[name]
+    except KeyError:
+        raise ScenarioError(f"unknown fault {name!r}; known: {', '.join(FAULTS)}") from None
+    return replace(sc, name=f"{sc.name}+{name}",
+                   description=f"{sc.description}; fault: {fault.description}",
+                   **fault.changes(sc))
