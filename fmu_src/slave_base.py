@@ -1,0 +1,314 @@
+"""What the two FMI slaves share: the variable table and the FMI plumbing around quad_fmu.
+
+Each slave (``quadrotor_plant.py``, ``rhc_controller.py``) declares its variables
+once, as a tuple of :class:`Var`, and says how to build its quad_fmu object from
+the parameter values (:meth:`SlaveBase.build`), how to advance it
+(:meth:`SlaveBase.step`) and what its outputs are (:meth:`SlaveBase.outputs`).
+:class:`SlaveBase` registers the variables in one loop and does the rest:
+
+- values live in one dict keyed by variable name; parameters are applied when
+  initialization ends, and are fixed after it;
+- ``exit_initialization_mode`` builds the quad_fmu object and fails, naming the
+  parameter, if a value breaks its rule (quad_fmu's ``ParameterError``);
+- ``do_step`` checks every Real input is finite and the step size is finite and
+  >= 0; it never raises: a bad input or step size is logged (status error,
+  naming the variable) and the step is refused (the pythonfmu runtime then
+  returns fmi2Discard), leaving the state as it was;
+- FMU state get/set/serialize covers the values and the complete internal
+  state of the quad_fmu object, so a restored run continues bit for bit.
+
+The pythonfmu runtime (C++) turns a Python exception into fmi2Fatal and, in
+doing so, releases its references to the instance, its class and its log queue
+once more than it took; a later fmi2Reset or fmi2FreeInstance releases them
+again. Every method here that lets an exception reach the runtime first keeps
+extra references (:func:`_pin`), so that those releases never free a live
+object and the host can still terminate, reset and free the instance.
+
+The build (``quad_fmu.build``) bundles this module into each FMU under the
+FMU's own package name and rewrites its ``pythonfmu`` and ``quad_fmu`` imports
+to the bundled copies.
+"""
+from __future__ import annotations
+
+import copy
+import functools
+import math
+import pickle
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+
+from quad_fmu.errors import ParameterError, QuadFmuError
+
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+_CAST: dict[str, Callable[[Any], Any]] = {"Real": float, "Integer": int, "Boolean": bool}
+
+#: Objects kept alive for the pythonfmu runtime after an exception (see module doc).
+_PINNED: list = []
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable: everything the model description and the slave need.
+
+    Attributes
+    ----------
+    name : str
+        FMU variable name (also the key of the slave's value dict).
+    causality : {"input", "output", "parameter"}
+    type : {"Real", "Integer", "Boolean"}
+    unit : str or None
+        FMI unit (``"m/s"``, ``"N.m"``, ``"1"``); required for Real.
+    description : str
+    start : float, int, bool or None
+        Default of an input or parameter; None for outputs.
+    min, max : float or None
+        Bounds (inclusive), checked when initialization ends.
+    variability : str or None
+        FMI variability; None: ``fixed`` for parameters, ``continuous`` for
+        Real inputs and outputs, ``discrete`` for Integer and Boolean ones.
+    """
+
+    name: str
+    causality: str
+    type: str = "Real"
+    unit: str | None = None
+    description: str = ""
+    start: float | int | bool | None = None
+    min: float | None = None
+    max: float | None = None
+    variability: str | None = None
+
+    @property
+    def fmi_variability(self) -> str:
+        if self.variability is not None:
+            return self.variability
+        if self.causality == "parameter":
+            return "fixed"
+        return "continuous" if self.type == "Real" else "discrete"
+
+
+def _pin(slave: "SlaveBase") -> None:
+    """Keep references the pythonfmu runtime is about to release once too often.
+
+    On an exception it releases the instance, the class and the log queue once
+    more than it took; fmi2Reset or fmi2FreeInstance may release the instance and
+    the queue once more. Two extra references each cover both.
+    """
+    _PINNED.extend((slave, slave, slave.log_queue, slave.log_queue, type(slave)))
+
+
+def _raises_to_runtime(method):
+    """Wrap an FMI entry point whose exceptions reach the runtime: log, pin, re-raise."""
+
+    @functools.wraps(method)
+    def wrapper(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except Exception as exc:
+            self._log_error(f"{method.__name__}: {exc}" if not isinstance(exc, QuadFmuError)
+                            else str(exc))
+            _pin(self)
+            raise
+
+    return wrapper
+
+
+class _InvalidState:
+    """What deserialization returns for bytes it cannot read."""
+
+    def __init__(self, reason: str) -> None:
+        self.reason = reason
+
+
+class SlaveBase(Fmi2Slave):
+    """Base of the quad-fmu FMI 2.0 co-simulation slaves (see module doc).
+
+    Subclasses set ``VARIABLES`` and ``description`` and implement
+    :meth:`build`, :meth:`step` and :meth:`outputs`.
+    """
+
+    VARIABLES: tuple[Var, ...] = ()
+    description = ""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__(**kwargs)
+        self._values: dict[str, Any] = {}
+        self._specs: dict[str, Var] = {}
+        for var in self.VARIABLES:
+            self._specs[var.name] = var
+            self._values[var.name] = _CAST[var.type](var.start) if var.start is not None \
+                else _CAST[var.type](0)
+            self.register_variable(_TYPES[var.type](
+                var.name,
+                causality=Fmi2Causality[var.causality],
+                variability=Fmi2Variability[var.fmi_variability],
+                description=var.description,
+                getter=functools.partial(self._values.__getitem__, var.name),
+                setter=functools.partial(self._set, var.name),
+            ))
+        self._real_inputs = tuple(v.name for v in self.VARIABLES
+                                  if v.causality == "input" and v.type == "Real")
+        self._initialized = False
+        self._core = None
+        try:
+            # The defaults are valid: the outputs before initialization are theirs.
+            self._core = self.build(self._values)
+            self._publish()
+        except Exception as exc:  # never raise from the constructor
+            self._log_error(f"default parameters rejected: {exc}")
+
+    # -- what a slave provides -------------------------------------------------------
+
+    def build(self, values: dict[str, Any]):
+        """The quad_fmu object for these parameter values (raises ParameterError)."""
+        raise NotImplementedError
+
+    def step(self, core, values: dict[str, Any], t: float, h: float) -> None:
+        """Advance ``core`` from t to t + h with the inputs in ``values``."""
+        raise NotImplementedError
+
+    def outputs(self, core) -> dict[str, Any]:
+        """Output values by name."""
+        raise NotImplementedError
+
+    # -- values ------------------------------------------------------------------------
+
+    def _set(self, name: str, value) -> None:
+        spec = self._specs[name]
+        if spec.causality == "output":
+            raise QuadFmuError(f"{name} is an output and cannot be set")
+        if spec.causality == "parameter" and self._initialized:
+            self.log(f"parameter {name} is fixed after initialization; "
+                     f"the value {value!r} is ignored", Fmi2Status.warning)
+            return
+        self._values[name] = _CAST[spec.type](value)
+
+    def _publish(self) -> None:
+        self._values.update(self.outputs(self._core))
+
+    def _numeric_parameters(self):
+        return ((v, self._values[v.name]) for v in self.VARIABLES
+                if v.causality == "parameter" and v.type != "Boolean")
+
+    def _check_finite(self) -> None:
+        for var, value in self._numeric_parameters():
+            if not math.isfinite(value):
+                raise ParameterError(f"{var.name} must be finite, got {value!r}")
+
+    def _check_bounds(self) -> None:
+        for var, value in self._numeric_parameters():
+            if var.min is not None and value < var.min:
+                raise ParameterError(f"{var.name} must be >= {var.min!r}, got {value!r}")
+            if var.max is not None and value > var.max:
+                raise ParameterError(f"{var.name} must be <= {var.max!r}, got {value!r}")
+
+    # -- logging -----------------------------------------------------------------------
+
+    def log(self, msg: str, status: Fmi2Status = Fmi2Status.ok, category: str | None = None,
+            debug=None) -> None:
+        # The host's logger takes the message as a printf format.
+        super().log(msg.replace("%", "%%"), status, category)
+
+    def _log_error(self, msg: str) -> None:
+        self.log(msg, Fmi2Status.error)
+
+    # -- FMI entry points --------------------------------------------------------------
+
+    @_raises_to_runtime
+    def setup_experiment(self, start_time: float, stop_time: float | None = None,
+                         tolerance: float | None = None) -> None:
+        pass
+
+    @_raises_to_runtime
+    def enter_initialization_mode(self) -> None:
+        pass
+
+    @_raises_to_runtime
+    def exit_initialization_mode(self) -> None:
+        self._core = None
+        self._check_finite()
+        core = self.build(self._values)     # quad_fmu's rules, with its messages
+        self._check_bounds()                # the declared min/max, for what it leaves
+        self._core = core
+        self._publish()
+        self._initialized = True
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            if not self._initialized:
+                self._log_error("doStep before a successful initialization: "
+                                "call fmi2ExitInitializationMode first (and fix the "
+                                "parameters it reported)")
+                return False
+            if not (math.isfinite(step_size) and step_size >= 0.0):
+                self._log_error(f"communication step size must be finite and >= 0, "
+                                f"got {step_size!r}")
+                return False
+            values = self._values
+            for name in self._real_inputs:
+                if not math.isfinite(values[name]):
+                    self._log_error(f"input {name} must be finite, got {values[name]!r}; "
+                                    f"step from t = {current_time!r} refused")
+                    return False
+            self.step(self._core, values, current_time, step_size)
+            self._publish()
+            return True
+        except QuadFmuError as exc:
+            self._log_error(f"{exc}; step from t = {current_time!r} refused")
+            return False
+        except Exception as exc:  # never let the host see an exception from a step
+            self._log_error(f"step from t = {current_time!r} failed: "
+                            f"{type(exc).__name__}: {exc}")
+            return False
+
+    @_raises_to_runtime
+    def terminate(self) -> None:
+        pass
+
+    get_real = _raises_to_runtime(Fmi2Slave.get_real)
+    get_integer = _raises_to_runtime(Fmi2Slave.get_integer)
+    get_boolean = _raises_to_runtime(Fmi2Slave.get_boolean)
+    get_string = _raises_to_runtime(Fmi2Slave.get_string)
+    set_real = _raises_to_runtime(Fmi2Slave.set_real)
+    set_integer = _raises_to_runtime(Fmi2Slave.set_integer)
+    set_boolean = _raises_to_runtime(Fmi2Slave.set_boolean)
+    set_string = _raises_to_runtime(Fmi2Slave.set_string)
+
+    # -- FMU state ---------------------------------------------------------------------
+
+    @_raises_to_runtime
+    def _get_fmu_state(self) -> dict:
+        core = copy.deepcopy(self._core.get_state()) if self._initialized else None
+        return {"slave": type(self).__name__, "values": dict(self._values),
+                "initialized": self._initialized, "core": core}
+
+    @_raises_to_runtime
+    def _set_fmu_state(self, state) -> None:
+        if isinstance(state, _InvalidState):
+            raise QuadFmuError(f"cannot restore the FMU state: {state.reason}")
+        if not isinstance(state, dict) or state.get("slave") != type(self).__name__:
+            raise QuadFmuError(f"not a state of {type(self).__name__}")
+        self._values.update(state["values"])
+        if state["initialized"]:
+            core = self.build(self._values)
+            core.set_state(copy.deepcopy(state["core"]))
+            self._core = core
+        self._initialized = state["initialized"]
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        try:
+            return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        except Exception:
+            return b""
+
+    @staticmethod
+    def _fmu_state_from_bytes(state: bytes):
+        try:
+            return pickle.loads(state)
+        except Exception as exc:
+            return _InvalidState(f"unreadable serialized state ({type(exc).__name__})")
+
