@@ -2,18 +2,25 @@
 
 :class:`HoverLQR` is an LQR designed once, at hover, with the same Q and R:
 the receding-horizon controller without the re-linearization.
+:class:`CascadedPID` is the textbook multicopter controller: position PID ->
+attitude P -> Euler-angle-rate P -> torques, with the thrust and the attitude
+set points from the exact inversion of eq. 5.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .checks import finite_vector, weight_matrix
 from .controller import ControlStep, Status
-from .dynamics import hover_input, hover_state, rotor_speeds_from_u
+from .dynamics import (hover_input, hover_state, mixer, rotor_speeds_from_u,
+                       u_from_rotor_speeds)
+from .errors import ParameterError
 from .linear_models import bl1, output_matrix
 from .names import N_INPUTS, N_OUTPUTS, N_STATES, REFERENCE_NAMES, STATE_NAMES
+from .names import State as S
 from .params import VCCA2015, VehicleParams
 from .riccati import solve_care_schur
 
@@ -60,7 +67,192 @@ class HoverLQR:
         u = u_s - self.K @ (x - x_s)
         w, saturated = rotor_speeds_from_u(u, self.params)
         if saturated and self.rotor_limits:
-            from .dynamics import u_from_rotor_speeds
             u = u_from_rotor_speeds(w, self.params)
+        self._last = ControlStep(u, w, Status.SATURATED if saturated else Status.OK)
+        return self._last
+
+
+def desaturate(u: np.ndarray, params: VehicleParams,
+               w_max: float | np.ndarray | None = None) -> np.ndarray:
+    """The u closest to a command that rotors in [0, w_max] can produce, by priority.
+
+    Thrust first, then the roll and pitch torques, then the yaw torque (the
+    usual multicopter mixer priority): the yaw torque is scaled down until the
+    rotor squares fit, then, if that is not enough, the roll and pitch torques
+    too; a thrust the rotors cannot give at all is clipped. Exact (a ratio test
+    on the linear map of eq. 4), no iteration.
+
+    Parameters
+    ----------
+    u : (4,) array
+        Commanded thrust [N] and torques [N m].
+    params : VehicleParams
+    w_max : float or (4,) array, optional
+        Rotor-speed limits [rad/s]; ``params.w_max`` if None.
+
+    Returns
+    -------
+    (4,) array, producible by rotor speeds in [0, w_max].
+    """
+    w_max = params.w_max if w_max is None else w_max
+    top = np.square(np.asarray(w_max, dtype=float)) * np.ones(N_INPUTS)
+    M_inv = np.linalg.inv(mixer(params))
+    u = np.asarray(u, dtype=float)
+    # Thrust alone, clipped to what the rotors give (all four equal).
+    u1 = min(max(u[0], 0.0), 4.0 * params.b * float(np.min(top)))
+    base = M_inv @ np.array((u1, 0.0, 0.0, 0.0))
+
+    def largest_scale(start: np.ndarray, direction: np.ndarray) -> float:
+        """Largest s in [0, 1] with 0 <= start + s direction <= top."""
+        s = 1.0
+        for w2, dw, hi in zip(start, direction, top):
+            if dw > 0.0:
+                s = min(s, (hi - w2) / dw)
+            elif dw < 0.0:
+                s = min(s, -w2 / dw)
+        return max(s, 0.0)
+
+    tilt = M_inv @ np.array((0.0, u[1], u[2], 0.0))
+    s = largest_scale(base, tilt)
+    start = base + s * tilt
+    yaw = M_inv @ np.array((0.0, 0.0, 0.0, u[3]))
+    t = largest_scale(start, yaw) if s == 1.0 else 0.0
+    w2 = np.clip(start + t * yaw, 0.0, top)
+    return mixer(params) @ w2
+
+
+@dataclass
+class CascadedPID:
+    """Cascaded PID: position -> attitude -> Euler-angle rates -> torques.
+
+    The controller an engineer would fly instead of the receding-horizon one.
+    Same interface (``last``, ``step(x, y_ref)``, ``reset()``). Every period:
+
+    1. Position loop, PID per axis with the derivative on the measurement (the
+       reference rates are not given, and the derivative of a step kicks):
+       a_des = kp (r - p) + ki int(r - p) dt - kd v; the horizontal part
+       limited to ``a_max`` [m/s^2], the vertical to [-0.8 g, 2 g].
+    2. Thrust and attitude set points from a_des, the exact inversion of eq. 5
+       for the current yaw: u1 = m (g + a_z) / (cos phi cos theta) with the
+       measured angles (the cosine product bounded below by 0.5), and
+       phi_des = asin(-a_y' / |a|), theta_des = atan2(a_x', g + a_z), with
+       (a_x', a_y') the horizontal a_des rotated by -psi; both limited to
+       ``tilt_max``.
+    3. Attitude loop, P: rate command = k_att (angle_des - angle); for yaw,
+       k_att_yaw (psi_ref - psi) (not wrapped: the references are continuous),
+       limited to ``yaw_rate_max``.
+    4. Rate loop, P on the Euler-angle rates: torque = I k_rate (rate_cmd - rate).
+
+    The integrators stop while an output they feed is limited (anti-windup).
+    With ``rotor_limits`` the command goes through :func:`desaturate` (thrust,
+    then roll/pitch, then yaw priority) instead of plain clipping.
+
+    Gains and how they were chosen: the inner loops by bandwidth separation,
+    rate loop 20 rad/s (roll, pitch) and 10 rad/s (yaw), attitude 5 rad/s and
+    3 rad/s, below the about 1/(1.5 delta) the one-period delay of the delayed
+    timing allows at delta = 0.01 s. The position loops by pole placement, each
+    axis a triple pole at -omega (kd = 3 omega, kp = 3 omega^2, ki = omega^3),
+    with omega_xy and omega_z chosen once by a grid search on the ``hover``
+    and ``circle`` scenarios (vcca2015, no rotor limits), minimizing the sum
+    of the x, y, z RMSEs of both runs plus 0.05 times the hover z settling
+    time, rejecting every grid point whose commands leave the rotor limits
+    (w in [0, 2 x hover]) in either run: the result, omega_xy = 1.0 rad/s and
+    omega_z = 2.0 rad/s (kp = 3, kd = 3, ki = 1 in x, y; kp = 12, kd = 6,
+    ki = 8 in z). ``bench/pid_tuning.py`` reruns that search and documents the
+    grid. The same gains serve every scenario of the bench.
+
+    Parameters
+    ----------
+    params : VehicleParams
+        The controller's model of the vehicle (m, g and the inertias are used).
+    delta : float
+        Sampling period [s] (for the integrators).
+    rotor_limits : bool
+    w_max : float or (4,) array, optional
+        Rotor-speed limits [rad/s]; ``params.w_max`` if None.
+    omega_xy, omega_z : float
+        Position-loop pole [rad/s] (see above); the PID gains follow from them.
+    """
+
+    params: VehicleParams = VCCA2015
+    delta: float = 0.01
+    rotor_limits: bool = False
+    w_max: float | np.ndarray | None = None
+    omega_xy: float = 1.0
+    omega_z: float = 2.0
+    k_att: float = 5.0
+    k_att_yaw: float = 3.0
+    k_rate: float = 20.0
+    k_rate_yaw: float = 10.0
+    tilt_max: float = 0.5
+    a_max: float = 5.0
+    yaw_rate_max: float = 2.0
+    _last: ControlStep = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        for name in ("delta", "omega_xy", "omega_z", "k_att", "k_att_yaw", "k_rate",
+                     "k_rate_yaw", "tilt_max", "a_max", "yaw_rate_max"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ParameterError(f"{name} must be positive and finite, got {value!r}")
+        if self.w_max is None:
+            self.w_max = self.params.w_max
+        wx, wz = self.omega_xy, self.omega_z
+        self.kp = np.array((3 * wx ** 2, 3 * wx ** 2, 3 * wz ** 2))
+        self.kd = np.array((3 * wx, 3 * wx, 3 * wz))
+        self.ki = np.array((wx ** 3, wx ** 3, wz ** 3))
+        self.reset()
+
+    def reset(self) -> None:
+        """Hover input, integrators at zero."""
+        u = hover_input(self.params)
+        self._last = ControlStep(u, rotor_speeds_from_u(u, self.params, self.w_max)[0],
+                                 Status.OK)
+        self._integral = np.zeros(3)
+
+    @property
+    def last(self) -> ControlStep:
+        return self._last
+
+    def step(self, x: np.ndarray, y_ref: np.ndarray) -> ControlStep:
+        x = finite_vector("x", x, N_STATES, STATE_NAMES)
+        y_ref = finite_vector("y_ref", y_ref, N_OUTPUTS, REFERENCE_NAMES)
+        p = self.params
+        pos = x[[S.x, S.y, S.z]]
+        vel = x[[S.x_dot, S.y_dot, S.z_dot]]
+        err = y_ref[:3] - pos
+        a = self.kp * err + self.ki * self._integral - self.kd * vel
+        limited = np.zeros(3, dtype=bool)
+        horiz = math.hypot(a[0], a[1])
+        if horiz > self.a_max:
+            a[:2] *= self.a_max / horiz
+            limited[:2] = True
+        az = min(max(a[2], -0.8 * p.g), 2.0 * p.g)
+        limited[2] = az != a[2]
+        a[2] = az
+        phi, th, psi = x[S.phi], x[S.theta], x[S.psi]
+        cps, sps = math.cos(psi), math.sin(psi)
+        ax_b = a[0] * cps + a[1] * sps
+        ay_b = -a[0] * sps + a[1] * cps
+        vertical = p.g + a[2]
+        norm = math.sqrt(ax_b * ax_b + ay_b * ay_b + vertical * vertical)
+        phi_des = math.asin(max(-1.0, min(1.0, -ay_b / norm)))
+        th_des = math.atan2(ax_b, vertical)
+        if abs(phi_des) > self.tilt_max or abs(th_des) > self.tilt_max:
+            limited[:2] = True
+            phi_des = min(max(phi_des, -self.tilt_max), self.tilt_max)
+            th_des = min(max(th_des, -self.tilt_max), self.tilt_max)
+        u1 = p.m * vertical / max(math.cos(phi) * math.cos(th), 0.5)
+        self._integral = np.where(limited, self._integral, self._integral + err * self.delta)
+        yaw_rate = min(max(self.k_att_yaw * (y_ref[3] - psi), -self.yaw_rate_max),
+                       self.yaw_rate_max)
+        u = np.array((u1,
+                      p.Ix * self.k_rate * (self.k_att * (phi_des - phi) - x[S.phi_dot]),
+                      p.Iy * self.k_rate * (self.k_att * (th_des - th) - x[S.theta_dot]),
+                      p.Iz * self.k_rate_yaw * (yaw_rate - x[S.psi_dot])))
+        w, saturated = rotor_speeds_from_u(u, p, self.w_max)
+        if saturated and self.rotor_limits:
+            u = desaturate(u, p, self.w_max)
+            w, _ = rotor_speeds_from_u(u, p, self.w_max)
         self._last = ControlStep(u, w, Status.SATURATED if saturated else Status.OK)
         return self._last

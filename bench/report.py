@@ -1,0 +1,215 @@
+"""bench.json -> bench.md: the bench's figures as Markdown tables."""
+from __future__ import annotations
+
+import math
+
+from .tracking import position_rmse
+
+
+def _num(v, digits: int = 3) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return str(v)
+    if not math.isfinite(v):
+        return str(v)
+    if v != 0 and (abs(v) >= 1e5 or abs(v) < 1e-3):
+        return f"{v:.{digits - 1}e}"
+    return f"{v:.{digits}g}"
+
+
+def _spread(s: dict, unit: str = "", digits: int = 3) -> tuple[str, str]:
+    """('median', 'min – max (n = N)') of a :func:`bench.timing.spread` dict."""
+    if not s or not s.get("n"):
+        return "—", "—"
+    return (f"{_num(s['median'], digits)}{unit}",
+            f"{_num(s['min'], digits)} – {_num(s['max'], digits)} (IQR {_num(s['q1'], digits)}"
+            f" – {_num(s['q3'], digits)}, n = {s['n']})")
+
+
+def _met(flag) -> str:
+    return "—" if flag is None else ("**met**" if flag else "**NOT met**")
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+    return out
+
+
+def speed_summary(speed: dict) -> list[str]:
+    rows = []
+    step = speed.get("controller_step")
+    if step:
+        med, spr = _spread(step["speedup_vs_naive"], "x")
+        rows.append(["1", "controller step BL1: naive / project (per step)", med, spr,
+                     f">= {step['target']:g}x", _met(step["met"])])
+    acc = speed.get("fast_path_accuracy")
+    if acc:
+        rows.append(["1", "closed loop fast path vs Schur every step: largest position / angle difference",
+                     f"{_num(acc['position_m'])} m / {_num(acc['angle_rad'])} rad", "one run",
+                     f"<= {acc['target']:g}", _met(acc["met"])])
+        rows.append(["1", "worst Riccati relative residual (fast path / Schur)",
+                     f"{_num(acc['worst_riccati_residual_fast'])} / "
+                     f"{_num(acc['worst_riccati_residual_schur'])}", "one run", "report", "—"])
+    fmu = speed.get("fmu")
+    if fmu and "error" not in fmu and "not_done" not in fmu:
+        med, spr = _spread(fmu["real_time_factor"], "x")
+        rows.append(["2", "FMU closed loop: real-time factor", med, spr,
+                     f">= {fmu['target_real_time_factor']:g}x", _met(fmu["met_real_time_factor"])])
+        rows.append(["2", "FMU loading (extract, instantiate both), excluded above",
+                     f"{_num(fmu['load_time_s'])} s", "once", "report", "—"])
+        med, spr = _spread(fmu["fmu_over_in_process"], "x")
+        rows.append(["3", "FMU run / in-process run (wall time)", med, spr,
+                     f"<= {fmu['target_overhead_ratio']:g}x", _met(fmu["met_overhead"])])
+    elif fmu:
+        rows.append(["2, 3", "through the FMUs", "not done", fmu.get("not_done") or
+                     fmu.get("error", ""), "", "—"])
+    cl = speed.get("closed_loop")
+    if cl:
+        med, spr = _spread(cl["speedup"], "x")
+        rows.append(["4", "closed loop: naive (naive step + solve_ivp) / project, per step",
+                     med, spr, f">= {cl['target_speedup']:g}x", _met(cl["met_speedup"])])
+        e = cl["project_vs_reference"]
+        rows.append(["4", "project plant trajectory vs DOP853 rtol 1e-10: largest difference (any state)",
+                     _num(e["state"]), f"position {_num(e['position_m'])} m, angle "
+                     f"{_num(e['angle_rad'])} rad", f"<= {cl['target_error']:g}",
+                     _met(cl["met_accuracy"])])
+    mem = speed.get("memory")
+    if mem and "error" not in mem and "not_done" not in mem:
+        rows.append(["5", "peak resident memory, first FMU closed-loop run (fresh process)",
+                     f"{mem['peak_rss_first_run_kb'] / 1024:.1f} MiB",
+                     f"{mem['peak_rss_first_run_above_imports_kb'] / 1024:.1f} MiB above the "
+                     "imports", "report", "—"])
+        f = mem["fmu"]
+        rows.append(["5", f"RSS growth over {mem['runs']} FMU runs (load, run, free), "
+                     f"after {mem['warmup_runs']} warm-up",
+                     f"{f['growth_kb']:.0f} kB", f"slope {f['slope_kb_per_run']:.2f} kB/run; "
+                     f"in process {mem['in_process']['growth_kb']:.0f} kB",
+                     f"<= {mem['noise_kb']:.0f} kB (noise)", _met(mem["met"])])
+    elif mem:
+        rows.append(["5", "memory", "not done", mem.get("not_done") or mem.get("error", ""),
+                     "", "—"])
+    return _table(["#", "measurement", "median", "spread", "target", "verdict"], rows)
+
+
+def speed_details(speed: dict) -> list[str]:
+    out = []
+    step = speed.get("controller_step")
+    if step:
+        out += ["", f"Controller step, replaying {step['steps']} states of `{step['scenario']}`, "
+                f"{step['repeats']} repeats (time per step):", ""]
+        rows = []
+        for name, s in step["per_step_us"].items():
+            med, spr = _spread(s, " µs")
+            rows.append([name, med, spr])
+        out += _table(["controller", "median", "spread"], rows)
+        out += ["", f"Project step against Schur every step (same analytic Jacobian): "
+                f"{_spread(step['speedup_vs_schur_every_step'], 'x')[0]}; "
+                f"naive against Schur every step: "
+                f"{_spread(step['naive_vs_schur_every_step'], 'x')[0]}. "
+                f"Largest difference of the naive controls from the project's along the "
+                f"replay: {_num(step['naive_max_control_difference'])} "
+                f"(controls up to {_num(step['control_scale'])})."]
+    acc = speed.get("fast_path_accuracy")
+    if acc:
+        out += ["", f"Fast path over the closed loop: {acc['newton_steps']} Newton steps in "
+                f"{acc['steps']} control steps, {acc['schur_fallbacks']} Schur fallbacks, "
+                f"{acc['held']} held steps."]
+    cl = speed.get("closed_loop")
+    if cl:
+        out += ["", f"Closed loop against the naive one, timed over the first "
+                f"{cl['timed_horizon_s']:g} s ({cl['timed_steps']} steps), {cl['repeats']} "
+                f"repeats; naive integrator: {cl['naive_integrator']}; reference: "
+                f"{cl['reference_integrator']} (its run took {cl['reference_wall_s']:.2f} s).", ""]
+        rows = [[n, *_spread(s, " µs")] for n, s in cl["per_step_us"].items()]
+        out += _table(["closed loop", "median per step", "spread"], rows)
+        e = cl["naive_vs_reference"]
+        out += ["", f"Naive closed loop against the reference over its "
+                f"{cl['naive_accuracy_horizon_s']:g} s: largest difference {_num(e['state'])}."]
+    fmu = speed.get("fmu")
+    if fmu and "error" not in fmu and "not_done" not in fmu:
+        out += ["", f"Through the FMUs: {fmu['repeats']} runs of {fmu['steps']} steps "
+                f"({fmu['simulated_s']:g} s simulated); FMU wall "
+                f"{_spread(fmu['fmu_wall_s'], ' s')[0]}, in process "
+                f"{_spread(fmu['in_process_wall_s'], ' s')[0]} (real-time factor "
+                f"{_spread(fmu['in_process_real_time_factor'], 'x')[0]}); FMU result against "
+                f"in process: largest difference {_num(fmu['fmu_vs_in_process']['state'])}."]
+    prof = speed.get("profile")
+    if prof:
+        out += ["", f"Where the project's step spends its time (cProfile, {prof['steps']} "
+                f"steps, {prof['total_s']:.2f} s under the profiler; {prof['note']}):", ""]
+        rows = [[f"`{r['function']}`", str(r["calls"]), f"{r['tottime_s']:.3f}",
+                 f"{100 * r['tottime_s'] / prof['total_s']:.0f} %", f"{r['cumtime_s']:.3f}"]
+                for r in prof["top_tottime"]]
+        out += _table(["function", "calls", "own time [s]", "share", "cumulative [s]"], rows)
+    return out
+
+
+def tracking_tables(tracking: dict) -> list[str]:
+    ctrls = tracking["controllers"]
+    out = ["Position RMS error sqrt(RMSE_x² + RMSE_y² + RMSE_z²) [m] per scenario; the best "
+           "of each row in bold, `div.` = diverged (see the per-scenario tables).", ""]
+    rows = []
+    for name, sc in tracking["scenarios"].items():
+        vals = {c: position_rmse(sc["cells"][c]) for c in ctrls}
+        ok = [vals[c] for c in ctrls if not sc["cells"][c]["diverged"]]
+        best = min(ok) if ok else None
+        row = [f"`{name}`"]
+        for c in ctrls:
+            text = _num(vals[c])
+            if sc["cells"][c]["diverged"]:
+                text += " div."
+            elif best is not None and vals[c] == best:
+                text = f"**{text}**"
+            row.append(text)
+        rows.append(row)
+    out += _table(["scenario"] + ctrls, rows)
+    for name, sc in tracking["scenarios"].items():
+        out += ["", f"#### `{name}`: {sc['description']} ({sc['stop']:g} s, delta = "
+                f"{sc['delta']:g} s)", ""]
+        rows = []
+        for c in ctrls:
+            cell = sc["cells"][c]
+            r = cell["rmse"]
+            settle = ", ".join(f"{k} {'never' if v is None else f'{v:.2f}'}"
+                               for k, v in cell["settling_time"].items()) or "—"
+            rows.append([c, _num(r["x"]), _num(r["y"]), _num(r["z"]), _num(r["psi"]),
+                         _num(cell["max_position_error"]), settle, str(cell["held"]),
+                         str(cell["saturated"]),
+                         f"**yes** (at {cell['end_time']:g} s)" if cell["diverged"] and
+                         cell["end_time"] < sc["stop"] - 1e-9 else
+                         ("**yes**" if cell["diverged"] else "no")])
+        out += _table(["controller", "RMSE x [m]", "RMSE y [m]", "RMSE z [m]", "RMSE psi [rad]",
+                       "max pos. err. [m]", "settling [s] (2 %)", "held", "saturated",
+                       "diverged"], rows)
+    return out
+
+
+def markdown(data: dict) -> str:
+    env = data["environment"]
+    lines = [f"# quad-fmu bench ({'quick' if data['quick'] else 'full'})", "",
+             f"- date: {env['date']}",
+             f"- machine: {env['cpu']}, {env['cores']} cores, load average "
+             f"{', '.join(f'{v:.2f}' for v in env['load_average'] or [])} at the start, "
+             f"{', '.join(f'{v:.2f}' for v in data.get('load_average_end') or [])} at the end "
+             "(shared: figures are medians with their spread)",
+             f"- {env['platform']}, Python {env['python']}, BLAS {env['blas']} limited to "
+             f"{data.get('blas_threads_used', 1)} thread (was {data.get('blas_threads_before')})",
+             "- packages: " + ", ".join(f"{k} {v}" for k, v in env["packages"].items()),
+             f"- commit: {env['git']}",
+             f"- command: `{data['command']}`; took {data['wall_time_s']:.0f} s", ""]
+    if data.get("notes"):
+        lines += ["Notes:", ""] + [f"- {n}" for n in data["notes"]] + [""]
+    speed = data.get("speed", {})
+    lines += ["## Speed", ""] + speed_summary(speed) + speed_details(speed)
+    lines += ["", "## Tracking quality", "",
+              "Every scenario x every controller, in process, through the same plant, same "
+              "delta; `held` = steps whose control was held (singular F or failed Riccati), "
+              "`saturated` = steps whose command needed rotor speeds outside [0, w_max].", ""]
+    lines += tracking_tables(data["tracking"])
+    if data["tracking"].get("plots"):
+        lines += ["", "Plots: " + ", ".join(f"`{p}`" for p in data["tracking"]["plots"])]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,174 @@
+"""The whole bench: tracking quality and speed, written to bench.json and bench.md.
+
+``run_bench`` is what ``quad-fmu bench [--quick] [--out DIR]`` calls;
+``python -m bench.run [--quick] [--out DIR]`` does the same (building the FMUs
+into DIR/fmus if ``quad_fmu.build`` is there).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import memory, speed, tracking
+from .report import markdown
+from .timing import blas_threads, environment, limit_blas_threads
+
+#: Sizes of the full and the quick bench.
+SIZES = {
+    False: {"step_steps": 2000, "step_repeats": 7, "closed_loop_repeats": 3,
+            "closed_loop_stop": None, "fmu_repeats": 5, "memory_runs": 100,
+            "profile_steps": 2000},
+    True: {"step_steps": 500, "step_repeats": 3, "closed_loop_repeats": 2,
+           "closed_loop_stop": 5.0, "fmu_repeats": 2, "memory_runs": 10,
+           "profile_steps": 500},
+}
+
+
+def _log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def _fmus(plant_fmu, controller_fmu, out_dir: Path):
+    """The FMU paths, building them if not given; (None, None, reason) if impossible."""
+    if plant_fmu is not None and controller_fmu is not None:
+        return Path(plant_fmu), Path(controller_fmu), None
+    try:
+        from quad_fmu.build import build_fmus
+    except ImportError as exc:
+        return None, None, f"no FMUs given and quad_fmu.build is not available ({exc})"
+    _log(f"building the FMUs into {out_dir / 'fmus'} ...")
+    paths = build_fmus(out_dir / "fmus")
+    plant = paths.get("plant") or paths.get("QuadrotorPlant")
+    ctrl = paths.get("controller") or paths.get("RHCController")
+    if plant is None or ctrl is None:
+        return None, None, f"build_fmus returned {sorted(paths)}, not the two FMUs"
+    return Path(plant), Path(ctrl), None
+
+
+def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controller_fmu=None,
+              *, plot: bool = True, progress: bool = True, command: str | None = None) -> dict:
+    """Run the bench; write ``out_dir/bench.json``, ``out_dir/bench.md`` and the plots.
+
+    Parameters
+    ----------
+    quick : bool
+        Fewer repeats and shorter timed runs (about a minute); the tracking
+        table is complete either way.
+    out_dir : path
+    plant_fmu, controller_fmu : path, optional
+        The built FMUs for the parts through FMPy; built into out_dir/fmus if
+        None and ``quad_fmu.build`` exists, else those parts are reported as
+        not done.
+    plot : bool
+        Write the comparison plots of the step and the large-yaw scenarios.
+    progress : bool
+        Progress messages on stderr.
+
+    Returns
+    -------
+    dict: everything written to bench.json.
+    """
+    log = _log if progress else (lambda msg: None)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    size = SIZES[bool(quick)]
+    start = time.perf_counter()
+    before = limit_blas_threads(1)
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")    # for subprocesses
+    data = {"quick": bool(quick), "sizes": size,
+            "command": command or ("quad-fmu bench" + (" --quick" if quick else "")
+                                   + f" --out {out_dir}"),
+            "environment": environment(), "blas_threads_before": before,
+            "blas_threads_used": 1, "targets": speed.TARGETS, "notes": []}
+    if quick:
+        data["notes"].append(
+            f"quick mode: controller step over {size['step_steps']} steps x "
+            f"{size['step_repeats']} repeats, naive closed loop timed over the first "
+            f"{size['closed_loop_stop']:g} s x {size['closed_loop_repeats']}, "
+            f"{size['fmu_repeats']} FMU runs, memory over {size['memory_runs']} runs "
+            "(not 100); the tracking table is complete.")
+
+    log("tracking: every scenario x every controller")
+    data["tracking"] = tracking.run_tracking(plot=plot, out_dir=out_dir, log=log)
+
+    sp = data["speed"] = {}
+    log("speed 1: closed loop, fast Riccati path vs Schur every step")
+    sp["fast_path_accuracy"] = speed.fast_path_accuracy()
+    log("speed 1: controller step, project vs naive")
+    sp["controller_step"] = speed.controller_step_speed(size["step_steps"], size["step_repeats"])
+    log(f"  median speed-up {sp['controller_step']['speedup_vs_naive']['median']:.1f}x")
+    sp["profile"] = speed.profile_controller_step(size["profile_steps"])
+    log("speed 4: closed loop, project vs naive (solve_ivp), and a DOP853 reference")
+    sp["closed_loop"] = speed.closed_loop_vs_naive(size["closed_loop_repeats"],
+                                                  size["closed_loop_stop"])
+    log(f"  median speed-up {sp['closed_loop']['speedup']['median']:.1f}x")
+
+    try:
+        import quad_fmu.cosim  # noqa: F401
+        plant, ctrl, reason = _fmus(plant_fmu, controller_fmu, out_dir)
+    except ImportError as exc:
+        plant = ctrl = None
+        reason = f"quad_fmu.cosim is not available ({exc})"
+    if reason:
+        sp["fmu"] = {"not_done": reason}
+        sp["memory"] = {"not_done": reason}
+        data["notes"].append(f"parts 2, 3, 5 not done: {reason}")
+    else:
+        data["fmus"] = {"plant": str(plant), "controller": str(ctrl)}
+        log("speed 2, 3: closed loop through the FMUs")
+        try:
+            sp["fmu"] = speed.fmu_speed(plant, ctrl, size["fmu_repeats"])
+            log(f"  real-time factor {sp['fmu']['real_time_factor']['median']:.0f}x")
+        except Exception as exc:          # report, never fake a number
+            sp["fmu"] = {"error": f"{type(exc).__name__}: {exc}"}
+        log(f"speed 5: memory over {size['memory_runs']} runs (subprocess)")
+        try:
+            sp["memory"] = memory.memory_bench(plant, ctrl, size["memory_runs"])
+        except Exception as exc:
+            sp["memory"] = {"error": f"{type(exc).__name__}: {exc}"}
+
+    data["blas_threads_end"] = blas_threads()
+    data["load_average_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    data["wall_time_s"] = time.perf_counter() - start
+    data = _jsonable(data)
+    (out_dir / "bench.json").write_text(json.dumps(data, indent=1) + "\n")
+    (out_dir / "bench.md").write_text(markdown(data))
+    log(f"bench written to {out_dir}/bench.json, bench.md ({data['wall_time_s']:.0f} s)")
+    return data
+
+
+if __name__ == "__main__":
+    import argparse
+    parser = argparse.ArgumentParser(prog="python -m bench.run", description=__doc__)
+    parser.add_argument("--quick", action="store_true")
+    parser.add_argument("--out", default="out/bench")
+    parser.add_argument("--plant-fmu")
+    parser.add_argument("--controller-fmu")
+    args = parser.parse_args()
+    run_bench(args.quick, args.out, args.plant_fmu, args.controller_fmu,
+              command="python -m bench.run" + (" --quick" if args.quick else "")
+              + f" --out {args.out}")
+    print((Path(args.out) / "bench.md").read_text())

@@ -1,0 +1,299 @@
+"""The speed bench: this project against what a user would write, side by side.
+
+All on the ``vcca2015-fig3`` scenario (20 s at delta = 0.01 s, 2000 steps).
+The machine may be shared: every figure is a median over repeats with its
+spread, and every comparison is a ratio of runs interleaved in one process.
+
+1. :func:`controller_step_speed`: the project's BL1 step (warm-started
+   Newton-Kleinman, analytic Jacobian) against :class:`bench.naive.NaiveRHC`
+   (finite differences, ``solve_continuous_are`` every step), replaying the
+   states of a closed-loop run; :func:`fast_path_accuracy`: the closed loop with
+   the fast path against the one with a from-scratch Schur solve every step.
+2. and 3. :func:`fmu_speed`: the closed loop through the two FMUs with the FMPy
+   master (real-time factor, loading reported separately) against in process.
+4. :func:`closed_loop_vs_naive`: the in-process closed loop against the naive
+   one (:func:`bench.naive.ivp_closed_loop`), and both against a DOP853
+   rtol 1e-10 reference.
+5. :mod:`bench.memory`: peak resident memory and growth over many runs.
+"""
+from __future__ import annotations
+
+import dataclasses
+import gc
+import time
+
+import numpy as np
+
+from quad_fmu.controller import RecedingHorizonController
+from quad_fmu.names import REFERENCE_NAMES, STATE_NAMES
+from quad_fmu.scenarios import SCENARIOS, Scenario
+
+from .naive import NaiveRHC, ivp_closed_loop, state_matrix
+from .timing import spread, timed
+
+SCENARIO = "vcca2015-fig3"
+
+#: Targets of issue 5 (the ratio each part is to reach).
+TARGETS = {
+    "controller_step_speedup": 5.0,      # naive step / project step, at least
+    "fast_path_max_error": 1e-6,         # m and rad, at most
+    "fmu_real_time_factor": 80.0,        # at least
+    "fmu_overhead_ratio": 1.15,          # FMU run / in-process run, at most
+    "closed_loop_speedup": 8.0,          # naive closed loop / project, per step, at least
+    "closed_loop_max_error": 1e-6,       # plant trajectory against DOP853 rtol 1e-10
+}
+
+POSITIONS = ("x", "y", "z")
+ANGLES = ("phi", "theta", "psi")
+
+
+def _scenario(name: str = SCENARIO) -> Scenario:
+    return SCENARIOS[name]
+
+
+def differences(a: np.ndarray, b: np.ndarray) -> dict:
+    """Largest absolute differences of two results over their common rows:
+    positions [m], angles [rad], every state (its own unit)."""
+    n = min(len(a), len(b))
+    pos = max(float(np.max(np.abs(a[c][:n] - b[c][:n]))) for c in POSITIONS)
+    ang = max(float(np.max(np.abs(a[c][:n] - b[c][:n]))) for c in ANGLES)
+    state = float(np.max(np.abs(state_matrix(a[:n]) - state_matrix(b[:n]))))
+    return {"position_m": pos, "angle_rad": ang, "state": state, "rows": n,
+            "same_length": len(a) == len(b)}
+
+
+def _controller(sc: Scenario, **changes) -> RecedingHorizonController:
+    """The scenario's controller, with fields changed (e.g. ``warm_start=False``)."""
+    c = sc.make_controller()
+    return dataclasses.replace(c, **changes) if changes else c
+
+
+# ---------------------------------------------------------------- 1. controller step
+
+def fast_path_accuracy(scenario: str = SCENARIO) -> dict:
+    """The closed loop with the fast Riccati path against Schur from scratch every step.
+
+    Returns the largest position [m] and angle [rad] differences over the run,
+    the worst Riccati relative residual of each, and the fast path's counts of
+    Newton steps and Schur fallbacks.
+    """
+    sc = _scenario(scenario)
+    fast, schur = _controller(sc), _controller(sc, warm_start=False)
+    r_fast = sc.simulate(controller=fast)
+    r_schur = sc.simulate(controller=schur)
+    state = fast.get_state()
+    out = differences(r_fast, r_schur)
+    out.update({
+        "scenario": scenario,
+        "steps": fast.diagnostics.steps,
+        "worst_riccati_residual_fast": fast.diagnostics.worst_riccati_residual,
+        "worst_riccati_residual_schur": schur.diagnostics.worst_riccati_residual,
+        "newton_steps": state["newton_steps"],
+        "schur_fallbacks": state["fallbacks"],
+        "held": fast.diagnostics.held,
+        "target": TARGETS["fast_path_max_error"],
+    })
+    out["met"] = out["position_m"] <= out["target"] and out["angle_rad"] <= out["target"] \
+        and out["same_length"]
+    return out
+
+
+def replay_inputs(scenario: str = SCENARIO, steps: int | None = None):
+    """States and references a controller sees over a closed-loop run: (X, Y)."""
+    sc = _scenario(scenario)
+    result = sc.simulate()
+    X = np.column_stack([result[n] for n in STATE_NAMES])[:-1]
+    Y = np.column_stack([result[n] for n in REFERENCE_NAMES])[:-1]
+    return (X, Y) if steps is None else (X[:steps], Y[:steps])
+
+
+def _replay(controller, X, Y) -> tuple[float, np.ndarray]:
+    controller.reset()
+    gc.collect()
+    step = controller.step
+    U = np.empty((len(X), 4))
+    start = time.perf_counter()
+    for i in range(len(X)):
+        U[i] = step(X[i], Y[i]).u
+    return time.perf_counter() - start, U
+
+
+def controller_step_speed(steps: int = 2000, repeats: int = 7,
+                          scenario: str = SCENARIO) -> dict:
+    """Time per controller step: project (fast path), project (Schur), naive.
+
+    Each repeat replays the same ``steps`` states of a closed-loop run through
+    a fresh copy of each controller, in a rotating order; the ratios are per
+    repeat. Also returns the largest difference of the naive controls from
+    the project's along the replay.
+    """
+    sc = _scenario(scenario)
+    X, Y = replay_inputs(scenario, steps)
+    contestants = {
+        "project": _controller(sc),
+        "project_schur_every_step": _controller(sc, warm_start=False),
+        "naive": NaiveRHC(sc.controller_params, np.diag(sc.q), np.diag(sc.r)),
+    }
+    names = list(contestants)
+    times = {n: [] for n in names}
+    controls = {}
+    for rep in range(repeats):
+        order = names[rep % len(names):] + names[:rep % len(names)]
+        for name in order:
+            wall, U = _replay(contestants[name], X, Y)
+            times[name].append(wall / len(X))
+            controls[name] = U
+    t = {n: np.array(v) for n, v in times.items()}
+    scale = float(np.max(np.abs(controls["project"]), axis=0).max())
+    out = {
+        "scenario": scenario, "steps": len(X), "repeats": repeats,
+        "per_step_us": {n: spread(1e6 * v) for n, v in t.items()},
+        "speedup_vs_naive": spread(t["naive"] / t["project"]),
+        "speedup_vs_schur_every_step": spread(t["project_schur_every_step"] / t["project"]),
+        "naive_vs_schur_every_step": spread(t["naive"] / t["project_schur_every_step"]),
+        "naive_max_control_difference": float(np.max(np.abs(controls["naive"]
+                                                           - controls["project"]))),
+        "control_scale": scale,
+        "target": TARGETS["controller_step_speedup"],
+    }
+    out["met"] = out["speedup_vs_naive"]["median"] >= out["target"]
+    return out
+
+
+def profile_controller_step(steps: int = 2000, scenario: str = SCENARIO, top: int = 12) -> dict:
+    """Where the project's step spends its time (cProfile over a replay)."""
+    import cProfile
+    import pstats
+    sc = _scenario(scenario)
+    X, Y = replay_inputs(scenario, steps)
+    c = _controller(sc)
+    step = c.step
+    gc.collect()
+    prof = cProfile.Profile()
+    prof.enable()
+    for i in range(len(X)):
+        step(X[i], Y[i])
+    prof.disable()
+    st = pstats.Stats(prof)
+    total = st.total_tt
+    rows = []
+    for (file, line, fn), (cc, nc, tt, ct, _) in st.stats.items():
+        rows.append({"function": f"{file.split('/site-packages/')[-1].split('/work/main/')[-1]}"
+                                 f":{line}({fn})",
+                     "calls": nc, "tottime_s": tt, "cumtime_s": ct})
+    rows.sort(key=lambda r: -r["tottime_s"])
+    return {"steps": len(X), "total_s": total, "top_tottime": rows[:top],
+            "note": "cProfile slows Python calls down; read the shares, not the totals"}
+
+
+# ---------------------------------------------------------------- 4. closed loop vs naive
+
+def closed_loop_vs_naive(repeats: int = 3, timed_stop: float | None = None,
+                         scenario: str = SCENARIO) -> dict:
+    """The in-process closed loop against the naive one, and their accuracy.
+
+    Timing: ``repeats`` interleaved pairs (project ``Scenario.simulate``, the
+    naive step plus ``solve_ivp`` RK45 at its default tolerances per period),
+    over the first ``timed_stop`` seconds (the whole run if None); ratio per
+    step. Accuracy, over the whole run: each plant trajectory against the
+    project's controller with DOP853 at rtol 1e-10, atol 1e-12 per period.
+    """
+    sc = _scenario(scenario)
+    short = sc if timed_stop is None else sc.with_overrides(stop=timed_stop)
+    naive_ctrl = NaiveRHC(sc.controller_params, np.diag(sc.q), np.diag(sc.r))
+    proj_t, naive_t = [], []
+    r_proj = r_naive = None
+    for rep in range(repeats):
+        pair = [("project", lambda: short.simulate(controller=_controller(short))),
+                ("naive", lambda: (naive_ctrl.reset(), ivp_closed_loop(short, naive_ctrl))[1])]
+        if rep % 2:
+            pair.reverse()
+        for name, fn in pair:
+            gc.collect()
+            wall, res = timed(fn)
+            steps = len(res) - 1
+            if name == "project":
+                proj_t.append(wall / steps)
+                r_proj = res
+            else:
+                naive_t.append(wall / steps)
+                r_naive = res
+    ref_wall, reference = timed(ivp_closed_loop, sc, _controller(sc), method="DOP853",
+                                rtol=1e-10, atol=1e-12)
+    full = sc.simulate(controller=_controller(sc))
+    p, nv = np.array(proj_t), np.array(naive_t)
+    out = {
+        "scenario": scenario, "repeats": repeats,
+        "timed_steps": len(r_proj) - 1,
+        "timed_horizon_s": short.stop,
+        "naive_integrator": "solve_ivp RK45, rtol 1e-3, atol 1e-6 (the defaults), per period",
+        "reference_integrator": "solve_ivp DOP853, rtol 1e-10, atol 1e-12, per period",
+        "per_step_us": {"project": spread(1e6 * p), "naive": spread(1e6 * nv)},
+        "speedup": spread(nv / p),
+        "reference_wall_s": ref_wall,
+        "project_vs_reference": differences(full, reference),
+        "naive_vs_reference": differences(r_naive, reference),
+        "naive_accuracy_horizon_s": short.stop,
+        "target_speedup": TARGETS["closed_loop_speedup"],
+        "target_error": TARGETS["closed_loop_max_error"],
+    }
+    err = out["project_vs_reference"]
+    out["met_speedup"] = out["speedup"]["median"] >= out["target_speedup"]
+    out["met_accuracy"] = err["state"] <= out["target_error"] and err["same_length"]
+    out["met"] = out["met_speedup"] and out["met_accuracy"]
+    return out
+
+
+# ---------------------------------------------------------------- 2., 3. through the FMUs
+
+def fmu_speed(plant_fmu, controller_fmu, repeats: int = 5, scenario: str = SCENARIO) -> dict:
+    """Real-time factor of the FMU closed loop, and its ratio to the in-process run.
+
+    The FMUs are loaded once (``CoSimulation``; the load time is reported
+    apart); each repeat is one FMU run and one in-process run, interleaved.
+    """
+    from quad_fmu.cosim import CoSimulation
+
+    sc = _scenario(scenario)
+    fmu_wall, rtf, inproc_wall, ratios = [], [], [], []
+    agreement = None
+    start = time.perf_counter()
+    with CoSimulation(plant_fmu, controller_fmu) as cs:
+        load_time = getattr(cs, "load_time", time.perf_counter() - start)
+        for rep in range(repeats):
+            gc.collect()
+            if rep % 2 == 0:
+                run = cs.run(sc)
+                w_in, r_in = timed(sc.simulate, controller=_controller(sc))
+            else:
+                w_in, r_in = timed(sc.simulate, controller=_controller(sc))
+                run = cs.run(sc)
+            fmu_wall.append(run.wall_time)
+            rtf.append(run.steps * sc.delta / run.wall_time)
+            inproc_wall.append(w_in)
+            ratios.append(run.wall_time / w_in)
+            agreement = differences(run.result, r_in)
+            steps = run.steps
+    out = {
+        "scenario": scenario, "repeats": repeats, "steps": steps,
+        "simulated_s": steps * sc.delta,
+        "load_time_s": load_time,
+        "fmu_wall_s": spread(fmu_wall),
+        "real_time_factor": spread(rtf),
+        "in_process_wall_s": spread(inproc_wall),
+        "in_process_real_time_factor": spread([steps * sc.delta / w for w in inproc_wall]),
+        "fmu_over_in_process": spread(ratios),
+        "fmu_vs_in_process": agreement,
+        "target_real_time_factor": TARGETS["fmu_real_time_factor"],
+        "target_overhead_ratio": TARGETS["fmu_overhead_ratio"],
+    }
+    out["met_real_time_factor"] = out["real_time_factor"]["median"] >= \
+        out["target_real_time_factor"]
+    out["met_overhead"] = out["fmu_over_in_process"]["median"] <= out["target_overhead_ratio"]
+    return out
+
+
+if __name__ == "__main__":
+    import json
+    print(json.dumps({"accuracy": fast_path_accuracy(),
+                      "step": controller_step_speed(steps=500, repeats=3)}, indent=1))

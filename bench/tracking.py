@@ -1,0 +1,181 @@
+"""Tracking quality: every scenario x every controller, all through the same plant.
+
+Controllers (:data:`CONTROLLERS`):
+
+- ``RHC BL1``, ``RHC BL2``, ``RHC SDC``: the receding-horizon controller with
+  each model; ``RHC BL1 literal``: BL1 without the affine term e (the paper as
+  printed);
+- ``HoverLQR``: a fixed-gain LQR designed once at hover with the scenario's Q, R;
+- ``CascadedPID``: position PID -> attitude P -> rate P, tuned once on hover and
+  circle (:class:`quad_fmu.baselines.CascadedPID`, ``bench/pid_tuning.py``).
+
+Each controller gets the scenario's vehicle belief (``controller_params``,
+e.g. the mass mismatch), delta and rotor-limit switch; each cell is one
+in-process run of :meth:`quad_fmu.scenarios.Scenario.simulate`.
+
+Per cell: RMSE of x, y, z, psi, the largest position error, the settling time
+of each step of a piecewise-constant reference (2 % band), the number of held
+steps (singular F / failed Riccati), the number of steps whose command needed
+rotor speeds outside [0, w_max] (status SATURATED), and diverged or not
+(:func:`quad_fmu.metrics.tracking_metrics`).
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from quad_fmu.baselines import CascadedPID, HoverLQR
+from quad_fmu.controller import Status
+from quad_fmu.metrics import tracking_metrics
+from quad_fmu.names import OUTPUT_NAMES, REFERENCE_NAMES
+from quad_fmu.scenarios import SCENARIOS, Scenario
+
+
+def _rhc(model: str, literal: bool = False) -> Callable[[Scenario], object]:
+    def make(sc: Scenario):
+        return sc.with_overrides(model=model, literal=literal).make_controller()
+    return make
+
+
+def _lqr(sc: Scenario) -> HoverLQR:
+    return HoverLQR(sc.controller_params, np.diag(sc.q), np.diag(sc.r),
+                    rotor_limits=sc.rotor_limits)
+
+
+def _pid(sc: Scenario) -> CascadedPID:
+    return CascadedPID(sc.controller_params, sc.delta, rotor_limits=sc.rotor_limits)
+
+
+#: Controller name -> factory from a scenario.
+CONTROLLERS: dict[str, Callable[[Scenario], object]] = {
+    "RHC BL1": _rhc("BL1"),
+    "RHC BL2": _rhc("BL2"),
+    "RHC SDC": _rhc("SDC"),
+    "RHC BL1 literal": _rhc("BL1", literal=True),
+    "HoverLQR": _lqr,
+    "CascadedPID": _pid,
+}
+
+#: Scenarios whose comparison is plotted (the step and the large-yaw ones).
+PLOTTED = ("vcca2015-fig3", "yaw180")
+
+
+def run_cell(sc: Scenario, controller_name: str) -> tuple[dict, np.ndarray]:
+    """One scenario with one controller: (metrics dict, result)."""
+    controller = CONTROLLERS[controller_name](sc)
+    start = time.perf_counter()
+    result = sc.simulate(controller=controller)
+    wall = time.perf_counter() - start
+    m = tracking_metrics(result, sc.ref.steps, stop=sc.stop)
+    cell = {
+        "rmse": m.rmse,
+        "max_position_error": m.max_position_error,
+        "settling_time": m.settling_time,
+        "held": int(result["fallbacks"][-1]),
+        "saturated": int(np.count_nonzero(result["status"] == Status.SATURATED)),
+        "diverged": m.diverged,
+        "end_time": float(result["time"][-1]),
+        "wall_time_s": wall,
+    }
+    return cell, result
+
+
+def run_tracking(scenarios=None, controllers=None, *, stop: float | None = None,
+                 plot: bool = False, out_dir=None, log=None) -> dict:
+    """The tracking table.
+
+    Parameters
+    ----------
+    scenarios : iterable of str, optional
+        Scenario names (all of :data:`quad_fmu.scenarios.SCENARIOS` if None).
+    controllers : iterable of str, optional
+        Controller names (all of :data:`CONTROLLERS` if None).
+    stop : float, optional
+        Shorten every scenario to this duration [s] (tests; None: as defined).
+    plot : bool
+        Write ``tracking_<scenario>.png`` into ``out_dir`` for the scenarios of
+        :data:`PLOTTED` that were run.
+    out_dir : path, optional
+    log : callable, optional
+        Progress messages (str) go here.
+
+    Returns
+    -------
+    dict: ``{"controllers": [...], "scenarios": {name: {"description", "stop",
+    "cells": {controller: cell}}}, "plots": [paths]}``.
+    """
+    names = list(SCENARIOS) if scenarios is None else list(scenarios)
+    ctrl_names = list(CONTROLLERS) if controllers is None else list(controllers)
+    out = {"controllers": ctrl_names, "scenarios": {}, "plots": []}
+    for name in names:
+        sc = SCENARIOS[name]
+        if stop is not None:
+            sc = sc.with_overrides(stop=stop)
+        cells, results = {}, {}
+        for cname in ctrl_names:
+            cells[cname], results[cname] = run_cell(sc, cname)
+            if log:
+                c = cells[cname]
+                log(f"  {name:14s} {cname:16s} pos RMSE {position_rmse(c):8.3g} m"
+                    f"{'  DIVERGED' if c['diverged'] else ''}  ({c['wall_time_s']:.2f} s)")
+        out["scenarios"][name] = {"description": sc.description, "stop": sc.stop,
+                                  "delta": sc.delta, "cells": cells}
+        if plot and name in PLOTTED:
+            out["plots"].append(str(plot_comparison(sc, results, Path(out_dir))))
+    return out
+
+
+def position_rmse(cell: dict) -> float:
+    """sqrt(RMSE_x^2 + RMSE_y^2 + RMSE_z^2) [m]: the RMS of the position error."""
+    r = cell["rmse"]
+    return float(np.sqrt(r["x"] ** 2 + r["y"] ** 2 + r["z"] ** 2))
+
+
+def plot_comparison(sc: Scenario, results: dict, out_dir: Path) -> Path:
+    """Four panels (x, y, z, psi) against time, one line per controller, reference dashed.
+
+    The axes are scaled to the reference and the controllers that stayed
+    bounded; a diverged controller is drawn until it leaves the frame.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    units = {"x": "m", "y": "m", "z": "m", "psi": "rad"}
+    any_result = next(iter(results.values()))
+    for ax, out, ref in zip(axes, OUTPUT_NAMES, REFERENCE_NAMES):
+        lo = float(np.min(any_result[ref]))
+        hi = float(np.max(any_result[ref]))
+        for i, (cname, res) in enumerate(results.items()):
+            m = tracking_metrics(res, sc.ref.steps, stop=sc.stop)
+            label = cname + (" (diverged)" if m.diverged else "")
+            # Earlier lines wider, so that coinciding ones stay visible.
+            ax.plot(res["time"], res[out], lw=max(2.6 - 0.35 * i, 0.8), label=label)
+            if not m.diverged:
+                lo, hi = min(lo, float(np.min(res[out]))), max(hi, float(np.max(res[out])))
+        longest = max(results.values(), key=len)
+        ax.plot(longest["time"], longest[ref], "k:", lw=1.2, label="reference")
+        pad = 0.1 * max(hi - lo, 0.1)
+        ax.set_ylim(lo - pad, hi + pad)
+        ax.set_ylabel(f"{out} [{units[out]}]")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=8, ncol=2, loc="best")
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{sc.name}: {sc.description}", fontsize=10)
+    fig.tight_layout()
+    path = out_dir / f"tracking_{sc.name}.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+    table = run_tracking(plot=True, out_dir="out/bench", log=lambda s: print(s, file=sys.stderr))
+    print(json.dumps(table, indent=1, default=float))
