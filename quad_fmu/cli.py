@@ -60,11 +60,14 @@ def cmd_build(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from .scenarios import SCENARIOS
-    width = max(len(n) for n in SCENARIOS)
+    from .scenarios import FAULTS, SCENARIOS
+    width = max(len(n) for n in (*SCENARIOS, *FAULTS))
     print(f"{'scenario':<{width}}  model  delta   stop  description")
     for s in SCENARIOS.values():
         print(f"{s.name:<{width}}  {s.model:<5}  {s.delta:<5g}  {s.stop:>4g}  {s.description}")
+    print(f"\n{'fault (--fault)':<{width}}  description")
+    for name, fault in FAULTS.items():
+        print(f"{name:<{width}}  {fault.description}")
     return 0
 
 
@@ -134,9 +137,11 @@ def _print_summary(s: dict) -> None:
 def cmd_simulate(args) -> int:
     from .cosim import CosimError, CosimInterrupted, cosimulate
     from .plots import plot_inputs, plot_outputs, plot_path
-    from .scenarios import scenario
+    from .scenarios import scenario, with_fault
     sc = scenario(args.scenario).with_overrides(model=args.model, delta=args.delta,
                                                 stop=args.stop, algorithm=args.algorithm)
+    for fault in args.fault:
+        sc = with_fault(sc, fault)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     plant_fmu, ctrl_fmu = _ensure_fmus(Path(args.fmu_dir))
@@ -190,6 +195,8 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--delta", type=_positive, help="communication period [s]")
     p.add_argument("--algorithm", choices=list(ALGORITHMS), help="master algorithm")
     p.add_argument("--stop", type=_positive, help="duration [s]")
+    p.add_argument("--fault", action="append", default=[], metavar="NAME",
+                   help="switch a fault on (repeatable; see `quad-fmu list`)")
     p.add_argument("--record-every", type=_count, default=1, metavar="N",
                    help="record every N-th communication point")
     p.add_argument("--out", default="out", help="folder for results (default: out)")
