@@ -86,9 +86,17 @@ def speed_summary(speed: dict) -> list[str]:
         f = mem["fmu"]
         rows.append(["5", f"RSS growth over {mem['runs']} FMU runs (load, run, free), "
                      f"after {mem['warmup_runs']} warm-up",
-                     f"{f['growth_kb']:.0f} kB", f"slope {f['slope_kb_per_run']:.2f} kB/run; "
-                     f"in process {mem['in_process']['growth_kb']:.0f} kB",
-                     f"<= {mem['noise_kb']:.0f} kB (noise)", _met(mem["met"])])
+                     f"{f['growth_kb']:.0f} kB", f"slope {f['slope_kb_per_run']:.2f} kB/run "
+                     f"(x 100 = {mem['growth_per_100_runs_kb']:.0f} kB); in process "
+                     f"{mem['in_process']['growth_kb']:.0f} kB",
+                     f"slope x 100 <= {mem['noise_kb']:.0f} kB (noise)", _met(mem["met"])])
+        once = mem.get("fmu_loaded_once")
+        if once:
+            rows.append(["5", f"RSS growth over {once['runs']} runs of FMUs loaded once "
+                         "(reset between runs)", f"{once['growth_kb']:.0f} kB",
+                         f"slope {once['slope_kb_per_run']:.2f} kB/run; sys.path grew by "
+                         f"{mem.get('sys_path_growth')} entries over the {mem['runs']} loads",
+                         "report", "—"])
     elif mem:
         rows.append(["5", "memory", "not done", mem.get("not_done") or mem.get("error", ""),
                      "", "—"])
@@ -113,6 +121,15 @@ def speed_details(speed: dict) -> list[str]:
                 f"Largest difference of the naive controls from the project's along the "
                 f"replay: {_num(step['naive_max_control_difference'])} "
                 f"(controls up to {_num(step['control_scale'])})."]
+    bt = speed.get("blas_threads")
+    if bt:
+        out += ["", f"Why everything is timed with BLAS at one thread: one "
+                f"`scipy.linalg.solve_continuous_are` (12 states) takes "
+                f"{_spread(bt['default_threads']['us'], ' µs')[0]} with "
+                f"{bt['default_threads']['threads']} BLAS threads and "
+                f"{_spread(bt['one_thread']['us'], ' µs')[0]} with one, on this machine now "
+                f"(median of {bt['calls']} calls); threads only add synchronization at this "
+                "size, and more so on a busy machine."]
     acc = speed.get("fast_path_accuracy")
     if acc:
         out += ["", f"Fast path over the closed loop: {acc['newton_steps']} Newton steps in "

@@ -121,6 +121,7 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
     sp["controller_step"] = speed.controller_step_speed(size["step_steps"], size["step_repeats"])
     log(f"  median speed-up {sp['controller_step']['speedup_vs_naive']['median']:.1f}x")
     sp["profile"] = speed.profile_controller_step(size["profile_steps"])
+    sp["blas_threads"] = speed.blas_thread_effect(50 if quick else 200)
     log("speed 4: closed loop, project vs naive (solve_ivp), and a DOP853 reference")
     sp["closed_loop"] = speed.closed_loop_vs_naive(size["closed_loop_repeats"],
                                                   size["closed_loop_stop"])

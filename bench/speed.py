@@ -186,6 +186,36 @@ def profile_controller_step(steps: int = 2000, scenario: str = SCENARIO, top: in
             "note": "cProfile slows Python calls down; read the shares, not the totals"}
 
 
+def blas_thread_effect(calls: int = 100, threads: int | None = None) -> dict:
+    """One ``solve_continuous_are`` (the naive step's main cost) with BLAS at its
+    default thread count and at one thread, at hover: why the bench runs at one.
+
+    The rest of the bench runs single-threaded; this restores ``threads``
+    (``os.cpu_count()`` if None) for its first half only.
+    """
+    import os
+
+    import scipy.linalg
+
+    from quad_fmu.dynamics import hover_input, hover_state
+    from quad_fmu.linear_models import bl1
+
+    from .timing import blas_threads_limited
+    sc = _scenario()
+    A, B, _ = bl1(hover_state(), hover_input(sc.controller_params), sc.controller_params)
+    Q, R = np.diag(sc.q), np.diag(sc.r)
+    threads = (os.cpu_count() or 1) if threads is None else threads
+    out = {"calls": calls}
+    for label, n in (("default_threads", threads), ("one_thread", 1)):
+        with blas_threads_limited(n):
+            samples = []
+            for _ in range(calls):
+                wall, _ = timed(scipy.linalg.solve_continuous_are, A, B, Q, R)
+                samples.append(1e6 * wall)
+        out[label] = {"threads": n, "us": spread(samples)}
+    return out
+
+
 # ---------------------------------------------------------------- 4. closed loop vs naive
 
 def closed_loop_vs_naive(repeats: int = 3, timed_stop: float | None = None,
