@@ -16,7 +16,8 @@ from quad_fmu.names import (FORCE_NAMES, FORCE_UNIT, INPUT_DESCRIPTIONS, INPUT_N
 from quad_fmu.dynamics import hover_input
 from quad_fmu.params import PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, VCCA2015, VehicleParams
 from quad_fmu.plant import DEFAULT_MAX_STEP, Actuator, Plant
-from slave_base import SlaveBase, Var
+from quad_fmu.records import PLANT_OUTPUTS
+from slave_base import SlaveBase, Var, check_names
 
 #: The vehicle constants b, l, d, m, g, Ix, Iy, Iz (w_max is the actuator's).
 VEHICLE = tuple(f.name for f in fields(VehicleParams) if f.name != "w_max")
@@ -53,6 +54,7 @@ VARIABLES: tuple[Var, ...] = (
         description="largest inner Runge-Kutta 4 step; a communication step h is "
                     "integrated in ceil(h / max_step) equal steps"),
 )
+check_names(VARIABLES, inputs=INPUT_NAMES + FORCE_NAMES, outputs=PLANT_OUTPUTS)
 
 
 class QuadrotorPlant(SlaveBase):

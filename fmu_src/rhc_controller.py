@@ -21,7 +21,8 @@ from quad_fmu.names import (INPUT_DESCRIPTIONS, INPUT_NAMES, INPUT_UNITS, OUTPUT
                             OUTPUT_UNITS, REFERENCE_NAMES, ROTOR_NAMES, ROTOR_UNIT,
                             STATE_DESCRIPTIONS, STATE_NAMES, STATE_UNITS)
 from quad_fmu.params import PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, VCCA2015, VehicleParams
-from slave_base import SlaveBase, Var
+from quad_fmu.records import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, INTEGER_COLUMNS
+from slave_base import SlaveBase, Var, check_names
 
 VEHICLE = tuple(f.name for f in fields(VehicleParams) if f.name != "w_max")
 _POSITIVE = {"b", "l", "d", "m", "Ix", "Iy", "Iz"}
@@ -31,6 +32,7 @@ Q_NAMES = tuple(f"q{i}" for i in range(1, len(STATE_NAMES) + 1))
 R_NAMES = tuple(f"r{i}" for i in range(1, len(INPUT_NAMES) + 1))
 _STATUS_TEXT = ", ".join(f"{s.value} {s.name}" for s in Status)
 _MODEL_TEXT = ", ".join(f"{code} = {name}" for code, name in MODEL_CODES.items())
+STATUS, FALLBACKS = INTEGER_COLUMNS
 
 VARIABLES: tuple[Var, ...] = (
     *(Var(name, "input", unit=unit, start=0.0, description=f"measured {text}")
@@ -43,9 +45,9 @@ VARIABLES: tuple[Var, ...] = (
     *(Var(name, "output", unit=ROTOR_UNIT, variability="discrete", min=0.0,
           description=f"speed of rotor {i} that produces the control (clipped to [0, w_max])")
       for i, name in enumerate(ROTOR_NAMES, start=1)),
-    Var("status", "output", type="Integer",
+    Var(STATUS, "output", type="Integer",
         description=f"outcome of the last control step: {_STATUS_TEXT}"),
-    Var("fallbacks", "output", type="Integer",
+    Var(FALLBACKS, "output", type="Integer",
         description="control steps so far whose control was held (singular F or failed "
                     "Riccati solve)"),
     Var("model", "parameter", type="Integer", start=_MODEL_BY_NAME["BL1"],
@@ -70,6 +72,7 @@ VARIABLES: tuple[Var, ...] = (
           description=f"controller's model: {PARAMETER_DESCRIPTIONS[name]}")
       for name in VEHICLE),
 )
+check_names(VARIABLES, inputs=CONTROLLER_INPUTS, outputs=CONTROLLER_OUTPUTS)
 
 
 class RHCController(SlaveBase):
@@ -101,4 +104,4 @@ class RHCController(SlaveBase):
         last = controller.last
         return {**dict(zip(INPUT_NAMES, last.u.tolist())),
                 **dict(zip(ROTOR_NAMES, last.w.tolist())),
-                "status": int(last.status), "fallbacks": int(controller.diagnostics.held)}
+                STATUS: int(last.status), FALLBACKS: int(controller.diagnostics.held)}

@@ -24,17 +24,29 @@ again. Every method here that lets an exception reach the runtime first keeps
 extra references (:func:`_pin`), so that those releases never free a live
 object and the host can still terminate, reset and free the instance.
 
+On Linux, pythonfmu 0.7.0's runtime also frees its interpreter guard twice when
+the process exits (its library destructor runs after the guard's static
+destructor: pythonfmu issue 229), which can abort a Python host at exit. In a
+Python host, each slave therefore has the runtime release that guard from
+Python's ``atexit``, before the C exit handlers run (:func:`_release_runtime_at_exit`).
+
 The build (``quad_fmu.build``) bundles this module into each FMU under the
 FMU's own package name and rewrites its ``pythonfmu`` and ``quad_fmu`` imports
 to the bundled copies.
 """
 from __future__ import annotations
 
+import atexit
 import copy
+import ctypes
 import functools
 import math
+import os
 import pickle
+import sys
+import threading
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -90,6 +102,15 @@ class Var:
         return "continuous" if self.type == "Real" else "discrete"
 
 
+def check_names(variables: tuple[Var, ...], *, inputs: tuple[str, ...],
+                outputs: tuple[str, ...]) -> None:
+    """Raise unless the inputs and outputs are exactly these names, in this order."""
+    for causality, expected in (("input", inputs), ("output", outputs)):
+        found = tuple(v.name for v in variables if v.causality == causality)
+        if found != tuple(expected):
+            raise QuadFmuError(f"{causality}s must be {expected}, found {found}")
+
+
 def _pin(slave: "SlaveBase") -> None:
     """Keep references the pythonfmu runtime is about to release once too often.
 
@@ -98,6 +119,34 @@ def _pin(slave: "SlaveBase") -> None:
     the queue once more. Two extra references each cover both.
     """
     _PINNED.extend((slave, slave, slave.log_queue, slave.log_queue, type(slave)))
+
+
+_RELEASE_AT_EXIT: set[str] = set()
+
+
+def _release_runtime_at_exit(resources: str | None, model_identifier: str) -> None:
+    """Have this FMU's runtime library release its interpreter guard at Python's exit.
+
+    Only in a Python host on Linux (the thread calling the FMU is the interpreter's
+    main thread); where the runtime started Python itself it finalizes it alone.
+    """
+    if not (sys.platform.startswith("linux") and resources
+            and threading.current_thread() is threading.main_thread()):
+        return
+    library = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
+    path = str(library)
+    if path in _RELEASE_AT_EXIT or not library.is_file():
+        return
+    _RELEASE_AT_EXIT.add(path)
+    atexit.register(_release_runtime, path)
+
+
+def _release_runtime(path: str) -> None:
+    try:
+        # RTLD_NOLOAD: only a library that is still loaded, never load it again.
+        ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_LAZY).finalizePythonInterpreter()
+    except Exception:
+        pass
 
 
 def _raises_to_runtime(method):
@@ -153,6 +202,7 @@ class SlaveBase(Fmi2Slave):
                                   if v.causality == "input" and v.type == "Real")
         self._initialized = False
         self._core = None
+        _release_runtime_at_exit(self.resources, type(self).__name__)
         try:
             # The defaults are valid: the outputs before initialization are theirs.
             self._core = self.build(self._values)

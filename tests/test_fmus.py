@@ -11,6 +11,8 @@ import gc
 import json
 import math
 import os
+import re
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -284,8 +286,6 @@ def test_bundles_are_self_contained_and_named_apart(built_fmus):
 
 
 def test_fmus_stale(built_fmus, tmp_path):
-    import shutil
-
     assert fmus_stale(tmp_path)
     for path in built_fmus.values():
         shutil.copy(path, tmp_path)
@@ -593,6 +593,44 @@ def test_failed_calls_leave_the_process_sound(built_fmus, tmp_path, role):
                           capture_output=True, text=True, timeout=300,
                           env={**os.environ, "PYTHONMALLOC": "debug"})
     assert proc.returncode == 0 and proc.stdout.strip() == "sound", proc.stderr[-2000:]
+
+
+EXIT = textwrap.dedent('''
+    """Use both FMUs and exit normally."""
+    import sys
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    for path in sys.argv[1:]:
+        md = read_model_description(path)
+        fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                        modelIdentifier=md.coSimulation.modelIdentifier, instanceName="i")
+        fmu.instantiate()
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.doStep(0.0, 0.01)
+        fmu.terminate()
+        fmu.freeInstance()
+    print("done")
+''')
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
+def test_process_exit_after_using_the_fmus_is_clean(built_fmus, tmp_path):
+    """pythonfmu 0.7.0's runtime reads freed memory in its library destructor at exit
+    (pythonfmu issue 229) unless the slaves release it from Python's atexit first."""
+    script = tmp_path / "exit.py"
+    script.write_text(EXIT)
+    log = tmp_path / "valgrind.log"
+    proc = subprocess.run(["valgrind", f"--log-file={log}", sys.executable, str(script),
+                           str(built_fmus["plant"]), str(built_fmus["controller"])],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0 and proc.stdout.strip() == "done", proc.stderr[-2000:]
+    text = "\n".join(log.read_text().splitlines())
+    errors = [b for b in re.split(r"\n==\d+== \n", text) if "/binaries/linux64/" in b
+              and ("Invalid" in b or "uninitialised" in b)]
+    assert not errors, errors[0]
 
 
 def test_parameters_are_fixed_after_initialization(fmus):
