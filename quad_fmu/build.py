@@ -513,8 +513,8 @@ binary (<code>binaries/linux64/{id}.so</code>, <code>binaries/win64/{id}.dll</co
 the Python code in <code>resources/</code> in an embedded Python interpreter
 (<code>needsExecutionTool="true"</code>). The host therefore needs:</p>
 <ul>
-<li>a 64-bit Python 3 (this FMU was built with Python {python}) with <b>numpy</b> and
-<b>scipy</b> importable. Nothing else: the FMU bundles the quad_fmu code it runs and
+<li>a 64-bit Python 3.10 or newer (this FMU was built with Python {python}) with
+<b>numpy</b> and <b>scipy</b> importable. Nothing else: the FMU bundles the quad_fmu code it runs and
 pythonfmu's Python runtime under names of its own, so neither <code>quad_fmu</code> nor
 <code>pythonfmu</code> need be installed, and other versions of them in the host do not
 interfere;</li>
@@ -541,8 +541,10 @@ message naming it. The instance can still be terminated and freed.</li>
 </ul>
 <h2>FMU state</h2>
 <p><code>fmi2GetFMUstate</code>/<code>fmi2SetFMUstate</code> save and restore every value and
-the complete internal state, so a run restored at some time continues bit for bit; states
-can be serialized. <code>fmi2Reset</code> returns to the state after instantiation.</p>
+the complete internal state, so a run restored at some time continues bit for bit. States
+can be serialized (Python pickle) and deserialized by an instance of the same FMU file.
+<code>fmi2Reset</code> returns to the state after instantiation (parameters at their
+defaults); initialize again after it.</p>
 """
 
 
