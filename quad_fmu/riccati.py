@@ -11,6 +11,7 @@ usually reach the Schur solution to rounding.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,14 +35,17 @@ class RiccatiSolution:
     method: str
 
 
+def _fro(M: np.ndarray) -> float:
+    return math.sqrt(np.vdot(M, M))
+
+
 def relative_residual(A, B, Q, R_inv, L) -> float:
     """||A'L + LA - L B R^-1 B' L + Q||_F over the sum of the terms' norms."""
     AL = A.T @ L
     LB = L @ B
     quad = LB @ R_inv @ LB.T
     res = AL + AL.T - quad + Q
-    scale = 2.0 * np.linalg.norm(AL) + np.linalg.norm(quad) + np.linalg.norm(Q)
-    return float(np.linalg.norm(res) / scale)
+    return _fro(res) / (2.0 * _fro(AL) + _fro(quad) + _fro(Q))
 
 
 def _stabilizing(Acl: np.ndarray) -> bool:
@@ -70,6 +74,10 @@ def solve_care_schur(A, B, Q, R) -> RiccatiSolution:
     return RiccatiSolution(L, K, relative_residual(A, B, Q, R_inv, L), "schur")
 
 
+def _no_sort(wr, wi) -> int:
+    return 0
+
+
 def _lyapunov_stable(Acl: np.ndarray, W: np.ndarray) -> np.ndarray | None:
     """X with Acl' X + X Acl + W = 0, or None if Acl is not Hurwitz.
 
@@ -77,9 +85,8 @@ def _lyapunov_stable(Acl: np.ndarray, W: np.ndarray) -> np.ndarray | None:
     carries the real parts of the eigenvalues, which gives the stability check
     for free.
     """
-    T, _, _, _, U, _, info = dgees(lambda wr, wi: 0, Acl, compute_v=1, sort_t=0,
-                                   overwrite_a=0)
-    if info != 0 or not np.all(np.diag(T) < 0.0):
+    T, _, _, _, U, _, info = dgees(_no_sort, Acl, compute_v=1, sort_t=0, overwrite_a=0)
+    if info != 0 or not T.diagonal().max() < 0.0:
         return None
     C = -(U.T @ W @ U)
     Y, scale, info = dtrsyl(T, T, C, trana="T", tranb="N", isgn=1)
@@ -98,9 +105,8 @@ class RiccatiSolver:
     Q : (n, n) array, symmetric positive definite
     R : (m, m) array, symmetric positive definite
     tol : float
-        Newton stops when the relative change of L falls below tol. Newton
-        converges quadratically, so the error left in the accepted L is of the
-        order of tol squared: the default 1e-6 leaves about 1e-12.
+        Newton stops once the relative residual (:func:`relative_residual`)
+        of its iterate is at most tol.
     max_iter : int
         Newton steps before giving up and calling the Schur solver.
     warm_start : bool
@@ -109,7 +115,7 @@ class RiccatiSolver:
 
     Q: np.ndarray
     R: np.ndarray
-    tol: float = 1e-6
+    tol: float = 1e-10
     max_iter: int = 10
     warm_start: bool = True
     _R_inv: np.ndarray = field(init=False, repr=False)
@@ -150,21 +156,17 @@ class RiccatiSolver:
         BR = B @ self._R_inv
         for _ in range(self.max_iter):
             K = BR.T @ L
-            Acl = A - B @ K
-            L_new = _lyapunov_stable(Acl, self.Q + K.T @ self.R @ K)
+            L = _lyapunov_stable(A - B @ K, self.Q + K.T @ self.R @ K)
             self.newton_steps += 1
-            if L_new is None or not np.all(np.isfinite(L_new)):
+            if L is None or not np.all(np.isfinite(L)):
                 return None
-            change = np.linalg.norm(L_new - L) / max(np.linalg.norm(L_new), 1e-300)
-            L = L_new
-            if change < self.tol:
+            residual = relative_residual(A, B, self.Q, self._R_inv, L)
+            if residual <= self.tol:
                 # Kleinman: the previous gain stabilized (checked by the Lyapunov
                 # solve) and L > 0, so the gain of L stabilizes too.
                 try:
                     np.linalg.cholesky(L)
                 except np.linalg.LinAlgError:
                     return None
-                K = BR.T @ L
-                return RiccatiSolution(L, K, relative_residual(A, B, self.Q, self._R_inv, L),
-                                       "newton")
+                return RiccatiSolution(L, BR.T @ L, residual, "newton")
         return None

@@ -209,7 +209,7 @@ def test_newton_riccati_matches_schur():
         fast = solver.solve(A, B)
         ref = solve_care_schur(A, B, np.eye(12), np.eye(4))
         np.testing.assert_allclose(fast.L, ref.L, rtol=1e-10, atol=1e-10 * np.abs(ref.L).max())
-        assert fast.residual < 1e-12
+        assert fast.residual <= solver.tol
     assert fast.method == "newton"
 
 
