@@ -725,6 +725,7 @@ def test_two_instances_are_independent(fmus, fig3):
 
 def test_each_fmu_runs_its_bundled_code_beside_the_host_quad_fmu(fmus, fig3, monkeypatch):
     """This process imports quad_fmu; both FMUs loaded in it run their own copies."""
+    import quad_fmu
     import quad_fmu.controller
     import quad_fmu.dynamics
     import quad_fmu.plant
@@ -739,12 +740,15 @@ def test_each_fmu_runs_its_bundled_code_beside_the_host_quad_fmu(fmus, fig3, mon
     monkeypatch.setattr(quad_fmu.controller.RecedingHorizonController, "step", broken)
     with running(fmus["plant"], "plant") as p, running(fmus["controller"], "ctrl") as c:
         got = jacobi(p, c, sc.ref, 100)
-        for role, s in (("plant", p), ("controller", c)):
-            tag = "_quadfmu_plant_" if role == "plant" else "_quadfmu_rhc_"
-            bundled = [m for name, m in list(sys.modules.items()) if name.startswith(tag)
-                       and getattr(m, "__file__", None)
-                       and Path(m.__file__).is_relative_to(s.unzipdir)]
-            assert len(bundled) >= 5, f"{role}: modules from its own resources"
+        for s, library in ((p, "plant"), (c, "controller")):
+            # The slave module and its package are named after the build: another
+            # extraction of the same FMU file may have imported them first.
+            slave = (Path(s.unzipdir) / "resources" / "slavemodule.txt").read_text().strip()
+            module = sys.modules[slave]
+            package = module.SlaveBase.__module__.rsplit(".", 1)[0]
+            bundled = sys.modules[f"{package}.{library}"]
+            assert Path(bundled.__file__).parts[-3:] == ("resources", package, f"{library}.py")
+            assert bundled is not getattr(quad_fmu, library)
     want = np.column_stack([columns(rows, STATE_NAMES), columns(rows, INPUT_NAMES)])[:100]
     assert np.array_equal(got, want)
 
