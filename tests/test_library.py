@@ -208,7 +208,9 @@ def test_newton_riccati_matches_schur():
         A, B, _ = bl1(x, u, P)
         fast = solver.solve(A, B)
         ref = solve_care_schur(A, B, np.eye(12), np.eye(4))
-        np.testing.assert_allclose(fast.L, ref.L, rtol=1e-10, atol=1e-10 * np.abs(ref.L).max())
+        # Newton stops at a relative residual of 1e-10: L to about 1e-9 of Schur's.
+        np.testing.assert_allclose(fast.L, ref.L, rtol=1e-8, atol=1e-9 * np.abs(ref.L).max())
+        np.testing.assert_allclose(fast.K, ref.K, rtol=1e-8, atol=1e-9 * np.abs(ref.K).max())
         assert fast.residual <= solver.tol
     assert fast.method == "newton"
 
