@@ -114,6 +114,7 @@ class _Unit:
         self.path = Path(path)
         self.role = role
         self.log: list[str] = []
+        self.logged = 0            # messages received so far (the list keeps the last 50)
         self.unzipdir: str | None = None
         self.fmu = None
         self._initialized = False
@@ -143,11 +144,11 @@ class _Unit:
                              instanceName=instance_name)
         self._callbacks = self._make_callbacks()
         try:
-            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
+            self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
         except Exception as exc:
             self.close()
-            raise CosimError(f"{self.path}: could not instantiate: {exc}; {self.last_log()}") \
-                from None
+            raise CosimError(f"{self.path}: could not instantiate: {exc}; "
+                             f"{self.messages_since(0)}") from None
         self._instantiated = True
 
     def _make_callbacks(self):
@@ -156,24 +157,29 @@ class _Unit:
                                fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
         def logger(env, instance, status, category, message):
-            text = message.decode("utf-8", "replace") if message else ""
+            # The message is a printf format; these FMUs log no arguments, only "%%".
+            text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
             self.log.append(text)
+            self.logged += 1
             del self.log[:-50]
 
+        # One logger per instance (FMPy's printf proxy keeps a single global
+        # target, which would send both FMUs' messages to the last one loaded).
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(logger)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-            addLoggerProxy(ctypes.byref(cb))       # formats printf-style messages
-        except Exception:
-            pass
-        self._logger = logger                      # keep the callback alive
+        self._logger = cb.logger                   # keep the callback alive
         return cb
 
-    def last_log(self) -> str:
-        return self.log[-1] if self.log else "no log message"
+    def messages_since(self, mark: int) -> str:
+        """The messages logged since ``self.logged`` was ``mark``, joined."""
+        new = [m.strip().replace("\n", " ")
+               for m in self.log[len(self.log) - min(self.logged - mark, len(self.log)):]]
+        # pythonfmu's runtime echoes every Python exception with a generic line;
+        # the slave's own message before it is the one that names the culprit.
+        own = [m for m in new if not m.startswith("Fatal py exception")]
+        return "; ".join(own or new) or "no log message"
 
     # -- value access by name, with value references resolved once ------------------
     def reals(self, names):
@@ -390,13 +396,14 @@ class CoSimulation:
         cp = controller_parameters(sc)
         cp.update(controller_parameters_extra or {})
         for unit, params in ((p, pp), (c, cp)):
+            mark = unit.logged
             try:
                 unit.initialize(t0, params)
             except CosimError:
                 raise
             except Exception as exc:
                 raise CosimError(f"{unit.path.name}: initialization failed: "
-                                 f"{unit.last_log()} ({exc})", None, t0) from None
+                                 f"{unit.messages_since(mark)} ({exc})", None, t0) from None
 
         # Value references and buffers, resolved once.
         plant_out_vr, plant_out = p.reals(p.outputs)
@@ -433,10 +440,12 @@ class CoSimulation:
             previous_handler = signal.signal(signal.SIGINT,
                                              lambda signum, frame: interrupted.append(signum))
         start = time.perf_counter()
+        marks = {p: p.logged, c: c.logged}
         try:
             for k in range(n + 1):
                 if interrupted:
                     raise KeyboardInterrupt
+                marks[p], marks[c] = p.logged, c.logged
                 t = t0 + k * delta
                 r = [float(v) for v in sc.ref(t)]
                 force = [float(v) for v in sc.force(t)] if has_force else [0.0, 0.0, 0.0]
@@ -481,8 +490,13 @@ class CoSimulation:
                 result, t) from None
         except Exception as exc:
             result = recorder.close()
+            what = str(exc).rstrip(".")
+            if hasattr(exc, "function") and hasattr(exc, "status"):
+                labels = ("ok", "warning", "discard", "error", "fatal", "pending")
+                what = f"{exc.function} returned {labels[exc.status] if 0 <= exc.status < 6 else exc.status}"
             raise CosimError(
-                f"{current.path.name}: {exc} at t = {t:.6g} s: {current.last_log()}",
+                f"{current.path.name}: {what} at t = {t:.6g} s: "
+                f"{current.messages_since(marks[current])}",
                 result, t) from None
         finally:
             if previous_handler is not None:

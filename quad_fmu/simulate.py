@@ -17,7 +17,8 @@ from typing import Callable, Protocol
 import numpy as np
 
 from .controller import ControlStep
-from .errors import ParameterError
+from .errors import InputError, ParameterError
+from .names import State
 from .plant import Plant
 from .records import RESULT_COLUMNS, to_structured
 
@@ -38,11 +39,16 @@ def _held(controller) -> int:
     return int(d.held) if d is not None else 0
 
 
+_POSITION = [State.x, State.y, State.z]
+
+
 def lost(x: np.ndarray, r: np.ndarray, abort_distance: float) -> bool:
     """True once the state is not finite or the vehicle is farther than
-    ``abort_distance`` [m] from the reference position."""
-    return not (np.all(np.isfinite(x)) and
-                np.linalg.norm(x[[0, 2, 4]] - r[:3]) <= abort_distance)
+    ``abort_distance`` [m] from a finite reference position."""
+    if not np.all(np.isfinite(x)):
+        return True
+    distance = np.linalg.norm(x[_POSITION] - r[:3])
+    return bool(distance > abort_distance)
 
 
 def check_timing(delta: float, stop: float, timing: str = "delayed") -> int:
@@ -92,6 +98,12 @@ def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *
     Returns
     -------
     numpy structured array with the columns of :data:`quad_fmu.records.RESULT_COLUMNS`.
+
+    Raises
+    ------
+    InputError
+        If the controller refuses its input (a non-finite reference, say); the
+        rows recorded so far are kept in the exception's ``result``.
     """
     n = check_timing(delta, stop, timing)
     if record_every < 1:
@@ -105,25 +117,29 @@ def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *
         rows.append((t, *x.tolist(), *w.tolist(), *r.tolist(), *fz.tolist(), *c.u.tolist(),
                      *c.w.tolist(), int(c.status), _held(controller)))
 
-    for k in range(n + 1):
-        t = t0 + k * delta
-        x = plant.x
-        r = np.asarray(reference(t), dtype=float)
-        fz = zero if force is None else np.asarray(force(t), dtype=float)
-        w = plant.rotor_speeds.copy()
-        if lost(x, r, abort_distance):
-            record(t, x, w, r, fz, controller.last)
-            break
-        y = x if measure is None else measure(t, x)
-        if instant and k < n:
-            controller.step(y, r)
-        current = controller.last
-        if k % record_every == 0 or k == n:
-            record(t, x, w, r, fz, current)
-        if k == n:
-            break
-        plant.set_input(current.u, fz)
-        if not instant:
-            controller.step(y, r)
-        plant.advance(delta)
+    try:
+        for k in range(n + 1):
+            t = t0 + k * delta
+            x = plant.x
+            r = np.asarray(reference(t), dtype=float)
+            fz = zero if force is None else np.asarray(force(t), dtype=float)
+            w = plant.rotor_speeds.copy()
+            if lost(x, r, abort_distance):
+                record(t, x, w, r, fz, controller.last)
+                break
+            y = x if measure is None else measure(t, x)
+            if instant and k < n:
+                controller.step(y, r)
+            current = controller.last
+            if k % record_every == 0 or k == n:
+                record(t, x, w, r, fz, current)
+            if k == n:
+                break
+            plant.set_input(current.u, fz)
+            if not instant:
+                controller.step(y, r)
+            plant.advance(delta)
+    except InputError as exc:
+        exc.result = to_structured(rows, RESULT_COLUMNS)
+        raise
     return to_structured(rows, RESULT_COLUMNS)

@@ -97,8 +97,9 @@ def test_fmu_error_mid_run_names_variable_and_time_and_keeps_rows(cosim, tmp_pat
 
 
 def test_plant_passed_as_controller_is_refused_by_name(built_fmus):
-    with pytest.raises(CosimError, match=r"QuadrotorPlant\.fmu: variable 'x' must be an input "
-                                         r"of the controller FMU, but it has causality 'output'"):
+    with pytest.raises(CosimError, match=r"RHCController\.fmu: variable 'u1' must be an input "
+                                         r"of the plant FMU, but it has causality 'output' "
+                                         r"\(is this the plant FMU\?\)"):
         CoSimulation(built_fmus["controller"], built_fmus["plant"]).close()
 
 
