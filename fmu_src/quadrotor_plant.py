@@ -14,6 +14,7 @@ from quad_fmu.names import (FORCE_NAMES, FORCE_UNIT, INPUT_DESCRIPTIONS, INPUT_N
                             INPUT_UNITS, ROTOR_NAMES, ROTOR_UNIT, STATE_DESCRIPTIONS,
                             STATE_NAMES, STATE_UNITS)
 from quad_fmu.dynamics import hover_input
+from quad_fmu.errors import ParameterError
 from quad_fmu.params import PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, VCCA2015, VehicleParams
 from quad_fmu.plant import DEFAULT_MAX_STEP, Actuator, Plant
 from quad_fmu.records import PLANT_OUTPUTS
@@ -48,6 +49,10 @@ VARIABLES: tuple[Var, ...] = (
                     "rotor speeds, clipped to [0, w_max], lagged by tau_motor, mapped back"),
     Var("tau_motor", "parameter", unit="s", start=0.0, min=0.0,
         description="motor time constant with rotor limits on (0: no lag)"),
+    *(Var(f"rotor_fraction{i}", "parameter", unit="1", start=1.0, min=0.0, max=1.0,
+          description=f"fraction of w_max that rotor {i} reaches with rotor limits on "
+                      f"(below 1: a weak rotor)")
+      for i in range(1, len(ROTOR_NAMES) + 1)),
     *(Var(f"{name}_start", "parameter", unit=unit, start=0.0, description=f"initial {text}")
       for name, unit, text in zip(STATE_NAMES, STATE_UNITS, STATE_DESCRIPTIONS)),
     Var("max_step", "parameter", unit="s", start=DEFAULT_MAX_STEP, min=0.0,
@@ -68,8 +73,13 @@ class QuadrotorPlant(SlaveBase):
 
     def build(self, values) -> Plant:
         params = VehicleParams(**{n: values[n] for n in VEHICLE}, w_max=values["w_max"])
+        fractions = [values[f"rotor_fraction{i}"] for i in range(1, len(ROTOR_NAMES) + 1)]
+        for i, fraction in enumerate(fractions, start=1):
+            if not 0.0 < fraction <= 1.0:
+                raise ParameterError(f"rotor_fraction{i} must be in (0, 1], got {fraction!r}")
         actuator = Actuator(params, rotor_limits=values["rotor_limits"],
-                            tau_motor=values["tau_motor"])
+                            tau_motor=values["tau_motor"],
+                            w_max=[params.w_max * f for f in fractions])
         x0 = [values[f"{n}_start"] for n in STATE_NAMES]
         return Plant(params, actuator, x0, max_step=values["max_step"])
 

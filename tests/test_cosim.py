@@ -202,3 +202,16 @@ def test_ctrl_c_keeps_a_readable_csv_and_says_where(built_fmus, tmp_path):
     assert times == sorted(times)
     for r in rows[1:]:
         [float(v) for v in r]
+
+
+@pytest.mark.parametrize("fault", ["weak-rotor", "motor-lag", "sensor-noise", "wind-turbulence",
+                                   "roll60"])
+def test_faults_through_the_fmus_match_the_in_process_simulator(cosim, fault):
+    from quad_fmu.scenarios import with_fault
+    sc = with_fault(scenario("hover"), fault).with_overrides(stop=4.0)
+    assert_same_trajectory(cosim.run(sc).result, sc.simulate())
+
+
+def test_weak_rotor_parameter_is_checked(cosim):
+    with pytest.raises(CosimError, match=r"rotor_fraction2 must be in \(0, 1\], got 1.5"):
+        cosim.run(scenario("hover"), plant_parameters_extra={"rotor_fraction2": 1.5})

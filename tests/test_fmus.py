@@ -178,7 +178,7 @@ def test_plant_variables_names_units_and_defaults(fmus):
     assert by_causality(md, "output") == list(PLANT_OUTPUTS) == list(STATE_NAMES + ROTOR_NAMES)
     assert set(by_causality(md, "parameter")) == {
         *VEHICLE, "w_max", "rotor_limits", "tau_motor", "max_step",
-        *(f"{n}_start" for n in STATE_NAMES)}
+        *(f"{n}_start" for n in STATE_NAMES), *(f"rotor_fraction{i}" for i in range(1, 5))}
     assert [v[n].unit for n in INPUT_NAMES] == list(INPUT_UNITS) == ["N", "N.m", "N.m", "N.m"]
     assert [v[n].unit for n in FORCE_NAMES] == [FORCE_UNIT] * 3
     assert [v[n].unit for n in STATE_NAMES] == list(STATE_UNITS)
