@@ -200,6 +200,11 @@ class SlaveBase(Fmi2Slave):
             ))
         self._real_inputs = tuple(v.name for v in self.VARIABLES
                                   if v.causality == "input" and v.type == "Real")
+        # Value reference -> name, for the per-step get/set fast paths below.
+        by_name = {var.name: vr for vr, var in self.vars.items()}
+        self._real_vrs = {by_name[v.name]: v.name for v in self.VARIABLES if v.type == "Real"}
+        self._input_vrs = {by_name[v.name]: v.name for v in self.VARIABLES
+                           if v.causality == "input" and v.type == "Real"}
         self._initialized = False
         self._core = None
         _release_runtime_at_exit(self.resources, type(self).__name__)
@@ -225,6 +230,24 @@ class SlaveBase(Fmi2Slave):
         raise NotImplementedError
 
     # -- values ------------------------------------------------------------------------
+
+    def _get_real(self, vrs):
+        # The per-step path: one dict look-up a value; anything unusual (a value
+        # reference that is not a Real) goes to pythonfmu's checked path.
+        names, values = self._real_vrs, self._values
+        try:
+            return [values[names[vr]] for vr in vrs]
+        except KeyError:
+            return Fmi2Slave.get_real(self, vrs)
+
+    def _set_real(self, vrs, values):
+        inputs, store = self._input_vrs, self._values
+        for vr, value in zip(vrs, values):
+            name = inputs.get(vr)
+            if name is None:            # parameters and errors: the checked path
+                Fmi2Slave.set_real(self, [vr], [value])
+            else:
+                store[name] = float(value)
 
     def _set(self, name: str, value) -> None:
         spec = self._specs[name]
@@ -318,11 +341,11 @@ class SlaveBase(Fmi2Slave):
     def terminate(self) -> None:
         pass
 
-    get_real = _raises_to_runtime(Fmi2Slave.get_real)
+    get_real = _raises_to_runtime(_get_real)
     get_integer = _raises_to_runtime(Fmi2Slave.get_integer)
     get_boolean = _raises_to_runtime(Fmi2Slave.get_boolean)
     get_string = _raises_to_runtime(Fmi2Slave.get_string)
-    set_real = _raises_to_runtime(Fmi2Slave.set_real)
+    set_real = _raises_to_runtime(_set_real)
     set_integer = _raises_to_runtime(Fmi2Slave.set_integer)
     set_boolean = _raises_to_runtime(Fmi2Slave.set_boolean)
     set_string = _raises_to_runtime(Fmi2Slave.set_string)
