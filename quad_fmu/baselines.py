@@ -13,13 +13,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .checks import finite_vector, weight_matrix
-from .controller import ControlStep, Status
-from .dynamics import (hover_input, hover_state, mixer, rotor_speeds_from_u,
-                       u_from_rotor_speeds)
+from .checks import weight_matrix
+from .controller import (ControlStep, Status, checked_measurement, hover_step,
+                         limited_step)
+from .dynamics import hover_input, hover_state, mixer, rotor_speeds_from_u
 from .errors import ParameterError
 from .linear_models import bl1, output_matrix
-from .names import N_INPUTS, N_OUTPUTS, N_STATES, REFERENCE_NAMES, STATE_NAMES
+from .names import N_INPUTS, N_OUTPUTS, N_STATES
 from .names import State as S
 from .params import VCCA2015, VehicleParams
 from .riccati import solve_care_schur
@@ -52,23 +52,18 @@ class HoverLQR:
         self.reset()
 
     def reset(self) -> None:
-        u = hover_input(self.params)
-        self._last = ControlStep(u, rotor_speeds_from_u(u, self.params)[0], Status.OK)
+        self._last = hover_step(self.params)
 
     @property
     def last(self) -> ControlStep:
         return self._last
 
     def step(self, x: np.ndarray, y_ref: np.ndarray) -> ControlStep:
-        x = finite_vector("x", x, N_STATES, STATE_NAMES)
-        y_ref = finite_vector("y_ref", y_ref, N_OUTPUTS, REFERENCE_NAMES)
+        x, y_ref = checked_measurement(x, y_ref)
         steady = self._F_inv @ np.concatenate((-self._e, y_ref))
         x_s, u_s = steady[:N_STATES], steady[N_STATES:]
-        u = u_s - self.K @ (x - x_s)
-        w, saturated = rotor_speeds_from_u(u, self.params)
-        if saturated and self.rotor_limits:
-            u = u_from_rotor_speeds(w, self.params)
-        self._last = ControlStep(u, w, Status.SATURATED if saturated else Status.OK)
+        self._last = limited_step(u_s - self.K @ (x - x_s), self.params, None,
+                                  self.rotor_limits)
         return self._last
 
 
@@ -205,9 +200,7 @@ class CascadedPID:
 
     def reset(self) -> None:
         """Hover input, integrators at zero."""
-        u = hover_input(self.params)
-        self._last = ControlStep(u, rotor_speeds_from_u(u, self.params, self.w_max)[0],
-                                 Status.OK)
+        self._last = hover_step(self.params, self.w_max)
         self._integral = np.zeros(3)
 
     @property
@@ -215,8 +208,7 @@ class CascadedPID:
         return self._last
 
     def step(self, x: np.ndarray, y_ref: np.ndarray) -> ControlStep:
-        x = finite_vector("x", x, N_STATES, STATE_NAMES)
-        y_ref = finite_vector("y_ref", y_ref, N_OUTPUTS, REFERENCE_NAMES)
+        x, y_ref = checked_measurement(x, y_ref)
         p = self.params
         pos = x[[S.x, S.y, S.z]]
         vel = x[[S.x_dot, S.y_dot, S.z_dot]]

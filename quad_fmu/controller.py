@@ -60,6 +60,27 @@ class ControlStep:
     status: Status
 
 
+def hover_step(params: VehicleParams, w_max=None) -> ControlStep:
+    """The hover input (m g, 0, 0, 0) as a step: what every controller outputs first."""
+    u = hover_input(params)
+    return ControlStep(u, rotor_speeds_from_u(u, params, w_max)[0], Status.OK)
+
+
+def checked_measurement(x, y_ref) -> tuple[np.ndarray, np.ndarray]:
+    """x (12,) and y_ref (4,) as float arrays; InputError naming a bad entry."""
+    return (finite_vector("x", x, N_STATES, STATE_NAMES),
+            finite_vector("y_ref", y_ref, N_OUTPUTS, REFERENCE_NAMES))
+
+
+def limited_step(u: np.ndarray, params: VehicleParams, w_max, rotor_limits: bool) -> ControlStep:
+    """The step for a computed u: its rotor speeds, and with rotor limits on, the u
+    those clipped speeds produce; SATURATED where the rotors cannot give u."""
+    w, saturated = rotor_speeds_from_u(u, params, w_max)
+    if saturated and rotor_limits:
+        u = u_from_rotor_speeds(w, params)
+    return ControlStep(u, w, Status.SATURATED if saturated else Status.OK)
+
+
 @dataclass
 class Diagnostics:
     """Numbers from the last step and counts since construction or reset.
@@ -147,9 +168,7 @@ class RecedingHorizonController:
 
     def reset(self) -> None:
         """Back to the initial state: hover input, no warm start, zero counts."""
-        u = hover_input(self.params)
-        w, _ = rotor_speeds_from_u(u, self.params, self.w_max)
-        self._last = ControlStep(u, w, Status.OK)
+        self._last = hover_step(self.params, self.w_max)
         self._riccati.reset()
         self.diagnostics = Diagnostics()
 
@@ -197,8 +216,7 @@ class RecedingHorizonController:
         InputError
             If x or y_ref is not finite or has the wrong shape.
         """
-        x = finite_vector("x", x, N_STATES, STATE_NAMES)
-        y_ref = finite_vector("y_ref", y_ref, N_OUTPUTS, REFERENCE_NAMES)
+        x, y_ref = checked_measurement(x, y_ref)
         d = self.diagnostics
         d.steps += 1
         u_v = self._last.u
@@ -231,13 +249,10 @@ class RecedingHorizonController:
             return self._hold(Status.RICCATI_FAILED_HELD)
         d.riccati_residual = sol.residual
         d.worst_riccati_residual = max(d.worst_riccati_residual, sol.residual)
-        u = u_s - sol.K @ (x - x_s)
-        w, saturated = rotor_speeds_from_u(u, self.params, self.w_max)
-        if saturated:
+        self._last = limited_step(u_s - sol.K @ (x - x_s), self.params, self.w_max,
+                                  self.rotor_limits)
+        if self._last.status is Status.SATURATED:
             d.saturated += 1
-            if self.rotor_limits:
-                u = u_from_rotor_speeds(w, self.params)
-        self._last = ControlStep(u, w, Status.SATURATED if saturated else Status.OK)
         return self._last
 
     def _hold(self, status: Status) -> ControlStep:

@@ -16,15 +16,7 @@ import numpy as np
 
 from .errors import ParameterError
 from .names import N_STATES
-
-
-def _ramp(t: float, a: float, b: float) -> float:
-    """0 before a, 1 after b, a cosine blend between."""
-    if t <= a:
-        return 0.0
-    if t >= b:
-        return 1.0
-    return 0.5 - 0.5 * math.cos(math.pi * (t - a) / (b - a))
+from .references import cosine_ramp
 
 
 def no_force(t: float) -> np.ndarray:
@@ -54,8 +46,8 @@ class GustPulse:
     ramp: float = 0.5
 
     def __call__(self, t: float) -> np.ndarray:
-        s = _ramp(t, self.start, self.start + self.ramp) - _ramp(t, self.end - self.ramp,
-                                                                 self.end)
+        s = (cosine_ramp(t, self.start, self.start + self.ramp)
+             - cosine_ramp(t, self.end - self.ramp, self.end))
         return s * np.array(self.force)
 
 

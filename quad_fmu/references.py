@@ -98,7 +98,7 @@ def _figure8(t: float, a: float = 1.0, period: float = 20.0) -> np.ndarray:
     return np.array((a * math.sin(w * t), 0.5 * a * math.sin(2.0 * w * t), 1.0, 0.0))
 
 
-def _ramp(t: float, t0: float, t1: float) -> float:
+def cosine_ramp(t: float, t0: float, t1: float) -> float:
     """0 before t0, 1 after t1, a smooth (cosine) blend between."""
     if t <= t0:
         return 0.0
@@ -109,7 +109,7 @@ def _ramp(t: float, t0: float, t1: float) -> float:
 
 def _yaw180(t: float) -> np.ndarray:
     """Yaw from 0 to pi between 1 s and 6 s while flying 2 m along x, 1 m up."""
-    s = _ramp(t, 1.0, 6.0)
+    s = cosine_ramp(t, 1.0, 6.0)
     return np.array((2.0 * s, 0.0, 1.0 * s, math.pi * s))
 
 
