@@ -15,7 +15,6 @@ import pytest
 from quad_fmu.cli import main
 from quad_fmu.cosim import CoSimulation, CosimError, cosimulate
 from quad_fmu.metrics import tracking_metrics
-from quad_fmu.names import STATE_NAMES
 from quad_fmu.records import RESULT_COLUMNS
 from quad_fmu.references import Reference, reference
 from quad_fmu.scenarios import SCENARIOS, scenario

@@ -29,13 +29,13 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from quad_fmu.build import FMUS, build_fmus, fmus_stale
+from quad_fmu.build import FMUS, fmus_stale
 from quad_fmu.controller import RecedingHorizonController, Status
 from quad_fmu.dynamics import f, hover_input
 from quad_fmu.names import (FORCE_NAMES, FORCE_UNIT, INPUT_NAMES, INPUT_UNITS, OUTPUT_UNITS,
                             REFERENCE_NAMES, ROTOR_NAMES, ROTOR_UNIT, STATE_NAMES, STATE_UNITS,
                             State)
-from quad_fmu.params import PARAMETER_UNITS, VCCA2015, VehicleParams
+from quad_fmu.params import PARAMETER_UNITS, VCCA2015
 from quad_fmu.plant import DEFAULT_MAX_STEP, Actuator, Plant
 from quad_fmu.records import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, PLANT_OUTPUTS
 from quad_fmu.scenarios import scenario
