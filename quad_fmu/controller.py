@@ -240,6 +240,9 @@ class RecedingHorizonController:
         rhs[:N_STATES] = -e
         rhs[N_STATES:] = y_ref
         steady, _ = dgetrs(lu, piv, rhs)
+        if not np.isfinite(steady).all():      # e overflowed: no usable steady state
+            d.singular_F += 1
+            return self._hold(Status.SINGULAR_F_HELD)
         x_s, u_s = steady[:N_STATES], steady[N_STATES:]
         try:
             sol = self._riccati.solve(A, B)
@@ -249,8 +252,11 @@ class RecedingHorizonController:
             return self._hold(Status.RICCATI_FAILED_HELD)
         d.riccati_residual = sol.residual
         d.worst_riccati_residual = max(d.worst_riccati_residual, sol.residual)
-        self._last = limited_step(u_s - sol.K @ (x - x_s), self.params, self.w_max,
-                                  self.rotor_limits)
+        u = u_s - sol.K @ (x - x_s)
+        if not np.isfinite(u).all():
+            d.riccati_failed += 1
+            return self._hold(Status.RICCATI_FAILED_HELD)
+        self._last = limited_step(u, self.params, self.w_max, self.rotor_limits)
         if self._last.status is Status.SATURATED:
             d.saturated += 1
         return self._last

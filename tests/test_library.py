@@ -3,6 +3,7 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from quad_fmu import (HoverLQR, InputError, ParameterError, RecedingHorizonController, Status,
                       VCCA2015, LUUKKONEN2011, VehicleParams, f, hover_input, reference,
@@ -378,3 +379,19 @@ def test_settling_time_metric_on_a_known_signal():
     v = 1 - np.exp(-t)           # reaches 2 % at t = ln 50 = 3.912
     ts = settling_time(t, v, 0.0, 1.0, 1.0, 11.0)
     assert ts == pytest.approx(math.log(50), abs=0.011)
+
+
+finite = st.floats(allow_nan=False, allow_infinity=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(model=st.sampled_from(["BL1", "BL2", "SDC"]), rotor_limits=st.booleans(),
+       x=st.lists(finite, min_size=12, max_size=12), y=st.lists(finite, min_size=4, max_size=4))
+def test_controller_never_raises_and_returns_a_finite_control(model, rotor_limits, x, y):
+    c = RecedingHorizonController(model=model, rotor_limits=rotor_limits)
+    with np.errstate(all="ignore"):
+        for _ in range(2):
+            step = c.step(np.array(x), np.array(y))
+            assert isinstance(step.status, Status)
+            assert np.all(np.isfinite(step.u)) and np.all(np.isfinite(step.w))
+            assert np.all(step.w >= 0) and np.all(step.w <= c.params.w_max)
