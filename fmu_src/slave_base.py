@@ -30,6 +30,11 @@ destructor: pythonfmu issue 229), which can abort a Python host at exit. In a
 Python host, each slave therefore has the runtime release that guard from
 Python's ``atexit``, before the C exit handlers run (:func:`_release_runtime_at_exit`).
 
+The runtime also inserts the FMU's resources folder at the front of ``sys.path``
+on every instantiation and never removes it; each instance removes its own
+entry once the bundled modules are imported (:func:`_forget_resources_path`),
+so loading and freeing FMUs leaves the host's ``sys.path`` as it was.
+
 The build (``quad_fmu.build``) bundles this module into each FMU under the
 FMU's own package name and rewrites its ``pythonfmu`` and ``quad_fmu`` imports
 to the bundled copies.
@@ -149,6 +154,22 @@ def _release_runtime(path: str) -> None:
         pass
 
 
+def _forget_resources_path(resources: str | None) -> None:
+    """Take out of ``sys.path`` the entry the runtime put first for this instance.
+
+    The runtime inserts the resources folder at ``sys.path[0]`` on every
+    instantiation, imports the slave module and calls the constructor; it never
+    takes the entry out. The bundled modules are imported by then (and import
+    one another through their package), so the entry is dropped here, with the
+    import system's cached finder for it. On a reset the runtime constructs the
+    instance again without inserting anything, and nothing is dropped.
+    """
+    if resources and sys.path and sys.path[0] == resources:
+        del sys.path[0]
+        if resources not in sys.path:
+            sys.path_importer_cache.pop(resources, None)
+
+
 def _raises_to_runtime(method):
     """Wrap an FMI entry point whose exceptions reach the runtime: log, pin, re-raise."""
 
@@ -207,6 +228,7 @@ class SlaveBase(Fmi2Slave):
                            if v.causality == "input" and v.type == "Real"}
         self._initialized = False
         self._core = None
+        _forget_resources_path(self.resources)
         _release_runtime_at_exit(self.resources, type(self).__name__)
         try:
             # The defaults are valid: the outputs before initialization are theirs.
