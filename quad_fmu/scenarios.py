@@ -171,6 +171,9 @@ _SCENARIOS = (
              controller_changes={"m": 0.06}),
     Scenario("rotor-limits", "the step scenario with rotor limits (w_max = 2 x hover) on in "
              "plant and controller", rotor_limits=True),
+    Scenario("rotor-limits-tuned", "the rotor-limits scenario with torque weights raised to "
+             "R = diag(1, 1000, 1000, 1000) (the paper's open problem: weights that respect "
+             "the rotors)", rotor_limits=True, r=(1.0, 1000.0, 1000.0, 1000.0)),
 )
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in _SCENARIOS}
 

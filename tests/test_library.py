@@ -342,6 +342,16 @@ def test_rotor_limits_saturate_without_raising_or_nan():
     assert m.diverged
 
 
+def test_torque_weights_make_the_step_scenario_fly_under_rotor_limits():
+    from quad_fmu.scenarios import scenario
+    sc = scenario("rotor-limits-tuned")
+    ctrl = sc.make_controller()
+    m = tracking_metrics(sc.simulate(ctrl), sc.ref.steps, stop=sc.stop)
+    assert not m.diverged and ctrl.diagnostics.held == 0
+    for step, ts in m.settling_time.items():
+        assert ts is not None and ts <= 15.0, f"{step} settles in {ts}"
+
+
 def test_large_yaw_rhc_converges_where_hover_lqr_fails():
     ref = reference("yaw180")
     rhc = simulate(RecedingHorizonController(), ref, stop=15.0)
