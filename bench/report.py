@@ -97,8 +97,33 @@ def speed_summary(speed: dict) -> list[str]:
                          f"slope {once['slope_kb_per_run']:.2f} kB/run; sys.path grew by "
                          f"{mem.get('sys_path_growth')} entries over the {mem['runs']} loads",
                          "report", "—"])
+        if "slave_classes_alive" in mem:
+            rows.append(["5", f"what the {mem['runs']} loads leave behind",
+                         f"{_num(mem['fmu']['python_blocks_per_run'])} Python blocks/load",
+                         f"{mem['slave_classes_alive']} slave classes alive (2 with nothing "
+                         "left over): pythonfmu's runtime executes the slave module again at "
+                         "every instantiation and keeps what that makes", "report", "—"])
     elif mem:
         rows.append(["5", "memory", "not done", mem.get("not_done") or mem.get("error", ""),
+                     "", "—"])
+    lr = speed.get("long_run")
+    if lr and "error" not in lr and "not_done" not in lr:
+        trace = ", ".join(f"{100 * s['fraction']:.0f} % {s['rss_kb'] / 1024:.1f}"
+                          for s in lr["samples"])
+        rows.append(["5", f"{lr['stop_s']:g} s flight through the FMUs (`{lr['scenario']}`, "
+                     f"{lr['steps']} steps, record every {lr['record_every']}, CSV as it "
+                     "goes): peak resident memory", f"{lr['peak_rss_kb'] / 1024:.1f} MiB",
+                     f"RSS [MiB] at {trace}; {lr['rows']} rows, real-time factor "
+                     f"{_num(lr['real_time_factor'])}x",
+                     f"growth 10 % -> end <= record + noise "
+                     f"({lr['allowed_growth_kb']:.0f} kB)",
+                     f"{_met(lr['met'])} ({lr['growth_10_to_100_kb']:.0f} kB)"])
+        for name, d in lr.get("disturbances", {}).items():
+            rows.append(["5", f"memory kept by {name} per simulated hour (alone)",
+                         f"{d['rss_growth_kb_per_hour'] / 1024:.1f} MiB",
+                         f"{d['periods']} periods", "report", "—"])
+    elif lr:
+        rows.append(["5", "long flight", "not done", lr.get("not_done") or lr.get("error", ""),
                      "", "—"])
     return _table(["#", "measurement", "median", "spread", "target", "verdict"], rows)
 
@@ -205,6 +230,59 @@ def tracking_tables(tracking: dict) -> list[str]:
     return out
 
 
+def _faults_cell(row: dict) -> str:
+    if row["exception"]:
+        return f"**exception** {row['exception']}"
+    return f"**non-finite** {', '.join(row['non_finite'])}" if row["non_finite"] else "none"
+
+
+def reliability_tables(rel: dict) -> list[str]:
+    s = rel["summary"]
+    out = [f"{s['runs']} runs: {s['exceptions']} raised an exception, "
+           f"{s['runs_with_non_finite_values']} recorded a value that is not finite; "
+           f"diverged: {', '.join(f'`{d}`' for d in s['diverged']) or 'none'}."]
+    for base, b in rel["bases"].items():
+        out += ["", f"#### `{base}`: {b['description']} ({b['stop']:g} s, delta = "
+                f"{b['delta']:g} s)", ""]
+        rows = []
+        for name, r in b["faults"].items():
+            if r["exception"]:
+                rows.append([f"`{name}`", "—", "—", "—", "—", "—", "—", "—", "—", "—",
+                             _faults_cell(r)])
+                continue
+            rm = r["rmse"]
+            diverged = (f"**yes** (at {r['end_time']:g} s)" if r["end_time"] < b["stop"] - 1e-9
+                        else "**yes**") if r["diverged"] else "no"
+            rows.append([f"`{name}`", diverged, _num(rm["x"]), _num(rm["y"]), _num(rm["z"]),
+                         _num(rm["psi"]), _num(r["max_position_error"]), str(r["held"]),
+                         f"{r['saturated']} / {r['steps']}",
+                         _num(r["worst_riccati_residual"]), _faults_cell(r)])
+        out += _table(["fault", "diverged", "RMSE x [m]", "RMSE y [m]", "RMSE z [m]",
+                       "RMSE psi [rad]", "max pos. err. [m]", "held", "saturated / steps",
+                       "worst Riccati residual", "exception, non-finite"], rows)
+    fmu = rel.get("fmu", {})
+    out += ["", "#### Through the FMUs (FMPy master, Jacobi, loaded once and reset "
+            "between runs)", ""]
+    if "faults" not in fmu:
+        out.append(f"Not done: {fmu.get('not_done') or fmu.get('error', '')}")
+        return out
+    rows = []
+    for name, c in fmu["faults"].items():
+        if c["error"]:
+            rows.append([f"`{fmu['base']}+{name}`", f"**CosimError** {c['error']}", "—", "—",
+                         "—", "—", "—"])
+            continue
+        same = ("**bit for bit**" if c["identical_to_in_process"] else
+                f"differs by {_num(c['max_difference_to_in_process'])}")
+        rows.append([f"`{fmu['base']}+{name}`", f"{c['steps']}" + (" (stopped early)" if
+                     c["stopped_early"] else ""), "**yes**" if c["diverged"] else "no",
+                     str(c["held"]), str(c["saturated"]),
+                     ", ".join(c["non_finite"]) or "none", same])
+    out += _table(["scenario", "steps", "diverged", "held", "saturated", "non-finite",
+                   "against the in-process run"], rows)
+    return out
+
+
 def markdown(data: dict) -> str:
     env = data["environment"]
     lines = [f"# quad-fmu bench ({'quick' if data['quick'] else 'full'})", "",
@@ -229,4 +307,18 @@ def markdown(data: dict) -> str:
     lines += tracking_tables(data["tracking"])
     if data["tracking"].get("plots"):
         lines += ["", "Plots: " + ", ".join(f"`{p}`" for p in data["tracking"]["plots"])]
+    rel = data.get("reliability")
+    if rel:
+        lines += ["", "## Reliability", "",
+                  "Every named fault (`quad_fmu.scenarios.FAULTS`) with the receding-horizon "
+                  "controller (BL1, Q = I, R = I), in process: on `hover`, and on the paper's "
+                  "steps (`vcca2015-fig3`) except the actuator faults (they switch rotor "
+                  "limits on, with which the step scenario alone already loses the vehicle: "
+                  "the `rotor-limits` scenario above); `none` is the base without a fault. "
+                  "`held` = steps whose control was held, `saturated` = steps whose command "
+                  "needed rotor speeds outside [0, w_max], worst Riccati residual = the "
+                  "largest relative residual of any solve in the run.", ""]
+        lines += reliability_tables(rel)
+        if rel.get("plots"):
+            lines += ["", "Plots: " + ", ".join(f"`{p}`" for p in rel["plots"])]
     return "\n".join(lines) + "\n"

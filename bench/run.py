@@ -1,4 +1,4 @@
-"""The whole bench: tracking quality and speed, written to bench.json and bench.md.
+"""The whole bench: tracking quality, speed and reliability, written to bench.json and bench.md.
 
 ``run_bench`` is what ``quad-fmu bench [--quick] [--out DIR]`` calls;
 ``python -m bench.run [--quick] [--out DIR]`` does the same (building the FMUs
@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import memory, speed, tracking
+from . import memory, reliability, speed, tracking
 from .report import markdown
 from .timing import blas_threads, environment, limit_blas_threads
 
@@ -23,10 +23,10 @@ from .timing import blas_threads, environment, limit_blas_threads
 SIZES = {
     False: {"step_steps": 2000, "step_repeats": 7, "closed_loop_repeats": 3,
             "closed_loop_stop": None, "fmu_repeats": 5, "memory_runs": 100,
-            "profile_steps": 2000},
+            "profile_steps": 2000, "long_run_stop": 3600.0},
     True: {"step_steps": 500, "step_repeats": 3, "closed_loop_repeats": 2,
            "closed_loop_stop": 5.0, "fmu_repeats": 2, "memory_runs": 10,
-           "profile_steps": 500},
+           "profile_steps": 500, "long_run_stop": 360.0},
 }
 
 
@@ -109,7 +109,8 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
             f"{size['step_repeats']} repeats, naive closed loop timed over the first "
             f"{size['closed_loop_stop']:g} s x {size['closed_loop_repeats']}, "
             f"{size['fmu_repeats']} FMU runs, memory over {size['memory_runs']} runs "
-            "(not 100); the tracking table is complete.")
+            f"(not 100), long flight of {size['long_run_stop']:g} s (not one hour); the "
+            "tracking and reliability tables are complete.")
 
     log("tracking: every scenario x every controller")
     data["tracking"] = tracking.run_tracking(plot=plot, out_dir=out_dir, log=log)
@@ -136,7 +137,9 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
     if reason:
         sp["fmu"] = {"not_done": reason}
         sp["memory"] = {"not_done": reason}
-        data["notes"].append(f"parts 2, 3, 5 not done: {reason}")
+        sp["long_run"] = {"not_done": reason}
+        data["notes"].append(f"parts 2, 3, 5 and the FMU part of the reliability table not "
+                             f"done: {reason}")
     else:
         data["fmus"] = {"plant": str(plant), "controller": str(ctrl)}
         log("speed 2, 3: closed loop through the FMUs")
@@ -150,6 +153,16 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
             sp["memory"] = memory.memory_bench(plant, ctrl, size["memory_runs"])
         except Exception as exc:
             sp["memory"] = {"error": f"{type(exc).__name__}: {exc}"}
+        log(f"speed 5: a {size['long_run_stop']:g} s flight through the FMUs (subprocess)")
+        try:
+            sp["long_run"] = memory.long_run_bench(plant, ctrl, size["long_run_stop"])
+        except Exception as exc:
+            sp["long_run"] = {"error": f"{type(exc).__name__}: {exc}"}
+
+    log("reliability: every fault, in process; a few through the FMUs")
+    data["reliability"] = reliability.run_reliability(
+        plant_fmu=None if reason else plant, controller_fmu=None if reason else ctrl,
+        plot=plot, out_dir=out_dir, log=log)
 
     data["blas_threads_end"] = blas_threads()
     data["load_average_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
