@@ -58,7 +58,9 @@ class Turbulence:
     F_k+1 = a F_k + sqrt(1 - a^2) sigma n_k with a = exp(-delta / tau) and n_k
     standard normal from ``numpy.random.default_rng(seed)``, so its stationary
     standard deviation is ``sigma`` and its correlation time ``tau``. Samples
-    are made in order and kept, so the force is a pure function of t.
+    are made in order from the seed and only the latest is kept (an earlier t
+    makes the sequence again), so the force is a pure function of t at
+    constant memory.
 
     Parameters
     ----------
@@ -77,16 +79,23 @@ class Turbulence:
             raise ParameterError("tau and delta must be positive")
         self.sigma, self.tau, self.seed, self.delta = sigma, float(tau), int(seed), float(delta)
         self._a = math.exp(-delta / tau)
+        self._b = math.sqrt(1.0 - self._a ** 2)
+        self._restart()
+
+    def _restart(self) -> None:
         self._rng = np.random.default_rng(self.seed)
-        self._samples = [self.sigma * self._rng.standard_normal(3)]
+        self._k = 0
+        self._sample = self.sigma * self._rng.standard_normal(3)
 
     def __call__(self, t: float) -> np.ndarray:
         k = max(0, int(math.floor(t / self.delta + 1e-9)))
-        b = math.sqrt(1.0 - self._a ** 2)
-        while len(self._samples) <= k:
-            self._samples.append(self._a * self._samples[-1]
-                                 + b * self.sigma * self._rng.standard_normal(3))
-        return self._samples[k].copy()
+        if k < self._k:             # an earlier time: make the sequence again
+            self._restart()
+        while self._k < k:          # only the latest sample is kept
+            self._sample = (self._a * self._sample
+                            + self._b * self.sigma * self._rng.standard_normal(3))
+            self._k += 1
+        return self._sample.copy()
 
     def __repr__(self) -> str:
         return (f"Turbulence(sigma={tuple(self.sigma)}, tau={self.tau}, seed={self.seed}, "

@@ -72,7 +72,14 @@ def _rotor_maps(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
         (d, -d, d, -d),
     ))
     M.flags.writeable = False
-    M_inv = np.linalg.inv(M)
+    # The inverse in closed form (exact, and finite wherever 1/b, 1/(b l), 1/d are).
+    a, c, e = 0.25 / b, 0.5 / bl, 0.25 / d
+    M_inv = np.array((
+        (a, 0.0, -c, e),
+        (a, -c, 0.0, -e),
+        (a, 0.0, c, e),
+        (a, c, 0.0, -e),
+    ))
     M_inv.flags.writeable = False
     return M, M_inv
 

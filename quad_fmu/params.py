@@ -36,7 +36,8 @@ class VehicleParams:
     ------
     ParameterError
         If a value is not finite, if m, Ix, Iy, Iz, b, l, d or w_max is not
-        positive, or if w_max does not exceed the hover rotor speed.
+        positive, if b, b l, d, m or an inertia is so small or so large that its
+        reciprocal is not finite, or if w_max does not exceed the hover rotor speed.
     """
 
     b: float
@@ -63,6 +64,13 @@ class VehicleParams:
             if f.name != "g" and value <= 0.0:
                 raise ParameterError(f"{f.name} must be positive, got {value!r}")
             object.__setattr__(self, f.name, value)
+        # The rotor map (eq. 4) and the dynamics divide by these.
+        for label, value in (("b", self.b), ("b * l", self.b * self.l), ("d", self.d),
+                             ("m", self.m), ("Ix", self.Ix), ("Iy", self.Iy), ("Iz", self.Iz)):
+            if not (math.isfinite(value) and value > 0.0 and math.isfinite(1.0 / value)):
+                raise ParameterError(
+                    f"{label} = {value!r} is out of range: it and its reciprocal must be "
+                    f"positive and finite")
         hover = self.hover_speed
         if self.w_max is None:
             object.__setattr__(self, "w_max", W_MAX_HOVER_RATIO * hover)

@@ -25,6 +25,9 @@ from .params import VCCA2015, VehicleParams
 
 #: Default largest inner integration step [s]; see tests for its accuracy.
 DEFAULT_MAX_STEP = 0.005
+#: A communication step needing more inner steps than this is refused (it would
+#: keep the host waiting for minutes).
+MAX_INNER_STEPS = 100_000
 
 
 class Actuator:
@@ -151,7 +154,28 @@ class Plant:
             raise InputError(f"step size must be finite and >= 0, got {h!r}")
         if h == 0.0:
             return self.x
-        n = max(1, math.ceil(h / self.max_step - 1e-9))
+        ratio = h / self.max_step
+        if not ratio <= MAX_INNER_STEPS:
+            raise InputError(
+                f"step size {h!r} needs more than {MAX_INNER_STEPS} inner steps of max_step "
+                f"= {self.max_step!r}; use a shorter communication step or a larger max_step")
+        n = max(1, math.ceil(ratio - 1e-9))
+        try:
+            with np.errstate(over="ignore", invalid="ignore"):
+                x = self._integrate(h, n)
+            bad = [name for name, v in zip(STATE_NAMES, x.tolist()) if not math.isfinite(v)]
+        except (ValueError, OverflowError):        # math.sin(inf) and the like
+            bad = ["the attitude"]
+        if bad:
+            inputs = ", ".join(f"{name}={v!r}" for name, v in
+                               zip(INPUT_NAMES, self.actuator.applied(0.0).tolist()))
+            raise InputError(f"{bad[0]} overflowed over the step of {h!r} s with inputs "
+                             f"{inputs}; step refused")
+        self.actuator.advance(h)
+        self.x = x
+        return x
+
+    def _integrate(self, h: float, n: int) -> np.ndarray:
         hs = h / n
         p, act = self.params, self.actuator
         force = self.force if self.force.any() else None
@@ -173,8 +197,6 @@ class Plant:
                 k3 = f(x + 0.5 * hs * k2, u, p, force)
                 k4 = f(x + hs * k3, u, p, force)
                 x = x + hs / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
-        act.advance(h)
-        self.x = x
         return x
 
     def get_state(self) -> tuple:

@@ -233,9 +233,10 @@ FAULTS: dict[str, Fault] = {
     "weak-rotor": Fault("rotor limits on, rotor 1 limited to half its speed",
                         lambda sc: {"rotor_limits": True,
                                     "rotor_fraction": (0.5, 1.0, 1.0, 1.0)}),
-    "low-rotor-limit": Fault("rotor limits on, w_max only 5 % above hover",
+    "low-rotor-limit": Fault("rotor limits on, w_max only 0.1 % above hover: the rotors "
+                             "saturate at almost every step",
                              lambda sc: {"rotor_limits": True,
-                                         "w_max": 1.05 * sc.plant_params.hover_speed}),
+                                         "w_max": 1.001 * sc.plant_params.hover_speed}),
     "far-start": Fault("start 5 m from the reference", lambda sc: {"x0": _X0_FAR}),
     "roll60": Fault("start rolled 60 degrees", lambda sc: {"x0": _X0_ROLL}),
     "yaw-spin": Fault("start spinning at 5 rad/s in yaw", lambda sc: {"x0": _X0_SPIN}),

@@ -27,7 +27,9 @@ def test_turbulence_is_seeded_held_per_period_and_has_its_statistics():
     a, b = Turbulence(seed=3), Turbulence(seed=3)
     times = np.arange(0, 200, 0.01)
     fa = np.array([a(t) for t in times])
-    np.testing.assert_array_equal(fa, np.array([b(t) for t in times[::-1]])[::-1])
+    np.testing.assert_array_equal(fa, np.array([b(t) for t in times]))
+    for t in (150.0, 3.0, 0.0, 199.99):             # out of order: the same values
+        np.testing.assert_array_equal(b(t), fa[int(round(t / 0.01))])
     np.testing.assert_array_equal(a(1.234), a(1.2301))        # held over the period
     other = Turbulence(seed=4)
     assert not np.array_equal(fa, np.array([other(t) for t in times]))

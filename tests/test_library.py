@@ -405,3 +405,33 @@ def test_controller_never_raises_and_returns_a_finite_control(model, rotor_limit
             assert isinstance(step.status, Status)
             assert np.all(np.isfinite(step.u)) and np.all(np.isfinite(step.w))
             assert np.all(step.w >= 0) and np.all(step.w <= c.params.w_max)
+
+
+def test_plant_refuses_a_step_that_needs_too_many_inner_steps():
+    from quad_fmu.plant import MAX_INNER_STEPS
+    plant = Plant()
+    plant.set_input(hover_input(P))
+    with pytest.raises(InputError, match=rf"step size 1e\+300 needs more than {MAX_INNER_STEPS}"):
+        plant.advance(1e300)
+    tiny = Plant(max_step=5e-324)
+    with pytest.raises(InputError, match="larger max_step"):
+        tiny.advance(0.01)
+
+
+def test_plant_refuses_an_overflowing_step_and_keeps_its_state():
+    plant = Plant()
+    plant.set_input(np.array([P.m * P.g, 1.7e308, 0.0, 0.0]))
+    before = plant.x.copy()
+    with pytest.raises(InputError, match=r"overflowed over the step of 0.01 s with inputs "
+                                         r"u1=0.4905\d*, u2=1.7e\+308"):
+        plant.advance(0.01)
+    np.testing.assert_array_equal(plant.x, before)
+
+
+@pytest.mark.parametrize("changes,culprit", [
+    ({"l": 5e-324}, r"b \* l = 0.0"), ({"d": 5e-324}, "d = 5e-324"),
+    ({"b": 1e-320}, "b = 1e-320"), ({"Ix": 1e-310}, "Ix = 1e-310"),
+])
+def test_parameters_whose_reciprocals_overflow_are_refused(changes, culprit):
+    with pytest.raises(ParameterError, match=culprit + " is out of range"):
+        P.replace(**changes)
