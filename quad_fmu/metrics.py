@@ -58,7 +58,7 @@ def settling_time(time: np.ndarray, value: np.ndarray, step_time: float, target:
         return 0.0
     if outside[-1] == len(t) - 1:
         return None
-    return float(t[outside[-1] + 1] - step_time)
+    return round(float(t[outside[-1] + 1] - step_time), 9)     # drop the time grid's rounding
 
 
 def _step_table(steps: tuple[Step, ...], start: dict[str, float], stop: float):
