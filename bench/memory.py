@@ -12,10 +12,11 @@ between runs, and as many in-process runs, as controls. The growth is the RSS
 after the last run minus the RSS after the warm-up runs, and the
 least-squares slope per run after the warm-up. Beside the RSS, the Python
 heap's block count (``sys.getallocatedblocks``) per run, and how many slave
-classes are alive at the end: pythonfmu 0.7.0's runtime executes the slave
-module's source again on every instantiation (to find the slave class) and
-keeps references to what that creates, a class and the lists and strings it
-inspected, which no slave code can release.
+classes are alive at the end (one per FMU when nothing is left over):
+pythonfmu 0.7.0's runtime executes the slave module's source again on every
+instantiation (to find the slave class) and keeps the lists and strings it
+inspected; the FMUs keep that module to an import of the class
+(``quad_fmu.build``), so running it again defines no new class.
 
 :func:`long_run_bench`: one flight of ``stop`` seconds through the FMUs with
 decimated recording (``record_every``, rows also written to a CSV as the run

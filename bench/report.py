@@ -101,8 +101,9 @@ def speed_summary(speed: dict) -> list[str]:
             rows.append(["5", f"what the {mem['runs']} loads leave behind",
                          f"{_num(mem['fmu']['python_blocks_per_run'])} Python blocks/load",
                          f"{mem['slave_classes_alive']} slave classes alive (2 with nothing "
-                         "left over): pythonfmu's runtime executes the slave module again at "
-                         "every instantiation and keeps what that makes", "report", "—"])
+                         "left over): pythonfmu's runtime executes the slave module (an "
+                         "import of the class) again at every instantiation and keeps the "
+                         "lists and strings it inspects", "report", "—"])
     elif mem:
         rows.append(["5", "memory", "not done", mem.get("not_done") or mem.get("error", ""),
                      "", "—"])

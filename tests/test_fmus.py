@@ -7,6 +7,7 @@ number for number, and for the FMI behaviour the issue asks of it: a clean
 independent instances, and running self-contained in a fresh virtual
 environment beside other code named quad_fmu and pythonfmu.
 """
+import ast
 import gc
 import json
 import math
@@ -270,14 +271,19 @@ def test_bundles_are_self_contained_and_named_apart(built_fmus):
         with zipfile.ZipFile(path) as zf:
             names = zf.namelist()
             slave = zf.read("resources/slavemodule.txt").decode().strip()
-        assert f"resources/{slave}.py" in names
+            slave_module = ast.parse(zf.read(f"resources/{slave}.py").decode())
+        # The runtime executes this module again on every instantiation: it only
+        # imports the slave class, and defines no class or function of its own.
+        assert not [n for n in ast.walk(slave_module)
+                    if isinstance(n, (ast.ClassDef, ast.FunctionDef, ast.Lambda))]
         tops = {n.split("/")[1] for n in names if n.startswith("resources/") and n.count("/") > 1}
         assert len(tops) == 1, tops       # one package of its own, no shared 'pythonfmu'
         (pkg,) = tops
         assert pkg.startswith("_quadfmu_") and pkg.endswith(slave.rsplit("_", 1)[1])
         modules = {Path(n).stem for n in names if n.startswith(f"resources/{pkg}/")
                    and n.count("/") == 2}
-        assert {"plant" if role == "plant" else "controller", "slave_base"} <= modules
+        assert {"plant" if role == "plant" else "controller", "slave_base",
+                slave.rsplit("_", 1)[0]} <= modules
         assert not modules & {"cosim", "cli", "build", "plots", "scenarios"}, modules
         assert f"resources/{pkg}/_pythonfmu/fmi2slave.py" in names
         assert any(n.startswith("binaries/linux64/") for n in names)
@@ -744,8 +750,9 @@ def test_each_fmu_runs_its_bundled_code_beside_the_host_quad_fmu(fmus, fig3, mon
             # The slave module and its package are named after the build: another
             # extraction of the same FMU file may have imported them first.
             slave = (Path(s.unzipdir) / "resources" / "slavemodule.txt").read_text().strip()
-            module = sys.modules[slave]
-            package = module.SlaveBase.__module__.rsplit(".", 1)[0]
+            cls = getattr(sys.modules[slave], s.md.coSimulation.modelIdentifier)
+            package = cls.__module__.split(".", 1)[0]
+            assert cls.__module__ == f"{package}.{slave.rsplit('_', 1)[0]}"
             bundled = sys.modules[f"{package}.{library}"]
             assert Path(bundled.__file__).parts[-3:] == ("resources", package, f"{library}.py")
             assert bundled is not getattr(quad_fmu, library)

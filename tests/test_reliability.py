@@ -2,15 +2,18 @@
 reliability bench run headless.
 
 - loading, running and freeing the FMUs many times in one process leaves no
-  extracted folder behind and the host's ``sys.path`` as it was;
+  extracted folder behind, the host's ``sys.path`` as it was, and no slave
+  class or Python heap growth beyond the runtime's few objects per load;
 - the same noisy scenario twice gives the same result, bit for bit;
 - saving both FMUs' states mid-run and restoring them reproduces the closed
   loop from there, bit for bit.
 """
 from __future__ import annotations
 
+import gc
 import sys
 import tempfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -33,22 +36,44 @@ def test_load_run_free_cycles_leave_no_folders_and_sys_path_as_it_was(built_fmus
     own_tmp.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(own_tmp))
     sc = scenario("hover").with_overrides(stop=0.2)
-    extracted = []
+    extracted, slave_modules = [], set()
 
     def cycle():
         with CoSimulation(built_fmus["plant"], built_fmus["controller"]) as cs:
             extracted.extend([str(cs.plant.unzipdir), str(cs.controller.unzipdir)])
+            slave_modules.update((Path(d) / "resources" / "slavemodule.txt").read_text().strip()
+                                 for d in extracted[-2:])
             first = cs.run(sc)
             again = cs.run(sc)                   # reset and re-initialization
         assert not first.stopped_early and first.result.tobytes() == again.result.tobytes()
+
+    def heap():
+        """Python blocks, slave classes alive, references to each slave module's namespace."""
+        gc.collect()
+        classes = sum(1 for o in gc.get_objects() if isinstance(o, type)
+                      and any(b.__name__ == "SlaveBase" for b in o.__mro__[1:]))
+        refs = {m: sys.getrefcount(sys.modules[m].__dict__) for m in sorted(slave_modules)}
+        return sys.getallocatedblocks(), classes, refs
 
     path_before = list(sys.path)
     cycle()
     # The first load in a process may import the bundled package and cache a
     # finder for its folder, once; none may be added after that.
     finders = set(sys.path_importer_cache)
-    for _ in range(19):
+    cycle()
+    blocks_before, classes_before, refs_before = heap()
+    for _ in range(18):
         cycle()
+    blocks_after, classes_after, refs_after = heap()
+    # pythonfmu's runtime runs the slave module again on every instantiation and
+    # keeps the lists of base classes and the strings it inspects; nothing the
+    # slave module defines may stay behind with them, and its namespace keeps
+    # its reference count.
+    assert len(refs_before) == 2 and classes_after == classes_before, \
+        (classes_before, classes_after)
+    assert refs_after == refs_before
+    blocks_per_load = (blocks_after - blocks_before) / 18
+    assert blocks_per_load < 200, f"{blocks_per_load:.0f} Python blocks kept per load"
     assert all(d.startswith(str(own_tmp)) for d in extracted), extracted[:2]
     assert len(set(extracted)) == 40
     left = sorted(p.name for p in own_tmp.iterdir())
