@@ -163,10 +163,12 @@ class Plant:
         try:
             with np.errstate(over="ignore", invalid="ignore"):
                 x = self._integrate(h, n)
-            bad = [name for name, v in zip(STATE_NAMES, x.tolist()) if not math.isfinite(v)]
+            finite = bool(np.isfinite(x).all())
         except (ValueError, OverflowError):        # math.sin(inf) and the like
-            bad = ["the attitude"]
-        if bad:
+            x, finite = None, False
+        if not finite:
+            bad = ["the attitude"] if x is None else \
+                [name for name, v in zip(STATE_NAMES, x.tolist()) if not math.isfinite(v)]
             inputs = ", ".join(f"{name}={v!r}" for name, v in
                                zip(INPUT_NAMES, self.actuator.applied(0.0).tolist()))
             raise InputError(f"{bad[0]} overflowed over the step of {h!r} s with inputs "
