@@ -4,7 +4,8 @@ A thin adapter over :class:`quad_fmu.plant.Plant`: in ``doStep(t, h)`` it
 commands the inputs set at t (held over the step, zero-order hold) and
 integrates the paper's eq. 5 over h; its outputs are then the state at t + h
 and the rotor speeds the actuator runs at. Before the first step they are the
-initial state and the hover rotor speeds. Any h >= 0 is accepted.
+initial state and the hover rotor speeds. Any h >= 0 is accepted that needs at
+most ``quad_fmu.plant.MAX_INNER_STEPS`` inner steps (500 s at the default max_step).
 """
 from __future__ import annotations
 

@@ -60,6 +60,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import QuadFmuError
+from .plant import DEFAULT_MAX_STEP, MAX_INNER_STEPS
 
 ROOT = Path(__file__).resolve().parent.parent
 FMU_SRC = ROOT / "fmu_src"
@@ -479,7 +480,7 @@ def _variability(var: dict) -> str:
 # --- documentation ------------------------------------------------------------------------
 
 _EQUATIONS = {
-    "QuadrotorPlant": """
+    "QuadrotorPlant": f"""
 <p>The state is the paper's eq. 2 in its order, x = (x, x_dot, y, y_dot, z, z_dot, phi, phi_dot,
 theta, theta_dot, psi, psi_dot); the angle rates are Euler-angle rates. The input is
 u = (u1, u2, u3, u4): total thrust [N] and the roll, pitch and yaw torques [N m]. With an
@@ -507,7 +508,9 @@ exactly over the step; tau_motor = 0: no lag) and mapped back to the u the airfr
 feels.</p>
 <p><b>Stepping.</b> <code>doStep(t, h)</code> holds the inputs set at t over [t, t + h]
 (zero-order hold) and integrates by classical Runge-Kutta 4 in ceil(h / max_step) equal
-inner steps. Any h &gt;= 0 is accepted (h = 0 only takes the new command).</p>
+inner steps. Any h &gt;= 0 is accepted (h = 0 only takes the new command) that needs at
+most {MAX_INNER_STEPS} inner steps, i.e. h up to {MAX_INNER_STEPS * DEFAULT_MAX_STEP:g} s at the default max_step; a
+longer step is refused with a message, so that no call keeps the host waiting.</p>
 """,
     "RHCController": """
 <p>At every communication point t_k the controller (the paper's section 2.4) takes the

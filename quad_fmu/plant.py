@@ -9,7 +9,8 @@
 
 :class:`Plant` integrates eq. 5 over a communication step h with the command
 held (zero-order hold), by classical Runge-Kutta 4 with ceil(h / max_step)
-equal inner steps. It accepts any h >= 0.
+equal inner steps. It accepts any h >= 0 that needs at most MAX_INNER_STEPS
+inner steps (500 s at the default max_step).
 """
 from __future__ import annotations
 
