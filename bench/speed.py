@@ -81,15 +81,14 @@ def fast_path_accuracy(scenario: str = SCENARIO) -> dict:
     fast, schur = _controller(sc), _controller(sc, warm_start=False)
     r_fast = sc.simulate(controller=fast)
     r_schur = sc.simulate(controller=schur)
-    state = fast.get_state()
     out = differences(r_fast, r_schur)
     out.update({
         "scenario": scenario,
         "steps": fast.diagnostics.steps,
         "worst_riccati_residual_fast": fast.diagnostics.worst_riccati_residual,
         "worst_riccati_residual_schur": schur.diagnostics.worst_riccati_residual,
-        "newton_steps": state["newton_steps"],
-        "schur_fallbacks": state["fallbacks"],
+        "newton_steps": fast.newton_steps,
+        "schur_fallbacks": fast.schur_fallbacks,
         "held": fast.diagnostics.held,
         "target": TARGETS["fast_path_max_error"],
     })

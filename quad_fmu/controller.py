@@ -177,22 +177,28 @@ class RecedingHorizonController:
         """The control currently applied (the hover input before the first step)."""
         return self._last
 
+    @property
+    def newton_steps(self) -> int:
+        """Newton-Kleinman iterations since construction or reset."""
+        return self._riccati.newton_steps
+
+    @property
+    def schur_fallbacks(self) -> int:
+        """Riccati solves where Newton failed and the Schur method took over."""
+        return self._riccati.fallbacks
+
     def get_state(self) -> dict:
         """A deep copy of the complete internal state (for FMU get/set state)."""
         import copy
         return {"last": self._last, "diagnostics": copy.copy(self.diagnostics),
-                "warm": None if self._riccati.warm is None else self._riccati.warm.copy(),
-                "newton_steps": self._riccati.newton_steps,
-                "fallbacks": self._riccati.fallbacks}
+                "riccati": self._riccati.get_state()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state returned by :meth:`get_state`."""
         import copy
         self._last = state["last"]
         self.diagnostics = copy.copy(state["diagnostics"])
-        self._riccati.warm = state["warm"]
-        self._riccati.newton_steps = state["newton_steps"]
-        self._riccati.fallbacks = state["fallbacks"]
+        self._riccati.set_state(state["riccati"])
 
     def step(self, x: np.ndarray, y_ref: np.ndarray) -> ControlStep:
         """One control step from the measured state and the output reference.

@@ -6,8 +6,9 @@
 :class:`RiccatiSolver` is what the controller calls every step: a Newton-Kleinman
 iteration warm-started from the previous step's solution, checked (converged,
 finite, stabilizing), falling back to the Schur method when a check fails.
-Between two sampling instants A and B change little, so one or two Newton steps
-usually reach the Schur solution to rounding.
+Between two sampling instants A and B change little, so from the extrapolation
+of the last two solutions one Newton step usually reaches the Schur solution to
+the residual tolerance.
 """
 from __future__ import annotations
 
@@ -120,6 +121,7 @@ class RiccatiSolver:
     warm_start: bool = True
     _R_inv: np.ndarray = field(init=False, repr=False)
     _L: np.ndarray | None = field(default=None, init=False, repr=False)
+    _L_prev: np.ndarray | None = field(default=None, init=False, repr=False)
     newton_steps: int = field(default=0, init=False)
     fallbacks: int = field(default=0, init=False)
 
@@ -129,30 +131,52 @@ class RiccatiSolver:
     def reset(self) -> None:
         """Forget the warm start and the counters."""
         self._L = None
+        self._L_prev = None
         self.newton_steps = 0
         self.fallbacks = 0
 
     @property
     def warm(self) -> np.ndarray | None:
-        """The solution the next call starts from (None: from scratch)."""
+        """The last solution (None: the next call solves from scratch)."""
         return self._L
 
     @warm.setter
     def warm(self, L: np.ndarray | None) -> None:
         self._L = None if L is None else np.array(L, dtype=float)
+        self._L_prev = None
+
+    def get_state(self) -> tuple:
+        """Everything the next solve depends on, and the counters (copies)."""
+        copy = (lambda M: None if M is None else M.copy())
+        return (copy(self._L), copy(self._L_prev), self.newton_steps, self.fallbacks)
+
+    def set_state(self, state: tuple) -> None:
+        L, L_prev, self.newton_steps, self.fallbacks = state
+        self._L = None if L is None else L.copy()
+        self._L_prev = None if L_prev is None else L_prev.copy()
 
     def solve(self, A: np.ndarray, B: np.ndarray) -> RiccatiSolution:
-        """The stabilizing solution for (A, B); raises RiccatiError if none."""
-        sol = self._newton(A, B) if (self.warm_start and self._L is not None) else None
-        if sol is None:
-            if self.warm_start and self._L is not None:
+        """The stabilizing solution for (A, B); raises RiccatiError if none.
+
+        Newton starts from the linear extrapolation 2 L_k - L_(k-1) of the last
+        two solutions (A and B drift smoothly between sampling instants, so this
+        start is one order closer), else from the last solution; the Schur
+        method from scratch is the fallback.
+        """
+        sol = None
+        if self.warm_start and self._L is not None:
+            if self._L_prev is not None:
+                sol = self._newton(A, B, 2.0 * self._L - self._L_prev)
+            if sol is None:
+                sol = self._newton(A, B, self._L)
+            if sol is None:
                 self.fallbacks += 1
+        if sol is None:
             sol = solve_care_schur(A, B, self.Q, self.R)
-        self._L = sol.L
+        self._L_prev, self._L = self._L, sol.L
         return sol
 
-    def _newton(self, A, B) -> RiccatiSolution | None:
-        L = self._L
+    def _newton(self, A, B, L) -> RiccatiSolution | None:
         BR = B @ self._R_inv
         for _ in range(self.max_iter):
             K = BR.T @ L

@@ -435,3 +435,14 @@ def test_plant_refuses_an_overflowing_step_and_keeps_its_state():
 def test_parameters_whose_reciprocals_overflow_are_refused(changes, culprit):
     with pytest.raises(ParameterError, match=culprit + " is out of range"):
         P.replace(**changes)
+
+
+def test_warm_start_needs_few_newton_steps_and_no_fallback():
+    from quad_fmu.scenarios import scenario
+    sc = scenario("vcca2015-fig3")
+    ctrl = sc.make_controller()
+    sc.simulate(ctrl)
+    # The extrapolated warm start lands within the residual tolerance after one
+    # Newton step at most sampling instants (deterministic counts, not timings).
+    assert ctrl.schur_fallbacks == 0
+    assert ctrl.newton_steps < 1.3 * ctrl.diagnostics.steps
