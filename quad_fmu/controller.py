@@ -18,7 +18,9 @@ Riccati solve holds the last control instead of looping; e is kept.
 """
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
+from functools import partial
 from enum import IntEnum
 
 import numpy as np
@@ -39,7 +41,8 @@ class Status(IntEnum):
     OK = 0
     SATURATED = 1            #: the command needs w^2 outside [0, w_max^2]
     SINGULAR_F_HELD = 2      #: F singular or ill-conditioned: last control held
-    RICCATI_FAILED_HELD = 3  #: no stabilizing Riccati solution: last control held
+    RICCATI_FAILED_HELD = 3  #: no stabilizing Riccati solution (or no finite control
+                             #: from it): last control held
 
 
 @dataclass(frozen=True)
@@ -158,7 +161,8 @@ class RecedingHorizonController:
             raise ParameterError(f"w_max must be positive and finite, got {self.w_max!r}")
         if not np.isfinite(self.cond_max) or self.cond_max <= 1:
             raise ParameterError(f"cond_max must be finite and > 1, got {self.cond_max!r}")
-        self._linearize = MODELS[self.model]
+        self._linearize = (partial(bl1, literal=True) if self.literal
+                           else MODELS[self.model])
         self._C = output_matrix()
         self._F = np.zeros((N_STATES + N_OUTPUTS, N_STATES + N_INPUTS))
         self._F[N_STATES:, :N_STATES] = self._C
@@ -189,13 +193,11 @@ class RecedingHorizonController:
 
     def get_state(self) -> dict:
         """A deep copy of the complete internal state (for FMU get/set state)."""
-        import copy
         return {"last": self._last, "diagnostics": copy.copy(self.diagnostics),
                 "riccati": self._riccati.get_state()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state returned by :meth:`get_state`."""
-        import copy
         self._last = state["last"]
         self.diagnostics = copy.copy(state["diagnostics"])
         self._riccati.set_state(state["riccati"])
@@ -226,10 +228,7 @@ class RecedingHorizonController:
         d = self.diagnostics
         d.steps += 1
         u_v = self._last.u
-        if self._linearize is bl1:
-            A, B, e = bl1(x, u_v, self.params, literal=self.literal)
-        else:
-            A, B, e = self._linearize(x, u_v, self.params)
+        A, B, e = self._linearize(x, u_v, self.params)
         F = self._F
         F[:N_STATES, :N_STATES] = A
         F[:N_STATES, N_STATES:] = B
@@ -259,13 +258,15 @@ class RecedingHorizonController:
         d.riccati_residual = sol.residual
         d.worst_riccati_residual = max(d.worst_riccati_residual, sol.residual)
         u = u_s - sol.K @ (x - x_s)
-        if not np.isfinite(u).all():
+        step = limited_step(u, self.params, self.w_max, self.rotor_limits) \
+            if np.isfinite(u).all() else None
+        if step is None or not np.isfinite(step.w).all():   # overflowed far from hover
             d.riccati_failed += 1
             return self._hold(Status.RICCATI_FAILED_HELD)
-        self._last = limited_step(u, self.params, self.w_max, self.rotor_limits)
-        if self._last.status is Status.SATURATED:
+        if step.status is Status.SATURATED:
             d.saturated += 1
-        return self._last
+        self._last = step
+        return step
 
     def _hold(self, status: Status) -> ControlStep:
         self._last = ControlStep(self._last.u, self._last.w, status)

@@ -65,9 +65,9 @@ class Actuator:
         self.w = self._target(u)
         self._w_cmd = self.w.copy()
         self._u_cmd = self._M @ (self.w * self.w) if self.rotor_limits else np.array(u, float)
-        self.saturated = False
 
     def _target(self, u: np.ndarray) -> np.ndarray:
+        """Rotor speeds for u: clipped to [0, w_max] with rotor limits, else to >= 0."""
         w2 = rotor_squares(u, self.params)
         top = np.square(self.w_max) if self.rotor_limits else np.inf
         return np.sqrt(np.clip(w2, 0.0, top))
@@ -75,8 +75,6 @@ class Actuator:
     def command(self, u: np.ndarray) -> None:
         """Hold a new command from now on."""
         self._u_cmd = np.array(u, dtype=float)
-        w2 = rotor_squares(u, self.params)
-        self.saturated = bool(np.any((w2 < 0.0) | (w2 > np.square(self.w_max))))
         self._w_cmd = self._target(u)
         if not self.lagged:
             self.w = self._w_cmd.copy()
@@ -99,11 +97,11 @@ class Actuator:
             self.w = self._w_cmd + (self.w - self._w_cmd) * math.exp(-h / self.tau_motor)
 
     def get_state(self) -> tuple:
-        return (self.w.copy(), self._w_cmd.copy(), self._u_cmd.copy(), self.saturated)
+        return (self.w.copy(), self._w_cmd.copy(), self._u_cmd.copy())
 
     def set_state(self, state: tuple) -> None:
-        w, w_cmd, u_cmd, sat = state
-        self.w, self._w_cmd, self._u_cmd, self.saturated = w.copy(), w_cmd.copy(), u_cmd.copy(), sat
+        w, w_cmd, u_cmd = state
+        self.w, self._w_cmd, self._u_cmd = w.copy(), w_cmd.copy(), u_cmd.copy()
 
 
 class Plant:
