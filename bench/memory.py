@@ -16,7 +16,7 @@ classes are alive at the end (one per FMU when nothing is left over):
 pythonfmu 0.7.0's runtime executes the slave module's source again on every
 instantiation (to find the slave class) and keeps the lists and strings it
 inspected; the FMUs keep that module to an import of the class
-(``quad_fmu.build``), so running it again defines no new class.
+(``quad_fmu.fmi.bundle``), so running it again defines no new class.
 
 :func:`long_run_bench`: one flight of ``stop`` seconds through the FMUs with
 decimated recording (``record_every``, rows also written to a CSV as the run
@@ -64,7 +64,7 @@ def measure(plant_fmu, controller_fmu, runs: int, reset_runs: int | None = None,
             scenario: str = "vcca2015-fig3") -> dict:
     """Runs in *this* process; see the module docstring. Returns the figures."""
     reset_runs = min(runs, 50) if reset_runs is None else reset_runs
-    from quad_fmu.cosim import CoSimulation
+    from quad_fmu.fmi.master import CoSimulation
     from quad_fmu.scenarios import SCENARIOS
     from bench.timing import limit_blas_threads
     limit_blas_threads(1)
@@ -155,7 +155,7 @@ class _RssProbe:
 def long_run(plant_fmu, controller_fmu, stop: float = 3600.0, record_every: int = 100,
              scenario: str = "circle") -> dict:
     """One long flight through the FMUs in *this* process; see the module docstring."""
-    from quad_fmu.cosim import CoSimulation
+    from quad_fmu.fmi.master import CoSimulation
     from quad_fmu.scenarios import SCENARIOS
     from bench.timing import limit_blas_threads
     limit_blas_threads(1)

@@ -19,7 +19,8 @@ import scipy.integrate
 import scipy.linalg
 
 from quad_fmu.controller import ControlStep, Status
-from quad_fmu.dynamics import f, hover_input, rotor_speeds_from_u
+from quad_fmu.dynamics import f, hover_input
+from quad_fmu.rotor_map import rotor_speeds_from_u
 from quad_fmu.linear_models import output_matrix
 from quad_fmu.names import N_INPUTS, N_OUTPUTS, N_STATES, STATE_NAMES
 from quad_fmu.params import VCCA2015, VehicleParams

@@ -90,7 +90,8 @@ def run_fault(sc: Scenario) -> tuple[dict, np.ndarray | None]:
 
 def _fmu_runs(base: Scenario, faults, plant_fmu, controller_fmu, log) -> dict:
     """The faults through the FMUs, each compared with its in-process run."""
-    from quad_fmu.cosim import CoSimulation, CosimError
+    from quad_fmu.fmi.errors import CosimError
+    from quad_fmu.fmi.master import CoSimulation
 
     out = {"base": base.name, "stop": base.stop, "faults": {}}
     with CoSimulation(plant_fmu, controller_fmu) as cs:
@@ -115,7 +116,7 @@ def _fmu_runs(base: Scenario, faults, plant_fmu, controller_fmu, log) -> dict:
             m = tracking_metrics(fmu, sc.ref.steps, stop=sc.stop)
             cell.update(steps=run.steps, stopped_early=run.stopped_early,
                         diverged=m.diverged, non_finite=_non_finite_columns(fmu),
-                        held=int(fmu["fallbacks"][-1]),
+                        held=int(fmu["held_steps"][-1]),
                         saturated=int(np.count_nonzero(fmu["status"] == Status.SATURATED)),
                         max_difference_to_in_process=diff, identical_to_in_process=identical,
                         real_time_factor=run.real_time_factor)

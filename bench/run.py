@@ -2,7 +2,7 @@
 
 ``run_bench`` is what ``quad-fmu bench [--quick] [--out DIR]`` calls;
 ``python -m bench.run [--quick] [--out DIR]`` does the same (building the FMUs
-into DIR/fmus if ``quad_fmu.build`` is there).
+into DIR/fmus if ``quad_fmu.fmi.build`` is there).
 """
 from __future__ import annotations
 
@@ -56,9 +56,9 @@ def _fmus(plant_fmu, controller_fmu, out_dir: Path):
     if plant_fmu is not None and controller_fmu is not None:
         return Path(plant_fmu), Path(controller_fmu), None
     try:
-        from quad_fmu.build import build_fmus
+        from quad_fmu.fmi.build import build_fmus
     except ImportError as exc:
-        return None, None, f"no FMUs given and quad_fmu.build is not available ({exc})"
+        return None, None, f"no FMUs given and quad_fmu.fmi.build is not available ({exc})"
     _log(f"building the FMUs into {out_dir / 'fmus'} ...")
     paths = build_fmus(out_dir / "fmus")
     plant = paths.get("plant") or paths.get("QuadrotorPlant")
@@ -80,7 +80,7 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
     out_dir : path
     plant_fmu, controller_fmu : path, optional
         The built FMUs for the parts through FMPy; built into out_dir/fmus if
-        None and ``quad_fmu.build`` exists, else those parts are reported as
+        None and ``quad_fmu.fmi.build`` exists, else those parts are reported as
         not done.
     plot : bool
         Write the comparison plots of the step and the large-yaw scenarios.
@@ -129,11 +129,11 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
     log(f"  median speed-up {sp['closed_loop']['speedup']['median']:.1f}x")
 
     try:
-        import quad_fmu.cosim  # noqa: F401
+        import quad_fmu.fmi.master  # noqa: F401
         plant, ctrl, reason = _fmus(plant_fmu, controller_fmu, out_dir)
     except ImportError as exc:
         plant = ctrl = None
-        reason = f"quad_fmu.cosim is not available ({exc})"
+        reason = f"quad_fmu.fmi.master is not available ({exc})"
     if reason:
         sp["fmu"] = {"not_done": reason}
         sp["memory"] = {"not_done": reason}

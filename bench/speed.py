@@ -33,7 +33,7 @@ from .timing import spread, timed
 
 SCENARIO = "vcca2015-fig3"
 
-#: Targets of issue 5 (the ratio each part is to reach).
+#: Speed targets of the bench (the ratio each part is to reach).
 TARGETS = {
     "controller_step_speedup": 5.0,      # naive step / project step, at least
     "fast_path_max_error": 1e-6,         # m and rad, at most
@@ -281,7 +281,7 @@ def fmu_speed(plant_fmu, controller_fmu, repeats: int = 5, scenario: str = SCENA
     The FMUs are loaded once (``CoSimulation``; the load time is reported
     apart); each repeat is one FMU run and one in-process run, interleaved.
     """
-    from quad_fmu.cosim import CoSimulation
+    from quad_fmu.fmi.master import CoSimulation
 
     sc = _scenario(scenario)
     fmu_wall, rtf, inproc_wall, ratios = [], [], [], []

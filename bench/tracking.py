@@ -74,7 +74,7 @@ def run_cell(sc: Scenario, controller_name: str) -> tuple[dict, np.ndarray]:
         "rmse": m.rmse,
         "max_position_error": m.max_position_error,
         "settling_time": m.settling_time,
-        "held": int(result["fallbacks"][-1]),
+        "held": int(result["held_steps"][-1]),
         "saturated": int(np.count_nonzero(result["status"] == Status.SATURATED)),
         "diverged": m.diverged,
         "end_time": float(result["time"][-1]),

@@ -1,57 +1,33 @@
-"""What the two FMI slaves share: the variable table and the FMI plumbing around quad_fmu.
+"""The generic FMI slave: the variable table and the FMI plumbing around the library.
 
-Each slave (``quadrotor_plant.py``, ``rhc_controller.py``) declares its variables
-once, as a tuple of :class:`Var`, and says how to build its quad_fmu object from
-the parameter values (:meth:`SlaveBase.build`), how to advance it
+Each slave (``quadrotor_plant.py``, ``rhc_controller.py``) takes its variables
+from :mod:`.variables` and says how to build its library object from the
+parameter values (:meth:`SlaveBase.build`), how to advance it
 (:meth:`SlaveBase.step`) and what its outputs are (:meth:`SlaveBase.outputs`).
 :class:`SlaveBase` registers the variables in one loop and does the rest:
 
 - values live in one dict keyed by variable name; parameters are applied when
   initialization ends, and are fixed after it;
-- ``exit_initialization_mode`` builds the quad_fmu object and fails, naming the
-  parameter, if a value breaks its rule (quad_fmu's ``ParameterError``);
+- ``exit_initialization_mode`` builds the library object and fails, naming the
+  parameter, if a value breaks its rule (the library's ``ParameterError``);
 - ``do_step`` checks every Real input is finite and the step size is finite and
   >= 0; it never raises: a bad input or step size is logged (status error,
   naming the variable) and the step is refused (the pythonfmu runtime then
   returns fmi2Discard), leaving the state as it was;
 - FMU state get/set/serialize covers the values and the complete internal
-  state of the quad_fmu object, so a restored run continues bit for bit.
+  state of the library object, so a restored run continues bit for bit.
 
-The pythonfmu runtime (C++) turns a Python exception into fmi2Fatal and, in
-doing so, releases its references to the instance, its class and its log queue
-once more than it took; a later fmi2Reset or fmi2FreeInstance releases them
-again. Every method here that lets an exception reach the runtime first keeps
-extra references (:func:`_pin`), so that those releases never free a live
-object and the host can still terminate, reset and free the instance.
-
-On Linux, pythonfmu 0.7.0's runtime also frees its interpreter guard twice when
-the process exits (its library destructor runs after the guard's static
-destructor: pythonfmu issue 229), which can abort a Python host at exit. In a
-Python host, each slave therefore has the runtime release that guard from
-Python's ``atexit``, before the C exit handlers run (:func:`_release_runtime_at_exit`).
-
-The runtime also inserts the FMU's resources folder at the front of ``sys.path``
-on every instantiation and never removes it; each instance removes its own
-entry once the bundled modules are imported (:func:`_forget_resources_path`),
-so loading and freeing FMUs leaves the host's ``sys.path`` as it was.
-
-The build (``quad_fmu.build``) bundles this module into each FMU under the
+What works around pythonfmu's runtime is in :mod:`.pythonfmu_workarounds`.
+The build (``quad_fmu.fmi.bundle``) bundles this module into each FMU under the
 FMU's own package name and rewrites its ``pythonfmu`` and ``quad_fmu`` imports
 to the bundled copies.
 """
 from __future__ import annotations
 
-import atexit
 import copy
-import ctypes
 import functools
 import math
-import os
 import pickle
-import sys
-import threading
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Callable
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -59,115 +35,11 @@ from pythonfmu.enums import Fmi2Status
 
 from quad_fmu.errors import ParameterError, QuadFmuError
 
+from .pythonfmu_workarounds import forget_resources_path, pin, release_runtime_at_exit
+from .variables import Var
+
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _CAST: dict[str, Callable[[Any], Any]] = {"Real": float, "Integer": int, "Boolean": bool}
-
-#: Objects kept alive for the pythonfmu runtime after an exception (see module doc).
-_PINNED: list = []
-
-
-@dataclass(frozen=True)
-class Var:
-    """One FMU variable: everything the model description and the slave need.
-
-    Attributes
-    ----------
-    name : str
-        FMU variable name (also the key of the slave's value dict).
-    causality : {"input", "output", "parameter"}
-    type : {"Real", "Integer", "Boolean"}
-    unit : str or None
-        FMI unit (``"m/s"``, ``"N.m"``, ``"1"``); required for Real.
-    description : str
-    start : float, int, bool or None
-        Default of an input or parameter; None for outputs.
-    min, max : float or None
-        Bounds (inclusive), checked when initialization ends.
-    variability : str or None
-        FMI variability; None: ``fixed`` for parameters, ``continuous`` for
-        Real inputs and outputs, ``discrete`` for Integer and Boolean ones.
-    """
-
-    name: str
-    causality: str
-    type: str = "Real"
-    unit: str | None = None
-    description: str = ""
-    start: float | int | bool | None = None
-    min: float | None = None
-    max: float | None = None
-    variability: str | None = None
-
-    @property
-    def fmi_variability(self) -> str:
-        if self.variability is not None:
-            return self.variability
-        if self.causality == "parameter":
-            return "fixed"
-        return "continuous" if self.type == "Real" else "discrete"
-
-
-def check_names(variables: tuple[Var, ...], *, inputs: tuple[str, ...],
-                outputs: tuple[str, ...]) -> None:
-    """Raise unless the inputs and outputs are exactly these names, in this order."""
-    for causality, expected in (("input", inputs), ("output", outputs)):
-        found = tuple(v.name for v in variables if v.causality == causality)
-        if found != tuple(expected):
-            raise QuadFmuError(f"{causality}s must be {expected}, found {found}")
-
-
-def _pin(slave: "SlaveBase") -> None:
-    """Keep references the pythonfmu runtime is about to release once too often.
-
-    On an exception it releases the instance, the class and the log queue once
-    more than it took; fmi2Reset or fmi2FreeInstance may release the instance and
-    the queue once more. Two extra references each cover both.
-    """
-    _PINNED.extend((slave, slave, slave.log_queue, slave.log_queue, type(slave)))
-
-
-_RELEASE_AT_EXIT: set[str] = set()
-
-
-def _release_runtime_at_exit(resources: str | None, model_identifier: str) -> None:
-    """Have this FMU's runtime library release its interpreter guard at Python's exit.
-
-    Only in a Python host on Linux (the thread calling the FMU is the interpreter's
-    main thread); where the runtime started Python itself it finalizes it alone.
-    """
-    if not (sys.platform.startswith("linux") and resources
-            and threading.current_thread() is threading.main_thread()):
-        return
-    library = Path(resources).parent / "binaries" / "linux64" / f"{model_identifier}.so"
-    path = str(library)
-    if path in _RELEASE_AT_EXIT or not library.is_file():
-        return
-    _RELEASE_AT_EXIT.add(path)
-    atexit.register(_release_runtime, path)
-
-
-def _release_runtime(path: str) -> None:
-    try:
-        # RTLD_NOLOAD: only a library that is still loaded, never load it again.
-        ctypes.CDLL(path, mode=os.RTLD_NOLOAD | os.RTLD_LAZY).finalizePythonInterpreter()
-    except Exception:
-        pass
-
-
-def _forget_resources_path(resources: str | None) -> None:
-    """Take out of ``sys.path`` the entry the runtime put first for this instance.
-
-    The runtime inserts the resources folder at ``sys.path[0]`` on every
-    instantiation, imports the slave module and calls the constructor; it never
-    takes the entry out. The bundled modules are imported by then (and import
-    one another through their package), so the entry is dropped here, with the
-    import system's cached finder for it. On a reset the runtime constructs the
-    instance again without inserting anything, and nothing is dropped.
-    """
-    if resources and sys.path and sys.path[0] == resources:
-        del sys.path[0]
-        if resources not in sys.path:
-            sys.path_importer_cache.pop(resources, None)
 
 
 def _raises_to_runtime(method):
@@ -180,7 +52,7 @@ def _raises_to_runtime(method):
         except Exception as exc:
             self._log_error(f"{method.__name__}: {exc}" if not isinstance(exc, QuadFmuError)
                             else str(exc))
-            _pin(self)
+            pin(self)
             raise
 
     return wrapper
@@ -196,7 +68,7 @@ class _InvalidState:
 class SlaveBase(Fmi2Slave):
     """Base of the quad-fmu FMI 2.0 co-simulation slaves (see module doc).
 
-    Subclasses set ``VARIABLES`` and ``description`` and implement
+    Subclasses set ``VARIABLES`` (from :mod:`.variables`) and ``description`` and implement
     :meth:`build`, :meth:`step` and :meth:`outputs`.
     """
 
@@ -228,8 +100,8 @@ class SlaveBase(Fmi2Slave):
                            if v.causality == "input" and v.type == "Real"}
         self._initialized = False
         self._core = None
-        _forget_resources_path(self.resources)
-        _release_runtime_at_exit(self.resources, type(self).__name__)
+        forget_resources_path(self.resources)
+        release_runtime_at_exit(self.resources, type(self).__name__)
         try:
             # The defaults are valid: the outputs before initialization are theirs.
             self._core = self.build(self._values)
@@ -240,7 +112,7 @@ class SlaveBase(Fmi2Slave):
     # -- what a slave provides -------------------------------------------------------
 
     def build(self, values: dict[str, Any]):
-        """The quad_fmu object for these parameter values (raises ParameterError)."""
+        """The library object for these parameter values (raises ParameterError)."""
         raise NotImplementedError
 
     def step(self, core, values: dict[str, Any], t: float, h: float) -> None:

@@ -16,7 +16,8 @@ import numpy as np
 from .checks import weight_matrix
 from .controller import (ControlStep, Status, checked_measurement, hover_step,
                          limited_step)
-from .dynamics import hover_input, hover_state, mixer, rotor_speeds_from_u
+from .dynamics import hover_input, hover_state
+from .rotor_map import mixer, rotor_speeds_from_u
 from .errors import ParameterError
 from .linear_models import bl1, output_matrix
 from .names import N_INPUTS, N_OUTPUTS, N_STATES
@@ -83,13 +84,13 @@ def desaturate(u: np.ndarray, params: VehicleParams,
         Commanded thrust [N] and torques [N m].
     params : VehicleParams
     w_max : float or (4,) array, optional
-        Rotor-speed limits [rad/s]; ``params.w_max`` if None.
+        Rotor-speed limits [rad/s]; ``params.max_rotor_speed`` if None.
 
     Returns
     -------
     (4,) array, producible by rotor speeds in [0, w_max].
     """
-    w_max = params.w_max if w_max is None else w_max
+    w_max = params.max_rotor_speed if w_max is None else w_max
     top = np.square(np.asarray(w_max, dtype=float)) * np.ones(N_INPUTS)
     M_inv = np.linalg.inv(mixer(params))
     u = np.asarray(u, dtype=float)
@@ -164,7 +165,7 @@ class CascadedPID:
         Sampling period [s] (for the integrators).
     rotor_limits : bool
     w_max : float or (4,) array, optional
-        Rotor-speed limits [rad/s]; ``params.w_max`` if None.
+        Rotor-speed limits [rad/s]; ``params.max_rotor_speed`` if None.
     omega_xy, omega_z : float
         Position-loop pole [rad/s] (see above); the PID gains follow from them.
     """
@@ -190,8 +191,6 @@ class CascadedPID:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
                 raise ParameterError(f"{name} must be positive and finite, got {value!r}")
-        if self.w_max is None:
-            self.w_max = self.params.w_max
         wx, wz = self.omega_xy, self.omega_z
         self.kp = np.array((3 * wx ** 2, 3 * wx ** 2, 3 * wz ** 2))
         self.kd = np.array((3 * wx, 3 * wx, 3 * wz))

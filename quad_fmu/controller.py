@@ -12,7 +12,7 @@ At every sampling instant t_k, :meth:`RecedingHorizonController.step`:
 5. returns u = u_s - R^-1 B' L (x_k - x_s) and the rotor speeds it needs.
 
 Where the paper is silent or does not work as printed, the project's reading
-(``design/model-and-algorithm.md``): the controller starts from the hover
+(``docs/model-and-algorithm.md``): the controller starts from the hover
 input, not u_v = 0 (with zero thrust F is singular); a singular F or a failed
 Riccati solve holds the last control instead of looping; e is kept.
 """
@@ -27,7 +27,8 @@ import numpy as np
 from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 
 from .checks import finite_vector, weight_matrix
-from .dynamics import hover_input, rotor_speeds_from_u, u_from_rotor_speeds
+from .dynamics import hover_input
+from .rotor_map import rotor_speeds_from_u, u_from_rotor_speeds
 from .errors import ParameterError
 from .linear_models import MODELS, bl1, output_matrix
 from .names import N_INPUTS, N_OUTPUTS, N_STATES, REFERENCE_NAMES, STATE_NAMES
@@ -125,7 +126,9 @@ class RecedingHorizonController:
         what rotors in [0, w_max] produce, and the next linearization is at the
         clipped u.
     w_max : float or (4,) array, optional
-        Rotor-speed limits [rad/s]; ``params.w_max`` if None.
+        Rotor-speed limits [rad/s]; ``params.max_rotor_speed`` if None (resolved
+        from ``params`` at construction, so ``dataclasses.replace`` with other
+        parameters gets their limit).
     literal : bool
         BL1 only: drop the affine term e, as the paper prints BL1.
     cond_max : float
@@ -153,12 +156,12 @@ class RecedingHorizonController:
             raise ParameterError("literal applies to model BL1 only")
         self.Q = weight_matrix("Q", self.Q, N_STATES)
         self.R = weight_matrix("R", self.R, N_INPUTS)
-        if self.w_max is None:
-            self.w_max = self.params.w_max
-        w_max = np.asarray(self.w_max, dtype=float)
+        w_max = np.asarray(self.params.max_rotor_speed if self.w_max is None else self.w_max,
+                           dtype=float)
         if w_max.shape not in ((), (N_INPUTS,)) or not np.all(np.isfinite(w_max)) \
                 or np.any(w_max <= 0):
             raise ParameterError(f"w_max must be positive and finite, got {self.w_max!r}")
+        self._w_max = w_max
         if not np.isfinite(self.cond_max) or self.cond_max <= 1:
             raise ParameterError(f"cond_max must be finite and > 1, got {self.cond_max!r}")
         self._linearize = (partial(bl1, literal=True) if self.literal
@@ -172,7 +175,7 @@ class RecedingHorizonController:
 
     def reset(self) -> None:
         """Back to the initial state: hover input, no warm start, zero counts."""
-        self._last = hover_step(self.params, self.w_max)
+        self._last = hover_step(self.params, self._w_max)
         self._riccati.reset()
         self.diagnostics = Diagnostics()
 
@@ -189,7 +192,7 @@ class RecedingHorizonController:
     @property
     def schur_fallbacks(self) -> int:
         """Riccati solves where Newton failed and the Schur method took over."""
-        return self._riccati.fallbacks
+        return self._riccati.schur_fallbacks
 
     def get_state(self) -> dict:
         """A deep copy of the complete internal state (for FMU get/set state)."""
@@ -258,7 +261,7 @@ class RecedingHorizonController:
         d.riccati_residual = sol.residual
         d.worst_riccati_residual = max(d.worst_riccati_residual, sol.residual)
         u = u_s - sol.K @ (x - x_s)
-        step = limited_step(u, self.params, self.w_max, self.rotor_limits) \
+        step = limited_step(u, self.params, self._w_max, self.rotor_limits) \
             if np.isfinite(u).all() else None
         if step is None or not np.isfinite(step.w).all():   # overflowed far from hover
             d.riccati_failed += 1

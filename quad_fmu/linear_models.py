@@ -3,7 +3,7 @@
 Each model returns a :class:`LinearModel` (A, B, e) that equals the nonlinear
 f(x, u) of eq. 5 at its linearization point. The paper (section 2.2) writes
 x_dot = A x + B u and omits e; gravity makes e non-zero, so the project keeps
-it (see ``design/model-and-algorithm.md``). ``bl1(..., literal=True)`` drops it,
+it (``docs/model-and-algorithm.md``, "The affine term"). ``bl1(..., literal=True)`` drops it,
 the paper as printed.
 
 - :func:`bl1`: the Jacobian of f at (x_k, u_v) (the paper's BL1).
@@ -167,7 +167,5 @@ def sdc(x: np.ndarray, u: np.ndarray, p: VehicleParams) -> LinearModel:
 
 ModelFn = Callable[[np.ndarray, np.ndarray, VehicleParams], LinearModel]
 
-#: The models by name, as the controller and the FMU parameter ``model`` know them.
+#: The models by name, as the controller knows them.
 MODELS: dict[str, ModelFn] = {"BL1": bl1, "BL2": bl2, "SDC": sdc}
-#: The FMU's Integer codes for the models.
-MODEL_CODES: dict[int, str] = {1: "BL1", 2: "BL2", 3: "SDC"}

@@ -30,7 +30,9 @@ class VehicleParams:
         Principal moments of inertia [kg m^2].
     w_max : float or None
         Largest rotor speed [rad/s], used only where rotor limits are switched on.
-        ``None`` (the default) means ``W_MAX_HOVER_RATIO`` times the hover speed.
+        ``None`` (the default) means ``W_MAX_HOVER_RATIO`` times the hover speed of
+        these parameters, resolved where it is used (:attr:`max_rotor_speed`), so
+        a copy with another mass or lift constant gets its own limit.
 
     Raises
     ------
@@ -72,9 +74,7 @@ class VehicleParams:
                     f"{label} = {value!r} is out of range: it and its reciprocal must be "
                     f"positive and finite")
         hover = self.hover_speed
-        if self.w_max is None:
-            object.__setattr__(self, "w_max", W_MAX_HOVER_RATIO * hover)
-        elif self.w_max <= hover:
+        if self.w_max is not None and self.w_max <= hover:
             raise ParameterError(
                 f"w_max must exceed the hover rotor speed {hover:.6g} rad/s, got {self.w_max!r}"
             )
@@ -89,13 +89,20 @@ class VehicleParams:
         """Rotor speed at hover, sqrt(m g / (4 b)) [rad/s] (0 if g <= 0)."""
         return math.sqrt(max(self.m * self.g, 0.0) / (4.0 * self.b))
 
+    @property
+    def max_rotor_speed(self) -> float:
+        """The rotor-speed limit [rad/s]: w_max, or W_MAX_HOVER_RATIO x hover if None."""
+        return W_MAX_HOVER_RATIO * self.hover_speed if self.w_max is None else self.w_max
+
     def replace(self, **changes: float) -> "VehicleParams":
         """A copy with some values changed (validated again)."""
         return replace(self, **changes)
 
     def as_dict(self) -> dict[str, float]:
-        """The parameters by name, w_max resolved."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
+        """The parameters by name, w_max resolved (:attr:`max_rotor_speed`)."""
+        values = {f.name: getattr(self, f.name) for f in fields(self)}
+        values["w_max"] = self.max_rotor_speed
+        return values
 
 
 #: The paper's simulation (VCCA 2015, section 3).

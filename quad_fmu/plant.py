@@ -19,7 +19,8 @@ import math
 import numpy as np
 
 from .checks import finite_vector
-from .dynamics import f, hover_input, mixer, rotor_squares
+from .dynamics import f, hover_input
+from .rotor_map import mixer, rotor_squares
 from .errors import InputError, ParameterError
 from .names import FORCE_NAMES, INPUT_NAMES, N_INPUTS, N_STATES, STATE_NAMES
 from .params import VCCA2015, VehicleParams
@@ -41,14 +42,14 @@ class Actuator:
     tau_motor : float
         Motor time constant [s]; 0 means no lag. Used with rotor limits only.
     w_max : float or (4,) array, optional
-        Per-rotor speed limit [rad/s]; ``params.w_max`` if None.
+        Per-rotor speed limit [rad/s]; ``params.max_rotor_speed`` if None.
     """
 
     def __init__(self, params: VehicleParams = VCCA2015, *, rotor_limits: bool = False,
                  tau_motor: float = 0.0, w_max: float | np.ndarray | None = None) -> None:
         if not (math.isfinite(tau_motor) and tau_motor >= 0.0):
             raise ParameterError(f"tau_motor must be finite and >= 0, got {tau_motor!r}")
-        w_max = params.w_max if w_max is None else w_max
+        w_max = params.max_rotor_speed if w_max is None else w_max
         w_max_arr = np.asarray(w_max, dtype=float) * np.ones(N_INPUTS)
         if not np.all(np.isfinite(w_max_arr)) or np.any(w_max_arr <= 0.0):
             raise ParameterError(f"w_max must be positive and finite, got {w_max!r}")

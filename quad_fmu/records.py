@@ -1,12 +1,16 @@
-"""Columns of a closed-loop result, shared by the in-process simulator and the FMU master.
+"""Columns of a closed-loop result, and the recorder that fills them.
 
 A result is a NumPy structured array with one row per communication point t_k
 (the shape of FMPy's results). Row k holds the plant outputs at t_k (the state,
 and the rotor speeds the actuator runs at just before t_k's command), the
 references and external forces set at t_k, and the controller outputs that the
-plant receives over [t_k, t_{k+1}).
+plant receives over [t_k, t_{k+1}). The in-process simulator and the FMU master
+record the same columns through the same :class:`Recorder`.
 """
 from __future__ import annotations
+
+import csv
+from pathlib import Path
 
 import numpy as np
 
@@ -14,9 +18,11 @@ from .names import FORCE_NAMES, INPUT_NAMES, REFERENCE_NAMES, ROTOR_NAMES, STATE
 
 PLANT_OUTPUTS: tuple[str, ...] = STATE_NAMES + ROTOR_NAMES
 CONTROLLER_INPUTS: tuple[str, ...] = STATE_NAMES + REFERENCE_NAMES
-CONTROLLER_OUTPUTS: tuple[str, ...] = INPUT_NAMES + ROTOR_NAMES + ("status", "fallbacks")
+#: ``status``: the :class:`quad_fmu.controller.Status` of the step; ``held_steps``:
+#: steps so far whose control was held (singular F or failed Riccati solve).
+CONTROLLER_OUTPUTS: tuple[str, ...] = INPUT_NAMES + ROTOR_NAMES + ("status", "held_steps")
 CONTROLLER_PREFIX = "ctrl."
-INTEGER_COLUMNS = ("status", "fallbacks")
+INTEGER_COLUMNS = ("status", "held_steps")
 
 
 def result_columns(plant_outputs=PLANT_OUTPUTS, controller_outputs=CONTROLLER_OUTPUTS,
@@ -30,10 +36,63 @@ def result_columns(plant_outputs=PLANT_OUTPUTS, controller_outputs=CONTROLLER_OU
 RESULT_COLUMNS = result_columns()
 
 
-def result_dtype(columns=RESULT_COLUMNS) -> np.dtype:
-    return np.dtype([(c, np.int32 if c in INTEGER_COLUMNS else np.float64) for c in columns])
+def result_dtype(columns=RESULT_COLUMNS, integer_columns=INTEGER_COLUMNS,
+                 boolean_columns=()) -> np.dtype:
+    """float64 columns, int32 for ``integer_columns``, bool for ``boolean_columns``."""
+    return np.dtype([(c, np.int32 if c in integer_columns else
+                      np.bool_ if c in boolean_columns else np.float64) for c in columns])
 
 
 def to_structured(rows: list[tuple], columns=RESULT_COLUMNS) -> np.ndarray:
     """Rows (tuples in column order) as a structured array."""
     return np.array([tuple(r) for r in rows], dtype=result_dtype(columns))
+
+
+class Recorder:
+    """Rows into a preallocated structured array, and optionally into a CSV as they come.
+
+    Parameters
+    ----------
+    dtype : numpy dtype
+        The result's columns (:func:`result_dtype`).
+    capacity : int
+        Rows to preallocate (the array grows if more come).
+    csv_path : path, optional
+        Also write each row there (header first), flushed every ``flush_every``
+        rows and on :meth:`close`, so that an interrupted run keeps its rows.
+    """
+
+    def __init__(self, dtype: np.dtype, capacity: int, csv_path=None,
+                 flush_every: int = 200) -> None:
+        self.dtype = np.dtype(dtype)
+        self.data = np.zeros(max(int(capacity), 1), dtype=self.dtype)
+        self.n = 0
+        self.csv_path = None if csv_path is None else Path(csv_path)
+        self._flush_every = flush_every
+        self._file = None
+        if self.csv_path is not None:
+            self.csv_path.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.csv_path, "w", newline="")
+            self._writer = csv.writer(self._file)
+            self._writer.writerow(self.dtype.names)
+
+    def add(self, row: tuple) -> None:
+        if self.n == len(self.data):
+            self.data = np.concatenate((self.data, np.zeros(len(self.data), self.dtype)))
+        self.data[self.n] = row
+        self.n += 1
+        if self._file is not None:
+            self._writer.writerow([repr(v) if isinstance(v, float) else v for v in row])
+            if self.n % self._flush_every == 0:
+                self._file.flush()
+
+    def result(self) -> np.ndarray:
+        """The rows so far (a copy)."""
+        return self.data[: self.n].copy()
+
+    def close(self) -> np.ndarray:
+        """Close the CSV (if any) and return the rows."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+        return self.result()

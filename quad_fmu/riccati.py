@@ -123,7 +123,7 @@ class RiccatiSolver:
     _L: np.ndarray | None = field(default=None, init=False, repr=False)
     _L_prev: np.ndarray | None = field(default=None, init=False, repr=False)
     newton_steps: int = field(default=0, init=False)
-    fallbacks: int = field(default=0, init=False)
+    schur_fallbacks: int = field(default=0, init=False)
 
     def __post_init__(self) -> None:
         self._R_inv = np.linalg.inv(self.R)
@@ -133,7 +133,7 @@ class RiccatiSolver:
         self._L = None
         self._L_prev = None
         self.newton_steps = 0
-        self.fallbacks = 0
+        self.schur_fallbacks = 0
 
     @property
     def warm(self) -> np.ndarray | None:
@@ -148,10 +148,10 @@ class RiccatiSolver:
     def get_state(self) -> tuple:
         """Everything the next solve depends on, and the counters (copies)."""
         copy = (lambda M: None if M is None else M.copy())
-        return (copy(self._L), copy(self._L_prev), self.newton_steps, self.fallbacks)
+        return (copy(self._L), copy(self._L_prev), self.newton_steps, self.schur_fallbacks)
 
     def set_state(self, state: tuple) -> None:
-        L, L_prev, self.newton_steps, self.fallbacks = state
+        L, L_prev, self.newton_steps, self.schur_fallbacks = state
         self._L = None if L is None else L.copy()
         self._L_prev = None if L_prev is None else L_prev.copy()
 
@@ -170,7 +170,7 @@ class RiccatiSolver:
             if sol is None:
                 sol = self._newton(A, B, self._L)
             if sol is None:
-                self.fallbacks += 1
+                self.schur_fallbacks += 1
         if sol is None:
             sol = solve_care_schur(A, B, self.Q, self.R)
         self._L_prev, self._L = self._L, sol.L

@@ -1,8 +1,8 @@
-"""Named closed-loop scenarios: vehicle, weights, model, timing, references, disturbances.
+"""Named closed-loop scenarios: vehicle, weights, model, algorithm, references, disturbances.
 
 A :class:`Scenario` fixes everything a run needs, the same way for the
 in-process simulator (:meth:`Scenario.simulate`) and the FMU master
-(:mod:`quad_fmu.cosim`), so the two can be compared run for run. Any field can
+(``quad_fmu.fmi.master``), so the two can be compared run for run. Any field can
 be overridden with :meth:`Scenario.with_overrides` (the CLI's options).
 """
 from __future__ import annotations
@@ -21,7 +21,8 @@ from .names import N_INPUTS, N_STATES
 from .params import PRESETS, VehicleParams, preset
 from .plant import DEFAULT_MAX_STEP, Actuator, Plant
 from .references import Reference, reference
-from .simulate import TIMINGS, check_timing, simulate
+from .closed_loop import check_algorithm, check_timing
+from .simulate import simulate
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,7 @@ class Scenario:
     delta, stop : float
         Period and duration [s].
     algorithm : {"jacobi", "gauss-seidel"}
-        Master algorithm; in process, jacobi is the "delayed" timing.
+        Master algorithm (:mod:`quad_fmu.closed_loop`), in process and through the FMUs.
     rotor_limits : bool
         Rotor limits in plant and controller.
     tau_motor : float
@@ -88,9 +89,7 @@ class Scenario:
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise ParameterError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
-        if self.algorithm not in ALGORITHMS:
-            raise ParameterError(
-                f"algorithm must be one of {', '.join(ALGORITHMS)}, got {self.algorithm!r}")
+        check_algorithm(self.algorithm)
         if self.preset not in PRESETS:
             raise ParameterError(f"preset must be one of {', '.join(PRESETS)}, "
                                  f"got {self.preset!r}")
@@ -114,16 +113,15 @@ class Scenario:
 
     @property
     def controller_params(self) -> VehicleParams:
-        return self.plant_params.replace(**self.controller_changes)
+        """The controller's belief: the plant's parameters with ``controller_changes``;
+        the rotor-speed limit stays the plant's (the same rotors) unless changed."""
+        p = self.plant_params
+        return p.replace(**{"w_max": p.max_rotor_speed, **self.controller_changes})
 
     @property
     def ref(self) -> Reference:
         return self.reference if isinstance(self.reference, Reference) \
             else reference(self.reference)
-
-    @property
-    def timing(self) -> str:
-        return ALGORITHMS[self.algorithm]
 
     def with_overrides(self, **changes) -> "Scenario":
         """A copy with fields changed (None values are ignored)."""
@@ -141,7 +139,7 @@ class Scenario:
     def make_plant(self, max_step: float = DEFAULT_MAX_STEP) -> Plant:
         p = self.plant_params
         act = Actuator(p, rotor_limits=self.rotor_limits, tau_motor=self.tau_motor,
-                       w_max=p.w_max * np.asarray(self.rotor_fraction, dtype=float))
+                       w_max=p.max_rotor_speed * np.asarray(self.rotor_fraction, dtype=float))
         return Plant(p, act, np.array(self.x0, dtype=float), max_step=max_step)
 
     def simulate(self, controller=None, *, record_every: int = 1, **kwargs) -> np.ndarray:
@@ -149,13 +147,9 @@ class Scenario:
         controller = self.make_controller() if controller is None else controller
         measure = None if self.sensor is None else self.sensor.make()
         return simulate(controller, self.ref, plant=self.make_plant(), delta=self.delta,
-                        stop=self.stop, timing=self.timing, force=self.force,
+                        stop=self.stop, algorithm=self.algorithm, force=self.force,
                         measure=measure, record_every=record_every, **kwargs)
 
-
-#: Master algorithm -> the in-process timing it reproduces.
-ALGORITHMS = {"jacobi": "delayed", "gauss-seidel": "instant"}
-assert set(ALGORITHMS.values()) == set(TIMINGS)
 
 _SCENARIOS = (
     Scenario("vcca2015-fig3", "the paper's Fig. 3: vcca2015, Q = I, R = I, BL1, step references "

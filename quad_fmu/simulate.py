@@ -1,28 +1,22 @@
-"""In-process closed loop: plant and controller stepped at the period delta, no FMU.
+"""In-process closed loop: the library's plant and a controller at the period delta, no FMU.
 
 This is the reference the FMU path is checked against, and the fast path of the
-tests. Two timings (``design/model-and-algorithm.md``):
-
-- ``"delayed"`` (the paper's Fig. 2, and the Jacobi master): the control computed
-  from x(t_k) reaches the plant at t_{k+1} and is held for one period; over the
-  first period the plant gets the controller's initial output (hover);
-- ``"instant"`` (the Gauss-Seidel master): the control computed from x(t_k) is
-  applied over [t_k, t_{k+1}).
+tests and the bench. The loop and its two algorithms (``"jacobi"``, the paper's
+one-period computation delay, and ``"gauss-seidel"``, an instantaneous
+controller) are :func:`quad_fmu.closed_loop.run_closed_loop`, shared with the
+FMU master; this module only wraps the plant and the controller as its units.
 """
 from __future__ import annotations
 
-import math
 from typing import Callable, Protocol
 
 import numpy as np
 
+from .closed_loop import DEFAULT_ALGORITHM, check_algorithm, check_timing, run_closed_loop
 from .controller import ControlStep
 from .errors import InputError, ParameterError
-from .names import State
 from .plant import Plant
-from .records import RESULT_COLUMNS, to_structured
-
-TIMINGS = ("delayed", "instant")
+from .records import RESULT_COLUMNS, Recorder, result_dtype
 
 
 class Controller(Protocol):
@@ -34,37 +28,42 @@ class Controller(Protocol):
     def step(self, x: np.ndarray, y_ref: np.ndarray) -> ControlStep: ...
 
 
-def _held(controller) -> int:
+def held_steps(controller) -> int:
+    """Steps whose control the controller held so far (0 if it never holds)."""
     d = getattr(controller, "diagnostics", None)
     return int(d.held) if d is not None else 0
 
 
-_POSITION = [State.x, State.y, State.z]
+class _PlantUnit:
+    def __init__(self, plant: Plant) -> None:
+        self.plant = plant
+
+    def read(self):
+        x = self.plant.x
+        return x, (*x.tolist(), *self.plant.rotor_speeds.tolist())
+
+    def set_inputs(self, u, force) -> None:
+        self.plant.set_input(u, np.asarray(force, dtype=float))
+
+    def step(self, t: float, h: float) -> None:
+        self.plant.advance(h)
 
 
-def lost(x: np.ndarray, r: np.ndarray, abort_distance: float) -> bool:
-    """True once the state is not finite or the vehicle is farther than
-    ``abort_distance`` [m] from a finite reference position."""
-    if not np.all(np.isfinite(x)):
-        return True
-    distance = np.linalg.norm(x[_POSITION] - r[:3])
-    return bool(distance > abort_distance)
+class _ControllerUnit:
+    def __init__(self, controller: Controller) -> None:
+        self.controller = controller
 
+    def read(self):
+        c = self.controller.last
+        return c.u, (*c.u.tolist(), *c.w.tolist(), int(c.status), held_steps(self.controller))
 
-def check_timing(delta: float, stop: float, timing: str = "delayed") -> int:
-    """Validate delta, stop and timing; returns the number of periods."""
-    if not (math.isfinite(delta) and delta > 0.0):
-        raise ParameterError(f"delta must be positive and finite, got {delta!r}")
-    if not (math.isfinite(stop) and stop >= 0.0):
-        raise ParameterError(f"stop must be finite and >= 0, got {stop!r}")
-    if timing not in TIMINGS:
-        raise ParameterError(f"timing must be one of {', '.join(TIMINGS)}, got {timing!r}")
-    return int(round(stop / delta))
+    def step(self, t: float, h: float, x, y_ref) -> None:
+        self.controller.step(x, y_ref)
 
 
 def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *,
              plant: Plant | None = None, delta: float = 0.01, stop: float = 20.0,
-             timing: str = "delayed", t0: float = 0.0,
+             algorithm: str = DEFAULT_ALGORITHM, t0: float = 0.0,
              force: Callable[[float], np.ndarray] | None = None,
              measure: Callable[[float, np.ndarray], np.ndarray] | None = None,
              record_every: int = 1, abort_distance: float = 1e3) -> np.ndarray:
@@ -83,7 +82,8 @@ def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *
         Sampling and communication period [s].
     stop : float
         Duration [s]; the run has round(stop / delta) periods.
-    timing : {"delayed", "instant"}
+    algorithm : {"jacobi", "gauss-seidel"}
+        See :mod:`quad_fmu.closed_loop`.
     force : callable, optional
         t -> (3,) external force [N] held over each period.
     measure : callable, optional
@@ -102,44 +102,22 @@ def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *
     Raises
     ------
     InputError
-        If the controller refuses its input (a non-finite reference, say); the
-        rows recorded so far are kept in the exception's ``result``.
+        If the controller or the plant refuses its input (a non-finite
+        reference, say); the rows recorded so far are kept in the exception's
+        ``result``.
     """
-    n = check_timing(delta, stop, timing)
+    n = check_timing(delta, stop)
+    check_algorithm(algorithm)
     if record_every < 1:
         raise ParameterError(f"record_every must be >= 1, got {record_every!r}")
     plant = Plant() if plant is None else plant
-    instant = timing == "instant"
-    zero = np.zeros(3)
-    rows: list[tuple] = []
-
-    def record(t, x, w, r, fz, c: ControlStep) -> None:
-        rows.append((t, *x.tolist(), *w.tolist(), *r.tolist(), *fz.tolist(), *c.u.tolist(),
-                     *c.w.tolist(), int(c.status), _held(controller)))
-
+    recorder = Recorder(result_dtype(RESULT_COLUMNS), n // record_every + 2)
     try:
-        for k in range(n + 1):
-            t = t0 + k * delta
-            x = plant.x
-            r = np.asarray(reference(t), dtype=float)
-            fz = zero if force is None else np.asarray(force(t), dtype=float)
-            w = plant.rotor_speeds.copy()
-            if lost(x, r, abort_distance):
-                record(t, x, w, r, fz, controller.last)
-                break
-            y = x if measure is None else measure(t, x)
-            if instant and k < n:
-                controller.step(y, r)
-            current = controller.last
-            if k % record_every == 0 or k == n:
-                record(t, x, w, r, fz, current)
-            if k == n:
-                break
-            plant.set_input(current.u, fz)
-            if not instant:
-                controller.step(y, r)
-            plant.advance(delta)
+        run_closed_loop(_PlantUnit(plant), _ControllerUnit(controller), reference=reference,
+                        force=force, measure=measure, record=recorder.add, t0=t0, delta=delta,
+                        n=n, algorithm=algorithm, record_every=record_every,
+                        abort_distance=abort_distance)
     except InputError as exc:
-        exc.result = to_structured(rows, RESULT_COLUMNS)
+        exc.result = recorder.close()
         raise
-    return to_structured(rows, RESULT_COLUMNS)
+    return recorder.close()

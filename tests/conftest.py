@@ -8,6 +8,6 @@ def built_fmus(tmp_path_factory):
 
     Returns ``{"plant": Path(.../QuadrotorPlant.fmu), "controller": Path(.../RHCController.fmu)}``.
     """
-    from quad_fmu.build import build_fmus
+    from quad_fmu.fmi.build import build_fmus
 
     return build_fmus(tmp_path_factory.mktemp("fmus"))

@@ -14,7 +14,8 @@ from bench import naive, report, speed, tracking
 from bench.timing import blas_threads_limited
 from quad_fmu.baselines import CascadedPID, desaturate
 from quad_fmu.controller import Status
-from quad_fmu.dynamics import hover_input, rotor_squares
+from quad_fmu.dynamics import hover_input
+from quad_fmu.rotor_map import rotor_squares
 from quad_fmu.linear_models import bl1
 from quad_fmu.metrics import tracking_metrics
 from quad_fmu.params import VCCA2015
@@ -97,7 +98,7 @@ def test_pid_does_not_diverge_on_circle():
 
 def test_desaturate_fits_the_rotors_and_keeps_thrust_first():
     p = VCCA2015
-    top = p.w_max ** 2
+    top = p.max_rotor_speed ** 2
     for u in ([0.49, 0.3, 0.0, 0.8], [0.49, 0.01, -0.02, 0.05], [3.0, 0.1, 0.1, 0.1],
               [0.6, 0.0, 0.0, 0.0]):
         v = desaturate(np.array(u), p)

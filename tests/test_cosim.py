@@ -12,8 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quad_fmu.cli import main
-from quad_fmu.cosim import CoSimulation, CosimError, cosimulate
+from quad_fmu.fmi.cli import main
+from quad_fmu.fmi.errors import CosimError
+from quad_fmu.fmi.master import CoSimulation, cosimulate
 from quad_fmu.metrics import tracking_metrics
 from quad_fmu.records import RESULT_COLUMNS
 from quad_fmu.references import Reference, reference
@@ -182,7 +183,7 @@ def test_cli_list_names_every_scenario(capsys):
 def test_ctrl_c_keeps_a_readable_csv_and_says_where(built_fmus, tmp_path):
     out = tmp_path / "long"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "quad_fmu.cli", "simulate", "--scenario", "hover", "--stop",
+        [sys.executable, "-m", "quad_fmu.fmi.cli", "simulate", "--scenario", "hover", "--stop",
          "3600", "--no-plots", "--out", str(out), "--fmu-dir", fmu_dir(built_fmus)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     csv_path = out / "results.csv"

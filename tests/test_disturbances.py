@@ -68,7 +68,7 @@ def test_fault_changes_reach_plant_and_controller():
     assert sc.controller_params.m == pytest.approx(1.3 * sc.plant_params.m)
     sc = with_fault(scenario("hover"), "weak-rotor")
     plant = sc.make_plant()
-    np.testing.assert_allclose(plant.actuator.w_max, sc.plant_params.w_max * np.array(
+    np.testing.assert_allclose(plant.actuator.w_max, sc.plant_params.max_rotor_speed * np.array(
         [0.5, 1, 1, 1]))
     with pytest.raises(ScenarioError, match="unknown fault 'nope'"):
         with_fault(scenario("hover"), "nope")

@@ -335,7 +335,8 @@ def test_nan_force_is_one_error_naming_the_plant_the_input_and_the_time(built_fm
     """A force that turns NaN at 0.3 s reaches the plant's Fx_ext: the master stops
     with one message naming the FMU, the variable and the time, and the CSV holds
     every row up to then."""
-    from quad_fmu.cosim import CoSimulation, CosimError
+    from quad_fmu.fmi.errors import CosimError
+    from quad_fmu.fmi.master import CoSimulation
     from quad_fmu.records import RESULT_COLUMNS
     from quad_fmu.scenarios import scenario
 

@@ -2,7 +2,7 @@
 
 The FMUs are built once per session (``built_fmus`` in conftest.py) into a
 temporary folder. Each one is checked against the quad_fmu objects it wraps,
-number for number, and for the FMI behaviour the issue asks of it: a clean
+number for number, and for the FMI behaviour a host relies on: a clean
 ``validate_fmu``, units and names, bad inputs and parameters, reset, FMU state,
 independent instances, and running self-contained in a fresh virtual
 environment beside other code named quad_fmu and pythonfmu.
@@ -30,7 +30,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from quad_fmu.build import FMUS, fmus_stale
+from quad_fmu.fmi.bundle import FMUS
+from quad_fmu.fmi.build import fmus_stale
 from quad_fmu.controller import RecedingHorizonController, Status
 from quad_fmu.dynamics import f, hover_input
 from quad_fmu.names import (FORCE_NAMES, FORCE_UNIT, INPUT_NAMES, INPUT_UNITS, OUTPUT_UNITS,
@@ -190,7 +191,7 @@ def test_plant_variables_names_units_and_defaults(fmus):
     # Defaults: the vcca2015 preset, at rest at the origin, inputs at hover, no wind.
     for n in VEHICLE:
         assert float(v[n].start) == getattr(P, n), n
-    assert float(v["w_max"].start) == P.w_max          # exactly: the XML round-trips
+    assert float(v["w_max"].start) == P.max_rotor_speed          # exactly: the XML round-trips
     assert [float(v[n].start) for n in INPUT_NAMES] == hover_input(P).tolist()
     assert [float(v[n].start) for n in FORCE_NAMES] == [0.0] * 3
     assert all(float(v[f"{n}_start"].start) == 0.0 for n in STATE_NAMES)
@@ -219,12 +220,12 @@ def test_controller_variables_names_units_and_defaults(fmus):
     assert [v[n].unit for n in REFERENCE_NAMES] == list(OUTPUT_UNITS) == ["m", "m", "m", "rad"]
     assert [v[n].unit for n in INPUT_NAMES] == list(INPUT_UNITS)
     assert [v[n].unit for n in ROTOR_NAMES] == ["rad/s"] * 4
-    assert v["status"].type == v["fallbacks"].type == "Integer"
+    assert v["status"].type == v["held_steps"].type == "Integer"
     assert v["model"].type == "Integer" and v["model"].start == "1"
     assert (int(v["model"].min), int(v["model"].max)) == (1, 3)
     assert all(float(v[n].start) == 1.0 and v[n].unit == "1" for n in q + r)
     assert v["literal"].type == "Boolean" and v["literal"].start == "false"
-    assert v["rotor_limits"].start == "false" and float(v["w_max"].start) == P.w_max
+    assert v["rotor_limits"].start == "false" and float(v["w_max"].start) == P.max_rotor_speed
     for n in VEHICLE:
         assert float(v[n].start) == getattr(P, n), n
         assert v[n].unit == PARAMETER_UNITS[n]
@@ -256,7 +257,9 @@ def test_model_description_is_complete(fmus, role):
 def test_documentation_describes_the_fmu_and_what_a_host_needs(built_fmus, fmus, role):
     with zipfile.ZipFile(built_fmus[role]) as zf:
         doc = zf.read("documentation/index.html").decode()
-    for needed in ("LD_PRELOAD", "numpy", "scipy", "Python 3", "Equations",
+    equation = {"plant": "theta_ddot = (Iz - Ix)/Iy phi_dot   psi_dot + u3/Iy",
+                "controller": "u = u_s - R^-1 B&#x27; L (x_k - x_s)"}[role]
+    for needed in ("LD_PRELOAD", "numpy", "scipy", "Python 3", "What it computes", equation,
                    fmus[role][1].coSimulation.modelIdentifier):
         assert needed in doc, needed
     for var in fmus[role][1].modelVariables:
@@ -370,13 +373,13 @@ def test_plant_rotor_limits_clip(fmus):
     with running(fmus["plant"], rotor_limits=True) as p:
         p.set_reals(INPUT_NAMES, u)
         p.step(0.0)
-        np.testing.assert_allclose(p.get(ROTOR_NAMES), P.w_max, rtol=1e-15)
+        np.testing.assert_allclose(p.get(ROTOR_NAMES), P.max_rotor_speed, rtol=1e-15)
         # The airframe feels what rotors at w_max give, not the 10 m g commanded.
         plant = Plant(P, Actuator(P, rotor_limits=True))
         plant.set_input(u, np.zeros(3))
         plant.advance(DELTA)
         assert np.array_equal(p.get(STATE_NAMES), plant.x)
-        z_ddot = 4 * P.b * P.w_max ** 2 / P.m - P.g
+        z_ddot = 4 * P.b * P.max_rotor_speed ** 2 / P.m - P.g
         assert p.get(["z_dot"])[0] == pytest.approx(z_ddot * DELTA, rel=1e-9)
         # A yaw torque beyond what the rotors give: negative squares clip to 0.
         u1, u4 = P.hover_thrust, -0.02
@@ -388,7 +391,7 @@ def test_plant_rotor_limits_clip(fmus):
     with running(fmus["plant"]) as p:          # ideal actuator: no clipping
         p.set_reals(INPUT_NAMES, u)
         p.step(0.0)
-        assert np.all(p.get(ROTOR_NAMES) > P.w_max)
+        assert np.all(p.get(ROTOR_NAMES) > P.max_rotor_speed)
 
 
 def test_plant_motor_lag(fmus):
@@ -453,11 +456,11 @@ def test_controller_outputs_the_hover_input_before_the_first_step_and_at_hover(f
     with running(fmus["controller"]) as c:
         assert np.array_equal(c.get(INPUT_NAMES), hover_input(P))
         np.testing.assert_allclose(c.get(ROTOR_NAMES), P.hover_speed, rtol=1e-14)
-        assert c.get_int(["status", "fallbacks"]) == [0, 0]
+        assert c.get_int(["status", "held_steps"]) == [0, 0]
         for k in range(5):
             c.step(k * DELTA)
         np.testing.assert_allclose(c.get(INPUT_NAMES), hover_input(P), rtol=0, atol=1e-12)
-        assert c.get_int(["status", "fallbacks"]) == [Status.OK, 0]
+        assert c.get_int(["status", "held_steps"]) == [Status.OK, 0]
     with running(fmus["controller"], m=0.06) as c:
         assert c.get(["u1"])[0] == 0.06 * P.g
 
@@ -476,16 +479,16 @@ def test_controller_matches_quad_fmu_step_for_step(fmus, fig3, model, n):
             step = ref.step(X[k], R[k])
             assert np.array_equal(c.get(INPUT_NAMES), step.u), f"{name} step {k}"
             assert np.array_equal(c.get(ROTOR_NAMES), step.w), f"{name} step {k}"
-            assert c.get_int(["status", "fallbacks"]) == [int(step.status),
+            assert c.get_int(["status", "held_steps"]) == [int(step.status),
                                                           ref.diagnostics.held]
 
 
-def test_controller_bl2_holds_and_counts_fallbacks(fmus):
+def test_controller_bl2_holds_and_counts_held_steps(fmus):
     with running(fmus["controller"], model=2) as c:
         c.set(x_ref=1.0)
         for k in range(10):
             c.step(k * DELTA)
-            assert c.get_int(["status", "fallbacks"]) == [Status.SINGULAR_F_HELD, k + 1]
+            assert c.get_int(["status", "held_steps"]) == [Status.SINGULAR_F_HELD, k + 1]
         assert np.array_equal(c.get(INPUT_NAMES), hover_input(P))
 
 
@@ -675,7 +678,7 @@ def test_reset_returns_to_the_initial_state(fmus, fig3):
         c.initialize()
         assert np.array_equal(p.get(p.real_outputs), initial[0])
         assert np.array_equal(c.get(c.real_outputs), initial[1])
-        assert c.get_int(["status", "fallbacks"]) == [0, 0]
+        assert c.get_int(["status", "held_steps"]) == [0, 0]
         assert np.array_equal(run(), first)
 
 

@@ -8,7 +8,8 @@ from hypothesis import given, settings, strategies as st
 from quad_fmu import (HoverLQR, InputError, ParameterError, RecedingHorizonController, Status,
                       VCCA2015, LUUKKONEN2011, VehicleParams, f, hover_input, reference,
                       rotor_speeds_from_u, simulate, tracking_metrics, u_from_rotor_speeds)
-from quad_fmu.dynamics import hover_state, rotor_squares
+from quad_fmu.dynamics import hover_state
+from quad_fmu.rotor_map import rotor_squares
 from quad_fmu.linear_models import MODELS, bl1, bl2, output_matrix, sdc
 from quad_fmu.names import N_STATES, STATE_NAMES, State
 from quad_fmu.plant import Actuator, Plant
@@ -38,7 +39,7 @@ def test_presets_match_the_design_page():
     assert LUUKKONEN2011.m == 0.468 and LUUKKONEN2011.Iz == 8.801e-3
     assert P.hover_speed == pytest.approx(202.85, abs=0.01)
     assert LUUKKONEN2011.hover_speed == pytest.approx(620.6, abs=0.1)
-    assert P.w_max == pytest.approx(2 * P.hover_speed)
+    assert P.max_rotor_speed == pytest.approx(2 * P.hover_speed)
 
 
 @pytest.mark.parametrize("name", ["b", "l", "d", "m", "Ix", "Iy", "Iz", "w_max"])
@@ -98,9 +99,9 @@ def test_rotor_map_clips_and_reports_saturation():
     u = np.array([P.m * P.g, 0.0, 0.0, 0.8])    # a yaw torque the rotors cannot give
     assert rotor_squares(u, P).min() < 0
     w, saturated = rotor_speeds_from_u(u, P)
-    assert saturated and np.all(w >= 0.0) and np.all(w <= P.w_max)
+    assert saturated and np.all(w >= 0.0) and np.all(w <= P.max_rotor_speed)
     w, saturated = rotor_speeds_from_u(np.array([10 * P.m * P.g, 0, 0, 0]), P)
-    assert saturated and np.allclose(w, P.w_max)
+    assert saturated and np.allclose(w, P.max_rotor_speed)
 
 
 # --- linear models --------------------------------------------------------------------
@@ -296,7 +297,7 @@ def test_rotor_limits_clip_what_the_plant_gets():
     act = Actuator(P, rotor_limits=True)
     plant = Plant(P, act)
     plant.set_input(np.array([10 * P.m * P.g, 0.0, 0.0, 0.0]))
-    np.testing.assert_allclose(plant.rotor_speeds, P.w_max)
+    np.testing.assert_allclose(plant.rotor_speeds, P.max_rotor_speed)
     plant.advance(0.1)
     # thrust 4 b w_max^2 = 4 m g: z_ddot = 3 g
     assert plant.x[State.z_dot] == pytest.approx(0.1 * 3 * P.g, rel=1e-9)
@@ -319,7 +320,7 @@ def test_motor_lag_is_first_order():
 def test_step_references_settle_within_2_percent_in_15_s(model):
     ref = reference("steps")
     res = simulate(RecedingHorizonController(model=model), ref, delta=0.01, stop=20.0,
-                   timing="delayed")
+                   algorithm="jacobi")
     m = tracking_metrics(res, ref.steps, stop=20.0)
     assert not m.diverged
     assert len(m.settling_time) == 4
@@ -367,8 +368,8 @@ def test_large_yaw_rhc_converges_where_hover_lqr_fails():
 
 def test_delayed_and_instant_timings_differ_by_one_period():
     ref = reference("steps")
-    a = simulate(RecedingHorizonController(), ref, stop=0.05, timing="delayed")
-    b = simulate(RecedingHorizonController(), ref, stop=0.05, timing="instant")
+    a = simulate(RecedingHorizonController(), ref, stop=0.05, algorithm="jacobi")
+    b = simulate(RecedingHorizonController(), ref, stop=0.05, algorithm="gauss-seidel")
     # Delayed: the first period runs on the initial hover input.
     np.testing.assert_array_equal(a["u1"][0], P.m * P.g)
     assert len(a) == len(b) == 6
@@ -404,7 +405,7 @@ def test_controller_never_raises_and_returns_a_finite_control(model, rotor_limit
             step = c.step(np.array(x), np.array(y))
             assert isinstance(step.status, Status)
             assert np.all(np.isfinite(step.u)) and np.all(np.isfinite(step.w))
-            assert np.all(step.w >= 0) and np.all(step.w <= c.params.w_max)
+            assert np.all(step.w >= 0) and np.all(step.w <= c.params.max_rotor_speed)
 
 
 def test_plant_refuses_a_step_that_needs_too_many_inner_steps():

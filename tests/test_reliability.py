@@ -21,7 +21,8 @@ from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from quad_fmu.cosim import CoSimulation, controller_parameters, plant_parameters
+from quad_fmu.fmi.master import (CoSimulation, scenario_controller_parameters as controller_parameters,
+                                  scenario_plant_parameters as plant_parameters)
 from quad_fmu.names import FORCE_NAMES, INPUT_NAMES, REFERENCE_NAMES, STATE_NAMES
 from quad_fmu.scenarios import scenario, with_fault
 

@@ -1,4 +1,10 @@
-"""The ``quad-fmu`` command: build the FMUs, co-simulate scenarios, inspect FMUs, bench."""
+"""The ``quad-fmu`` command: build the FMUs, co-simulate scenarios, inspect FMUs, bench.
+
+``list`` needs only the library; ``build``, ``simulate`` and ``info`` need the
+``fmi`` extra (and ``simulate`` matplotlib, the ``plot`` extra, unless
+``--no-plots``); ``bench`` runs from a source checkout (``bench/`` is not
+installed with the package). A missing extra is one line naming it.
+"""
 from __future__ import annotations
 
 import argparse
@@ -9,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import QuadFmuError
+from ..errors import QuadFmuError
+from .errors import require
 
 PLANT_FILE = "QuadrotorPlant.fmu"
 CONTROLLER_FILE = "RHCController.fmu"
@@ -43,6 +50,7 @@ def _count(text: str) -> int:
 
 
 def _ensure_fmus(fmu_dir: Path, quiet: bool = False) -> tuple[Path, Path]:
+    require("pythonfmu", "fmi", "building the FMUs")
     from .build import build_fmus, fmus_stale
     if fmus_stale(fmu_dir):
         if not quiet:
@@ -52,6 +60,8 @@ def _ensure_fmus(fmu_dir: Path, quiet: bool = False) -> tuple[Path, Path]:
 
 
 def cmd_build(args) -> int:
+    require("pythonfmu", "fmi", "quad-fmu build")
+    require("fmpy", "fmi", "quad-fmu build")
     from .build import build_fmus
     paths = build_fmus(Path(args.out))
     for path in paths.values():
@@ -60,7 +70,7 @@ def cmd_build(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from .scenarios import FAULTS, SCENARIOS
+    from ..scenarios import FAULTS, SCENARIOS
     width = max(len(n) for n in (*SCENARIOS, *FAULTS))
     print(f"{'scenario':<{width}}  model  delta   stop  description")
     for s in SCENARIOS.values():
@@ -72,7 +82,7 @@ def cmd_list(args) -> int:
 
 
 def cmd_info(args) -> int:
-    from fmpy import read_model_description
+    read_model_description = require("fmpy", "fmi", "quad-fmu info").read_model_description
     path = Path(args.fmu)
     if not path.is_file():
         raise QuadFmuError(f"{path}: no such FMU file")
@@ -98,8 +108,8 @@ def cmd_info(args) -> int:
 
 
 def _summary(result: np.ndarray, sc, run) -> dict:
-    from .metrics import tracking_metrics
-    from .controller import Status
+    from ..controller import Status
+    from ..metrics import tracking_metrics
     m = tracking_metrics(result, sc.ref.steps, stop=sc.stop)
     status = result["status"]
     return {
@@ -110,7 +120,7 @@ def _summary(result: np.ndarray, sc, run) -> dict:
         "stop": sc.stop,
         "steps": run.steps,
         **m.as_dict(),
-        "held_steps": int(result["fallbacks"][-1]),
+        "held_steps": int(result["held_steps"][-1]),
         "saturated_steps": int(np.count_nonzero(status == Status.SATURATED)),
         "singular_F_rows": int(np.count_nonzero(status == Status.SINGULAR_F_HELD)),
         "riccati_failed_rows": int(np.count_nonzero(status == Status.RICCATI_FAILED_HELD)),
@@ -135,9 +145,13 @@ def _print_summary(s: dict) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from .cosim import CosimError, CosimInterrupted, cosimulate
-    from .plots import plot_inputs, plot_outputs, plot_path
-    from .scenarios import scenario, with_fault
+    from ..scenarios import scenario, with_fault
+    if not args.no_plots:
+        require("matplotlib", "plot", "quad-fmu simulate's figures (or pass --no-plots)")
+    require("fmpy", "fmi", "quad-fmu simulate")
+    from ..plots import plot_inputs, plot_outputs, plot_path
+    from .errors import CosimError, CosimInterrupted
+    from .master import cosimulate
     sc = scenario(args.scenario).with_overrides(model=args.model, delta=args.delta,
                                                 stop=args.stop, algorithm=args.algorithm)
     for fault in args.fault:
@@ -169,8 +183,20 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def _bench_package():
+    """The bench of the source checkout this package runs from (it is not installed)."""
+    import importlib
+    checkout = Path(__file__).resolve().parents[2]
+    if not (checkout / "bench" / "__init__.py").is_file():
+        raise QuadFmuError(f"quad-fmu bench runs from a source checkout: no bench/ beside "
+                           f"the package in {checkout} (the bench is not installed)")
+    if str(checkout) not in sys.path:
+        sys.path.insert(0, str(checkout))
+    return importlib.import_module("bench")
+
+
 def cmd_bench(args) -> int:
-    import bench
+    bench = _bench_package()
     fmu_dir = Path(args.fmu_dir)
     plant_fmu, ctrl_fmu = _ensure_fmus(fmu_dir)
     bench.run_bench(quick=args.quick, out_dir=args.out, plant_fmu=plant_fmu,
@@ -180,8 +206,8 @@ def cmd_bench(args) -> int:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from .linear_models import MODELS
-    from .scenarios import ALGORITHMS
+    from ..closed_loop import ALGORITHMS
+    from ..linear_models import MODELS
     parser = _Parser(prog="quad-fmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 

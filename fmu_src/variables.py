@@ -1,0 +1,285 @@
+"""Every variable of the two FMUs, declared once, and the mapping to the library's objects.
+
+This table is the one source of truth for the FMU variables (name, causality,
+type, unit, start, bounds, description). The slaves register their variables
+from it, the model description and the FMU documentation are generated from it
+(``quad_fmu.fmi.model_description``, ``quad_fmu.fmi.documentation``), the master
+connects and parameterizes the FMUs with it (``quad_fmu.fmi.master``), and the
+README's variable tables are :func:`markdown_table` of it (a test checks).
+
+The functions below map parameter values by variable name to the library's
+objects and back: the slaves build their object with :func:`build_plant` and
+:func:`build_controller`, the master sets the values of
+:func:`plant_parameters` and :func:`controller_parameters`.
+
+Runs on the host (imported as ``quad_fmu.fmi.slaves.variables``) and inside each
+FMU (bundled, with its ``quad_fmu`` imports renamed); it imports nothing of FMI.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from quad_fmu.controller import RecedingHorizonController, Status
+from quad_fmu.dynamics import hover_input
+from quad_fmu.errors import ParameterError
+from quad_fmu.names import (FORCE_NAMES, FORCE_UNIT, INPUT_DESCRIPTIONS, INPUT_NAMES,
+                            INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS, REFERENCE_NAMES,
+                            ROTOR_NAMES, ROTOR_UNIT, STATE_DESCRIPTIONS, STATE_NAMES,
+                            STATE_UNITS)
+from quad_fmu.params import PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, VCCA2015, VehicleParams
+from quad_fmu.plant import DEFAULT_MAX_STEP, Actuator, Plant
+from quad_fmu.records import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, PLANT_OUTPUTS
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable.
+
+    Attributes
+    ----------
+    name : str
+        FMU variable name (also the key of the slave's value dict).
+    causality : {"input", "output", "parameter"}
+    type : {"Real", "Integer", "Boolean"}
+    unit : str or None
+        FMI unit (``"m/s"``, ``"N.m"``, ``"1"``); required for Real.
+    description : str
+    start : float, int, bool or None
+        Default of an input or parameter; None for outputs.
+    min, max : float or None
+        Bounds (inclusive), checked when initialization ends.
+    variability : str or None
+        FMI variability; None: ``fixed`` for parameters, ``continuous`` for
+        Real inputs and outputs, ``discrete`` for Integer and Boolean ones.
+    """
+
+    name: str
+    causality: str
+    type: str = "Real"
+    unit: str | None = None
+    description: str = ""
+    start: float | int | bool | None = None
+    min: float | None = None
+    max: float | None = None
+    variability: str | None = None
+
+    @property
+    def fmi_variability(self) -> str:
+        if self.variability is not None:
+            return self.variability
+        if self.causality == "parameter":
+            return "fixed"
+        return "continuous" if self.type == "Real" else "discrete"
+
+
+def names(variables: tuple[Var, ...], causality: str) -> tuple[str, ...]:
+    """The names of the variables of one causality, in declaration order."""
+    return tuple(v.name for v in variables if v.causality == causality)
+
+
+#: The vehicle constants b, l, d, m, g, Ix, Iy, Iz (w_max is declared apart).
+VEHICLE = tuple(f.name for f in fields(VehicleParams) if f.name != "w_max")
+_POSITIVE = {"b", "l", "d", "m", "Ix", "Iy", "Iz"}
+_DEFAULTS = VCCA2015.as_dict()
+ROTOR_FRACTION_NAMES = tuple(f"rotor_fraction{i}" for i in range(1, len(ROTOR_NAMES) + 1))
+START_NAMES = tuple(f"{n}_start" for n in STATE_NAMES)
+Q_NAMES = tuple(f"q{i}" for i in range(1, len(STATE_NAMES) + 1))
+R_NAMES = tuple(f"r{i}" for i in range(1, len(INPUT_NAMES) + 1))
+#: The controller FMU's Integer parameter ``model``: code -> linear model.
+MODEL_CODES: dict[int, str] = {1: "BL1", 2: "BL2", 3: "SDC"}
+_MODEL_BY_NAME = {name: code for code, name in MODEL_CODES.items()}
+_MODEL_TEXT = ", ".join(f"{code} = {name}" for code, name in MODEL_CODES.items())
+_STATUS_TEXT = ", ".join(f"{s.value} {s.name}" for s in Status)
+
+
+def _vehicle(prefix: str = "") -> tuple[Var, ...]:
+    return tuple(Var(name, "parameter", unit=PARAMETER_UNITS[name], start=_DEFAULTS[name],
+                     min=0.0 if name in _POSITIVE else None,
+                     description=prefix + PARAMETER_DESCRIPTIONS[name])
+                 for name in VEHICLE)
+
+
+PLANT_VARIABLES: tuple[Var, ...] = (
+    *(Var(name, "input", unit=unit, description=f"commanded {text} (held over the step)",
+          start=float(u))
+      for name, unit, text, u in zip(INPUT_NAMES, INPUT_UNITS, INPUT_DESCRIPTIONS,
+                                     hover_input(VCCA2015))),
+    *(Var(name, "input", unit=FORCE_UNIT, start=0.0,
+          description=f"external force along the inertial {name[1]} axis (wind, gust)")
+      for name in FORCE_NAMES),
+    *(Var(name, "output", unit=unit, description=text)
+      for name, unit, text in zip(STATE_NAMES, STATE_UNITS, STATE_DESCRIPTIONS)),
+    *(Var(name, "output", unit=ROTOR_UNIT, min=0.0,
+          description=f"speed of rotor {i} as the actuator runs it")
+      for i, name in enumerate(ROTOR_NAMES, start=1)),
+    *_vehicle(),
+    Var("w_max", "parameter", unit=PARAMETER_UNITS["w_max"], start=_DEFAULTS["w_max"],
+        min=0.0, description=PARAMETER_DESCRIPTIONS["w_max"]
+        + "; must exceed the hover rotor speed"),
+    Var("rotor_limits", "parameter", type="Boolean", start=False,
+        description="false: u applied as commanded (the paper's case); true: u mapped to "
+                    "rotor speeds, clipped to [0, w_max], lagged by tau_motor, mapped back"),
+    Var("tau_motor", "parameter", unit="s", start=0.0, min=0.0,
+        description="motor time constant with rotor limits on (0: no lag)"),
+    *(Var(name, "parameter", unit="1", start=1.0, min=0.0, max=1.0,
+          description=f"fraction of w_max that rotor {i} reaches with rotor limits on "
+                      f"(below 1: a weak rotor)")
+      for i, name in enumerate(ROTOR_FRACTION_NAMES, start=1)),
+    *(Var(start, "parameter", unit=unit, start=0.0, description=f"initial {text}")
+      for start, unit, text in zip(START_NAMES, STATE_UNITS, STATE_DESCRIPTIONS)),
+    Var("max_step", "parameter", unit="s", start=DEFAULT_MAX_STEP, min=0.0,
+        description="largest inner Runge-Kutta 4 step; a communication step h is "
+                    "integrated in ceil(h / max_step) equal steps"),
+)
+
+CONTROLLER_VARIABLES: tuple[Var, ...] = (
+    *(Var(name, "input", unit=unit, start=0.0, description=f"measured {text}")
+      for name, unit, text in zip(STATE_NAMES, STATE_UNITS, STATE_DESCRIPTIONS)),
+    *(Var(name, "input", unit=unit, start=0.0, description=f"reference for the output {out}")
+      for name, unit, out in zip(REFERENCE_NAMES, OUTPUT_UNITS, OUTPUT_NAMES)),
+    *(Var(name, "output", unit=unit, variability="discrete",
+          description=f"{text} to apply (held until the next step)")
+      for name, unit, text in zip(INPUT_NAMES, INPUT_UNITS, INPUT_DESCRIPTIONS)),
+    *(Var(name, "output", unit=ROTOR_UNIT, variability="discrete", min=0.0,
+          description=f"speed of rotor {i} that produces the control (clipped to [0, w_max])")
+      for i, name in enumerate(ROTOR_NAMES, start=1)),
+    Var("status", "output", type="Integer",
+        description=f"outcome of the last control step: {_STATUS_TEXT}"),
+    Var("held_steps", "output", type="Integer",
+        description="control steps so far whose control was held (singular F or failed "
+                    "Riccati solve)"),
+    Var("model", "parameter", type="Integer", start=_MODEL_BY_NAME["BL1"],
+        min=min(MODEL_CODES), max=max(MODEL_CODES),
+        description=f"linear model of the controller: {_MODEL_TEXT}"),
+    *(Var(q, "parameter", unit="1", start=1.0, min=0.0,
+          description=f"diagonal entry of Q weighting the state {name} (must be > 0)")
+      for q, name in zip(Q_NAMES, STATE_NAMES)),
+    *(Var(r, "parameter", unit="1", start=1.0, min=0.0,
+          description=f"diagonal entry of R weighting the input {name} (must be > 0)")
+      for r, name in zip(R_NAMES, INPUT_NAMES)),
+    Var("rotor_limits", "parameter", type="Boolean", start=False,
+        description="false: u sent as computed (the paper's case); true: u clipped to what "
+                    "rotors in [0, w_max] produce, and the next linearization is at it"),
+    Var("w_max", "parameter", unit=PARAMETER_UNITS["w_max"], start=_DEFAULTS["w_max"],
+        min=0.0, description=PARAMETER_DESCRIPTIONS["w_max"]
+        + " (also sets status SATURATED); must exceed the hover rotor speed"),
+    Var("literal", "parameter", type="Boolean", start=False,
+        description="BL1 only: drop the affine term e, as the paper prints BL1"),
+    *_vehicle("controller's model: "),
+)
+
+#: Variable tables by FMU role.
+VARIABLES: dict[str, tuple[Var, ...]] = {"plant": PLANT_VARIABLES,
+                                         "controller": CONTROLLER_VARIABLES}
+
+# The master connects the FMUs by these names (quad_fmu.records): the tables must agree.
+for _role, _variables, _inputs, _outputs in (
+        ("plant", PLANT_VARIABLES, INPUT_NAMES + FORCE_NAMES, PLANT_OUTPUTS),
+        ("controller", CONTROLLER_VARIABLES, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)):
+    for _causality, _expected in (("input", _inputs), ("output", _outputs)):
+        if names(_variables, _causality) != tuple(_expected):
+            raise ImportError(f"the {_role} FMU's {_causality}s must be {_expected}, "
+                              f"found {names(_variables, _causality)}")
+
+
+# --- parameter values <-> library objects ------------------------------------------------
+
+def _vehicle_values(params: VehicleParams) -> dict:
+    return {name: value for name, value in params.as_dict().items()}
+
+
+def plant_parameters(params: VehicleParams = VCCA2015, *, rotor_limits: bool = False,
+                     tau_motor: float = 0.0, rotor_fraction=(1.0,) * len(ROTOR_NAMES),
+                     x0=(0.0,) * len(STATE_NAMES),
+                     max_step: float = DEFAULT_MAX_STEP) -> dict:
+    """The plant FMU's parameter values, by variable name, for these library settings."""
+    values = _vehicle_values(params)
+    values.update(rotor_limits=bool(rotor_limits), tau_motor=float(tau_motor),
+                  max_step=float(max_step))
+    values.update({n: float(v) for n, v in zip(ROTOR_FRACTION_NAMES, rotor_fraction)})
+    values.update({n: float(v) for n, v in zip(START_NAMES, x0)})
+    return values
+
+
+def build_plant(values: dict) -> Plant:
+    """The :class:`~quad_fmu.plant.Plant` for the plant FMU's parameter values."""
+    params = VehicleParams(**{n: values[n] for n in VEHICLE}, w_max=values["w_max"])
+    fractions = [values[n] for n in ROTOR_FRACTION_NAMES]
+    for name, fraction in zip(ROTOR_FRACTION_NAMES, fractions):
+        if not 0.0 < fraction <= 1.0:
+            raise ParameterError(f"{name} must be in (0, 1], got {fraction!r}")
+    actuator = Actuator(params, rotor_limits=values["rotor_limits"],
+                        tau_motor=values["tau_motor"],
+                        w_max=[params.max_rotor_speed * f for f in fractions])
+    return Plant(params, actuator, [values[n] for n in START_NAMES],
+                 max_step=values["max_step"])
+
+
+def plant_outputs(plant: Plant) -> dict:
+    """The plant FMU's output values, by name."""
+    return {**dict(zip(STATE_NAMES, plant.x.tolist())),
+            **dict(zip(ROTOR_NAMES, plant.rotor_speeds.tolist()))}
+
+
+def controller_parameters(params: VehicleParams = VCCA2015, *, model: str = "BL1",
+                          q=(1.0,) * len(STATE_NAMES), r=(1.0,) * len(INPUT_NAMES),
+                          rotor_limits: bool = False, literal: bool = False) -> dict:
+    """The controller FMU's parameter values, by variable name, for these settings."""
+    if model not in _MODEL_BY_NAME:
+        raise ParameterError(f"model must be one of {', '.join(_MODEL_BY_NAME)}, "
+                             f"got {model!r}")
+    values = _vehicle_values(params)
+    values.update(model=_MODEL_BY_NAME[model], rotor_limits=bool(rotor_limits),
+                  literal=bool(literal))
+    values.update({n: float(v) for n, v in zip(Q_NAMES, q)})
+    values.update({n: float(v) for n, v in zip(R_NAMES, r)})
+    return values
+
+
+def build_controller(values: dict) -> RecedingHorizonController:
+    """The :class:`~quad_fmu.controller.RecedingHorizonController` for the controller
+    FMU's parameter values."""
+    for name in Q_NAMES + R_NAMES:
+        if not values[name] > 0.0:
+            raise ParameterError(f"{name} must be positive, got {values[name]!r}")
+    code = values["model"]
+    if code not in MODEL_CODES:
+        raise ParameterError(f"model must be one of {_MODEL_TEXT}, got {code!r}")
+    params = VehicleParams(**{n: values[n] for n in VEHICLE}, w_max=values["w_max"])
+    return RecedingHorizonController(
+        params, MODEL_CODES[code], np.array([values[n] for n in Q_NAMES]),
+        np.array([values[n] for n in R_NAMES]), rotor_limits=values["rotor_limits"],
+        literal=values["literal"])
+
+
+def controller_outputs(controller: RecedingHorizonController) -> dict:
+    """The controller FMU's output values, by name."""
+    last = controller.last
+    return {**dict(zip(INPUT_NAMES, last.u.tolist())),
+            **dict(zip(ROTOR_NAMES, last.w.tolist())),
+            "status": int(last.status), "held_steps": int(controller.diagnostics.held)}
+
+
+# --- the README's tables ------------------------------------------------------------------
+
+def _format_start(var: Var) -> str:
+    if var.start is None:
+        return ""
+    if isinstance(var.start, bool):
+        return "true" if var.start else "false"
+    return f"{var.start:.6g}" if isinstance(var.start, float) else str(var.start)
+
+
+def markdown_table(variables: tuple[Var, ...]) -> str:
+    """The variables as a Markdown table: name, causality, type, unit, start, description."""
+    rows = ["| name | causality | type | unit | start | description |",
+            "|---|---|---|---|---|---|"]
+    for v in variables:
+        bounds = ", ".join(f"{k} {getattr(v, k):g}" for k in ("min", "max")
+                           if getattr(v, k) is not None)
+        text = v.description + (f" ({bounds})" if bounds else "")
+        rows.append(f"| `{v.name}` | {v.causality} | {v.type} | {v.unit or ''} | "
+                    f"{_format_start(v)} | {text} |")
+    return "\n".join(rows) + "\n"

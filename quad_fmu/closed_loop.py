@@ -1,0 +1,124 @@
+"""The closed loop's master algorithms, written once for any plant and controller unit.
+
+A *unit* is anything that is stepped at the communication points t_k = t0 + k delta
+and read between steps: the in-process :class:`~quad_fmu.plant.Plant` and
+controller (:mod:`quad_fmu.simulate`), or an FMU instance (``quad_fmu.fmi.master``).
+Two algorithms:
+
+- ``"jacobi"`` (the default, the paper's Fig. 2): both units step from the values
+  at t_k. The control the controller computes from x(t_k) reaches the plant at
+  t_{k+1} and is held for one period (a one-period computation delay); over the
+  first period the plant gets the controller's initial output (hover).
+- ``"gauss-seidel"``: the controller steps first and its output drives the plant
+  over the same step [t_k, t_{k+1}): an instantaneous controller.
+
+:func:`run_closed_loop` is that loop, and nothing else: the recorder, the
+reference and force signals and the units come from the caller.
+"""
+from __future__ import annotations
+
+import math
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+
+from .errors import ParameterError
+from .names import State
+
+ALGORITHMS: tuple[str, ...] = ("jacobi", "gauss-seidel")
+DEFAULT_ALGORITHM = "jacobi"
+
+_POSITION = [State.x, State.y, State.z]
+
+
+class PlantUnit(Protocol):
+    """What the loop needs of a plant."""
+
+    def read(self) -> tuple[Sequence[float], tuple]:
+        """(x, outputs): the state (12 values) and every recorded output, in order."""
+
+    def set_inputs(self, u: Sequence[float], force: Sequence[float]) -> None:
+        """Command u (4 values) and the external force (3 values) from now on."""
+
+    def step(self, t: float, h: float) -> None:
+        """Advance from t to t + h with the inputs held."""
+
+
+class ControllerUnit(Protocol):
+    """What the loop needs of a controller."""
+
+    def read(self) -> tuple[Sequence[float], tuple]:
+        """(u, outputs): the control being applied (4 values) and every recorded output."""
+
+    def step(self, t: float, h: float, x: Sequence[float], y_ref: Sequence[float]) -> None:
+        """Take the measured state and the reference at t; compute the next control."""
+
+
+def check_algorithm(algorithm: str) -> str:
+    if algorithm not in ALGORITHMS:
+        raise ParameterError(f"algorithm must be one of {', '.join(ALGORITHMS)}, "
+                             f"got {algorithm!r}")
+    return algorithm
+
+
+def check_timing(delta: float, stop: float) -> int:
+    """Validate the period and the duration [s]; returns the number of periods."""
+    if not (math.isfinite(delta) and delta > 0.0):
+        raise ParameterError(f"delta must be positive and finite, got {delta!r}")
+    if not (math.isfinite(stop) and stop >= 0.0):
+        raise ParameterError(f"stop must be finite and >= 0, got {stop!r}")
+    return int(round(stop / delta))
+
+
+def lost(x, r, abort_distance: float) -> bool:
+    """True once the state is not finite or the vehicle is farther than
+    ``abort_distance`` [m] from a finite reference position."""
+    x = np.asarray(x, dtype=float)
+    if not np.all(np.isfinite(x)):
+        return True
+    distance = np.linalg.norm(x[_POSITION] - np.asarray(r, dtype=float)[:3])
+    return bool(distance > abort_distance)
+
+
+def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
+                    reference: Callable[[float], Sequence[float]],
+                    force: Callable[[float], Sequence[float]] | None,
+                    measure: Callable[[float, np.ndarray], np.ndarray] | None,
+                    record: Callable[[tuple], None], t0: float, delta: float, n: int,
+                    algorithm: str = DEFAULT_ALGORITHM, record_every: int = 1,
+                    abort_distance: float = 1e3,
+                    interrupted: Callable[[], bool] | None = None) -> int:
+    """Co-simulate n periods of delta from t0; returns the steps done.
+
+    At every communication point t_k (k = 0 .. n) the loop reads the plant,
+    stops early if the vehicle is lost (:func:`lost`), passes the measured
+    state (``measure(t, x)``, the true state if None) and ``reference(t)`` to
+    the controller, records the row ``(t, *plant outputs, *reference, *force,
+    *controller outputs)`` for every ``record_every``-th point, the last one and
+    the one where it stopped, and steps both units by the algorithm's order.
+    ``interrupted()`` is asked between steps (raises KeyboardInterrupt if true).
+    """
+    gauss_seidel = check_algorithm(algorithm) == "gauss-seidel"
+    no_force = (0.0, 0.0, 0.0)
+    k = 0
+    for k in range(n + 1):
+        if interrupted is not None and interrupted():
+            raise KeyboardInterrupt
+        t = t0 + k * delta
+        r = [float(v) for v in reference(t)]
+        f = no_force if force is None else [float(v) for v in force(t)]
+        x, plant_outputs = plant.read()
+        stop_now = lost(x, r, abort_distance)
+        y = x if measure is None or stop_now else measure(t, np.asarray(x, dtype=float))
+        if gauss_seidel and k < n and not stop_now:
+            controller.step(t, delta, y, r)
+        u, controller_outputs = controller.read()
+        if stop_now or k % record_every == 0 or k == n:
+            record((t, *plant_outputs, *r, *f, *controller_outputs))
+        if stop_now or k == n:
+            break
+        plant.set_inputs(u, f)
+        if not gauss_seidel:
+            controller.step(t, delta, y, r)
+        plant.step(t, delta)
+    return k

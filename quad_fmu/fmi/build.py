@@ -1,0 +1,104 @@
+"""Build QuadrotorPlant.fmu and RHCController.fmu, and tell whether built ones are stale.
+
+:func:`build_fmus` makes both FMI 2.0 co-simulation FMUs with pythonfmu's
+runtime: for each, :func:`quad_fmu.fmi.bundle.plan` decides what code goes in,
+:func:`~quad_fmu.fmi.bundle.stage` writes it, :func:`quad_fmu.fmi.describe.describe`
+takes the slave's own account of itself, :mod:`quad_fmu.fmi.model_description`
+and :mod:`quad_fmu.fmi.documentation` write the model description and the
+documentation, and this module zips the archive (written to a temporary name
+and renamed, so a failed build never leaves a half-written FMU).
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+from .bundle import FMUS, LIBRARY, SLAVES, FmuSpec, plan, stage
+from .describe import describe
+from .documentation import documentation
+from .model_description import model_description
+
+PLANT_FILE = "QuadrotorPlant.fmu"
+CONTROLLER_FILE = "RHCController.fmu"
+#: The FMI layer's own code, part of every FMU's GUID.
+_FMI_LAYER = Path(__file__).resolve().parent
+
+
+def default_experiment() -> dict[str, str]:
+    """The paper's Fig. 3 run: 20 s at a 0.01 s period."""
+    from ..scenarios import scenario
+
+    s = scenario("vcca2015-fig3")
+    return {"startTime": "0.0", "stopTime": repr(float(s.stop)), "stepSize": repr(float(s.delta))}
+
+
+def _fmi_layer_digest() -> str:
+    h = hashlib.sha256()
+    for path in sorted(_FMI_LAYER.glob("*.py")):
+        h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()[:12]
+
+
+def build_fmu(spec: FmuSpec, out_dir: str | os.PathLike = "build") -> Path:
+    """Build one FMU into ``out_dir`` (created if needed); returns its path."""
+    bundle = plan(spec)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / f"{spec.model_identifier}.fmu"
+    with tempfile.TemporaryDirectory(prefix=f"quadfmu_{spec.tag}_") as tmp:
+        resources = Path(tmp) / "resources"
+        stage(bundle, resources)
+        info = describe(resources, bundle.slave_module, bundle.package)
+        xml = model_description(info, bundle, default_experiment(), _fmi_layer_digest())
+        html = documentation(info, bundle, xml)
+        partial = out / f".{target.name}.{os.getpid()}.partial"
+        try:
+            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+                zf.writestr("modelDescription.xml", xml)
+                zf.writestr("documentation/index.html", html)
+                for path in sorted(resources.rglob("*")):
+                    if path.is_file() and "__pycache__" not in path.parts:
+                        zf.write(path, (Path("resources") / path.relative_to(resources))
+                                 .as_posix())
+                binaries = bundle.pythonfmu_dir / "resources" / "binaries"
+                for path in bundle.binaries:
+                    rel = path.relative_to(binaries)
+                    zf.write(path, f"binaries/{rel.parent.as_posix()}/"
+                                   f"{spec.model_identifier}{path.suffix}")
+            os.replace(partial, target)
+        finally:
+            partial.unlink(missing_ok=True)
+    return target
+
+
+def build_fmus(out_dir: str | os.PathLike = "build") -> dict[str, Path]:
+    """Build QuadrotorPlant.fmu and RHCController.fmu into ``out_dir``.
+
+    Returns
+    -------
+    dict
+        ``{"plant": .../QuadrotorPlant.fmu, "controller": .../RHCController.fmu}``.
+
+    Raises
+    ------
+    BuildError
+        If a slave source cannot be bundled or described.
+    """
+    return {spec.role: build_fmu(spec, out_dir) for spec in FMUS}
+
+
+def source_files() -> list[Path]:
+    """The files the FMUs are built from: the slave sources and the quad_fmu package."""
+    return sorted(SLAVES.glob("*.py")) + sorted(LIBRARY.rglob("*.py"))
+
+
+def fmus_stale(out_dir: str | os.PathLike = "build") -> bool:
+    """True if an FMU in ``out_dir`` is missing or older than a file it is built from."""
+    targets = [Path(out_dir) / f"{spec.model_identifier}.fmu" for spec in FMUS]
+    if not all(t.is_file() for t in targets):
+        return True
+    newest = max(p.stat().st_mtime for p in source_files())
+    return min(t.stat().st_mtime for t in targets) < newest

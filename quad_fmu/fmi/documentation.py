@@ -1,0 +1,111 @@
+"""``documentation/index.html`` of an FMU, generated from what the FMU itself declares.
+
+What the FMU computes is the slave module's own text (the one place each FMU's
+equations and stepping are written); the variable tables come from the model
+description (so from the variable table, with the value references' order);
+what a host needs to run a pythonfmu FMU, and how errors and FMU state behave,
+is the same for both FMUs and written once here.
+"""
+from __future__ import annotations
+
+import html
+import sys
+import xml.etree.ElementTree as ET
+
+from .. import __version__
+from .bundle import Bundle
+
+_HOST = """
+<h2>What a host needs</h2>
+<p>The FMU is made with <a href="https://github.com/NTNU-IHB/PythonFMU">PythonFMU</a>: its
+binary (<code>binaries/linux64/{id}.so</code>, <code>binaries/win64/{id}.dll</code>) runs
+the Python code in <code>resources/</code> in an embedded Python interpreter
+(<code>needsExecutionTool="true"</code>). The host therefore needs:</p>
+<ul>
+<li>a 64-bit Python 3.10 or newer (this FMU was built with Python {python}) with
+<b>numpy</b> and <b>scipy</b> importable. Nothing else: the FMU bundles the quad_fmu code it runs and
+pythonfmu's Python runtime under names of its own, so neither <code>quad_fmu</code> nor
+<code>pythonfmu</code> need be installed, and other versions of them in the host do not
+interfere;</li>
+<li>from a Python host (FMPy, ...): nothing more;</li>
+<li>on Linux, from a host that is not Python (OpenModelica, Dymola, Simulink, ...):
+libpython loaded into the process before the FMU, for example
+<code>LD_PRELOAD=/usr/lib/x86_64-linux-gnu/libpython3.11.so.1.0 omedit</code>, and, if
+numpy and scipy are not in that Python's own site-packages, <code>PYTHONPATH</code>
+(or <code>PYTHONHOME</code> for a virtual environment's base) pointing at them;</li>
+<li>on Windows: the folder of <code>python3X.dll</code> on <code>PATH</code>, likewise with
+numpy and scipy.</li>
+</ul>
+<h2>Errors</h2>
+<ul>
+<li>A non-finite Real input, or a step size that is negative or not finite, refuses the
+step: <code>fmi2DoStep</code> returns <code>fmi2Discard</code> (the status the pythonfmu
+runtime gives a refused step) with an error message naming the variable; the state is left
+as it was.</li>
+<li>A parameter that breaks its rule (m &lt;= 0, a weight &lt;= 0, an unknown model, w_max
+not above the hover speed, ...) makes <code>fmi2ExitInitializationMode</code> fail
+(<code>fmi2Fatal</code>, the only failure status the pythonfmu runtime has there) with a
+message naming it. The instance can still be terminated and freed.</li>
+<li>Messages are logged when the instance is created with <code>loggingOn</code>.</li>
+</ul>
+<h2>FMU state</h2>
+<p><code>fmi2GetFMUstate</code>/<code>fmi2SetFMUstate</code> save and restore every value and
+the complete internal state, so a run restored at some time continues bit for bit. States
+can be serialized (Python pickle) and deserialized by an instance of the same FMU file.
+<code>fmi2Reset</code> returns to the state after instantiation (parameters at their
+defaults); initialize again after it.</p>
+"""
+
+
+def documentation(info: dict, bundle: Bundle, model_description: bytes) -> str:
+    """``documentation/index.html`` of one FMU (see the module doc)."""
+    model_id = bundle.spec.model_identifier
+    md = ET.fromstring(model_description)
+    de = md.find("DefaultExperiment").attrib
+    rows = {"input": [], "output": [], "parameter": []}
+    for el, var in zip(md.find("ModelVariables"), info["variables"]):
+        typed = el[0]
+        default = typed.get("start", "")
+        bounds = ", ".join(f"{k} {typed.get(k)}" for k in ("min", "max") if typed.get(k))
+        rows[var["causality"]].append(
+            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>"
+            "<td>{}</td></tr>".format(html.escape(var["name"]), var["type"],
+                                      html.escape(var["unit"] or ""), html.escape(default),
+                                      html.escape(bounds), html.escape(var["description"])))
+    tables = []
+    for causality, title in (("input", "Inputs"), ("output", "Outputs"),
+                             ("parameter", "Parameters")):
+        tables.append(f"<h3>{title}</h3>\n<table>\n<tr><th>name</th><th>type</th><th>unit</th>"
+                      f"<th>start</th><th>bounds</th><th>description</th></tr>\n"
+                      + "\n".join(rows[causality]) + "\n</table>")
+    python = f"{sys.version_info.major}.{sys.version_info.minor}"
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head>
+<meta charset="utf-8">
+<title>{model_id}</title>
+<style>
+body {{ font-family: sans-serif; max-width: 60em; margin: 2em auto; line-height: 1.4; }}
+table {{ border-collapse: collapse; }}
+td, th {{ border: 1px solid #bbb; padding: 0.2em 0.5em; text-align: left; vertical-align: top; }}
+pre {{ background: #f4f4f4; padding: 0.5em; }}
+</style>
+</head>
+<body>
+<h1>{model_id}</h1>
+<p>{html.escape(info["description"])}.</p>
+<p>FMI 2.0 co-simulation FMU, quad-fmu {__version__}. Paper: Nguyen Doan Phuoc, Lai Viet
+Thang, Bui Dang Truong, "Optimal Receding Horizon Control for a Quadrotor", VCCA 2015,
+DOI 10.15625/vap.2015.0001. Default experiment: {de["startTime"]} s to {de["stopTime"]} s
+at a communication step of {de["stepSize"]} s. Vehicle defaults: the paper's simulation
+(vcca2015 preset), at rest at the origin.</p>
+<h2>What it computes</h2>
+<pre>
+{html.escape(info["module_doc"].strip())}
+</pre>
+<h2>Variables</h2>
+{chr(10).join(tables)}
+{_HOST.format(id=model_id, python=python)}
+</body>
+</html>
+"""

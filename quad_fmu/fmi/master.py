@@ -1,0 +1,363 @@
+"""The FMPy co-simulation master: the plant FMU and the controller FMU at the period delta.
+
+:class:`CoSimulation` loads both FMUs once (:class:`~quad_fmu.fmi.instance.FmuInstance`:
+model description, the variables of its role, extraction, instantiation) and
+runs scenarios with :meth:`CoSimulation.run`, resetting the instances between
+runs. The parts, in FMPy's style:
+
+- the **inputs**: a scenario's references and forces as functions of time, and
+  its parameters as FMU variable values (:func:`quad_fmu.fmi.slaves.variables.plant_parameters`,
+  :func:`~quad_fmu.fmi.slaves.variables.controller_parameters`, from the same
+  variable table the FMUs are built from);
+- the **loop**: :func:`quad_fmu.closed_loop.run_closed_loop`, the one definition
+  of the two master algorithms (``jacobi``, the paper's one-period computation
+  delay and the default; ``gauss-seidel``, an instantaneous controller), shared
+  with the in-process simulator, over the two FMU instances wrapped as units;
+- the **recorder**: :class:`quad_fmu.records.Recorder`, a structured array with
+  the columns of :mod:`quad_fmu.records` (FMPy's result shape) and, with
+  ``csv_path``, a CSV written as the run goes, so an FMU error or Ctrl-C keeps
+  everything recorded until then.
+
+Connections are by name: plant outputs ``x .. psi_dot`` -> controller inputs of
+the same names, scenario references -> ``x_ref .. psi_ref``, controller outputs
+``u1 .. u4`` -> plant inputs, scenario forces -> ``Fx_ext .. Fz_ext``.
+"""
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..closed_loop import ALGORITHMS, check_timing, run_closed_loop
+from ..names import FORCE_NAMES, INPUT_NAMES, REFERENCE_NAMES, STATE_NAMES
+from ..records import Recorder, result_columns, result_dtype
+from ..scenarios import Scenario, scenario as named_scenario
+from .errors import CosimError, CosimInterrupted
+from .instance import FmuInstance
+from .slaves.variables import (CONTROLLER_VARIABLES, PLANT_VARIABLES, controller_parameters,
+                               names, plant_parameters)
+
+#: A run longer than this many communication steps may show a progress bar.
+PROGRESS_MIN_STEPS = 1000
+
+
+def _role(variables) -> dict:
+    """causality -> the names a role's FMU must have (from the variable table)."""
+    return {c: names(variables, c) for c in ("input", "output", "parameter")}
+
+
+PLANT_ROLE = _role(PLANT_VARIABLES)
+CONTROLLER_ROLE = _role(CONTROLLER_VARIABLES)
+
+
+def scenario_plant_parameters(sc: Scenario) -> dict:
+    """The plant FMU's parameters for a scenario, by variable name."""
+    return plant_parameters(sc.plant_params, rotor_limits=sc.rotor_limits,
+                            tau_motor=sc.tau_motor, rotor_fraction=sc.rotor_fraction,
+                            x0=sc.x0)
+
+
+def scenario_controller_parameters(sc: Scenario) -> dict:
+    """The controller FMU's parameters for a scenario, by variable name."""
+    return controller_parameters(sc.controller_params, model=sc.model, q=sc.q, r=sc.r,
+                                 rotor_limits=sc.rotor_limits, literal=sc.literal)
+
+
+class _PlantUnit:
+    """The plant FMU as a unit of the closed loop (:class:`quad_fmu.closed_loop.PlantUnit`)."""
+
+    def __init__(self, fmu: FmuInstance, with_force: bool) -> None:
+        self.fmu = fmu
+        self._read = fmu.reader(fmu.outputs)
+        self._state = [fmu.outputs.index(n) for n in STATE_NAMES]
+        self._write = fmu.writer(INPUT_NAMES + (FORCE_NAMES if with_force else ()))
+        self._with_force = with_force
+
+    def read(self):
+        mark = self.fmu.logged
+        try:
+            y = self._read()
+        except Exception as exc:
+            raise self.fmu.error(exc, mark) from None
+        return [y[i] for i in self._state], y
+
+    def set_inputs(self, u, force) -> None:
+        mark = self.fmu.logged
+        try:
+            self._write([*u, *force] if self._with_force else u)
+        except Exception as exc:
+            raise self.fmu.error(exc, mark) from None
+
+    def step(self, t: float, h: float) -> None:
+        mark = self.fmu.logged
+        try:
+            self.fmu.fmu.fmi2DoStep(self.fmu.fmu.component, t, h, 1)
+        except Exception as exc:
+            raise self.fmu.error(exc, mark, t) from None
+
+
+class _ControllerUnit:
+    """The controller FMU as a unit of the closed loop."""
+
+    def __init__(self, fmu: FmuInstance) -> None:
+        self.fmu = fmu
+        real = [n for n in fmu.outputs if fmu.vars[n].type == "Real"]
+        integer = [n for n in fmu.outputs if fmu.vars[n].type != "Real"]
+        self._read_real = fmu.reader(real)
+        self._read_integer = fmu.reader(integer, "Integer")
+        self._order = [(0, real.index(n)) if n in real else (1, integer.index(n))
+                       for n in fmu.outputs]
+        self._u = [real.index(n) for n in INPUT_NAMES]
+        self._write = fmu.writer(STATE_NAMES + REFERENCE_NAMES)
+
+    def read(self):
+        mark = self.fmu.logged
+        try:
+            values = (self._read_real(), self._read_integer())
+        except Exception as exc:
+            raise self.fmu.error(exc, mark) from None
+        real = values[0]
+        return [real[i] for i in self._u], [values[kind][i] for kind, i in self._order]
+
+    def step(self, t: float, h: float, x, y_ref) -> None:
+        mark = self.fmu.logged
+        try:
+            self._write([*x, *y_ref])
+            self.fmu.fmu.fmi2DoStep(self.fmu.fmu.component, t, h, 1)
+        except Exception as exc:
+            raise self.fmu.error(exc, mark, t) from None
+
+
+@dataclass
+class CosimRun:
+    """The outcome of one co-simulation run.
+
+    Attributes
+    ----------
+    result : numpy structured array, one row per recorded communication point
+    scenario : Scenario
+    algorithm : str
+    steps : int
+        Communication steps done.
+    wall_time : float
+        Seconds spent stepping (FMU loading excluded).
+    csv_path : Path or None
+    stopped_early : bool
+        The vehicle was lost before the end (see :func:`quad_fmu.closed_loop.lost`).
+    load_time : float
+        Seconds the FMUs took to load.
+    """
+
+    result: np.ndarray
+    scenario: Scenario
+    algorithm: str
+    steps: int
+    wall_time: float
+    csv_path: Path | None = None
+    stopped_early: bool = False
+    load_time: float = math.nan
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        simulated = self.steps * self.scenario.delta
+        return simulated / self.wall_time if self.wall_time > 0 else math.inf
+
+
+class _CtrlC:
+    """Ctrl-C as a flag checked between steps, so that it never lands inside an FMU's
+    own code (a pythonfmu FMU would turn it into an FMU error); asked once a step,
+    it also moves the progress bar."""
+
+    def __init__(self, bar=None) -> None:
+        self.hit = False
+        self.steps = 0
+        self._bar = bar
+        self._previous = None
+
+    def __enter__(self) -> "_CtrlC":
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        return self
+
+    def _handler(self, signum, frame) -> None:
+        self.hit = True
+
+    def __call__(self) -> bool:
+        self.steps += 1
+        if self._bar is not None and self.steps % 100 == 0:
+            self._bar.update(100)
+        return self.hit
+
+    def __exit__(self, *exc) -> None:
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+
+
+def _progress(n: int, progress: bool | None):
+    show = (sys.stderr.isatty() and n >= PROGRESS_MIN_STEPS) if progress is None else progress
+    if not show:
+        return None
+    from .errors import require
+    tqdm = require("tqdm", "fmi", "the progress bar").tqdm
+    return tqdm(total=n, unit="step", delay=2.0 if progress is None else 0.0,
+                file=sys.stderr, leave=False)
+
+
+class CoSimulation:
+    """The two FMUs, loaded once, ready to run scenarios.
+
+    Parameters
+    ----------
+    plant_fmu, controller_fmu : path
+        ``QuadrotorPlant.fmu`` and ``RHCController.fmu`` (``quad-fmu build``).
+
+    Use as a context manager, or call :meth:`close`: it terminates and frees
+    both instances and removes the extracted folders, on error too.
+    """
+
+    def __init__(self, plant_fmu, controller_fmu) -> None:
+        start = time.perf_counter()
+        self.plant = None
+        self.controller = None
+        try:
+            self.plant = FmuInstance(plant_fmu, role="plant", expect=PLANT_ROLE,
+                                     instance_name="plant")
+            self.controller = FmuInstance(controller_fmu, role="controller",
+                                          expect=CONTROLLER_ROLE, instance_name="controller")
+        except BaseException:
+            self.close()
+            raise
+        self.load_time = time.perf_counter() - start
+        p, c = self.plant, self.controller
+        non_real = [n for n in p.outputs if p.vars[n].type != "Real"]
+        if non_real:
+            self.close()
+            raise CosimError(f"{p.path}: non-Real plant outputs are not supported: {non_real}")
+        self.columns = result_columns(p.outputs, c.outputs)
+        ctrl_columns = dict(zip(self.columns[-len(c.outputs):], c.outputs))
+        kinds = {col: c.vars[ctrl_columns[col]].type for col in ctrl_columns}
+        self.dtype = result_dtype(
+            self.columns, [col for col, k in kinds.items() if k in ("Integer", "Enumeration")],
+            [col for col, k in kinds.items() if k == "Boolean"])
+
+    def __enter__(self) -> "CoSimulation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _progress(self, n: int, progress: bool | None):
+        """The progress bar of a run of n steps (``update(k)``, ``close()``), or None."""
+        return _progress(n, progress)
+
+    def close(self) -> None:
+        for unit in (self.controller, self.plant):
+            if unit is not None:
+                unit.close()
+
+    def run(self, scenario: Scenario | str, *, algorithm: str | None = None,
+            record_every: int = 1, csv_path=None, progress: bool | None = None,
+            plant_parameters_extra: dict | None = None,
+            controller_parameters_extra: dict | None = None,
+            abort_distance: float = 1e3, t0: float = 0.0) -> CosimRun:
+        """Initialize both FMUs for the scenario and co-simulate it.
+
+        Parameters
+        ----------
+        scenario : Scenario or name
+        algorithm : {"jacobi", "gauss-seidel"}, optional
+            The scenario's if None.
+        record_every : int
+            Record every N-th communication point (and the last).
+        csv_path : path, optional
+            Also write the rows there as the run goes (header row first).
+        progress : bool, optional
+            Progress bar; by default shown on a terminal for long runs.
+        plant_parameters_extra, controller_parameters_extra : dict, optional
+            Further parameters by FMU variable name (override the scenario's).
+        abort_distance : float
+            Stop (keeping the record) once the vehicle is this far [m] from the
+            reference or its state is not finite, as the in-process simulator does.
+
+        Raises
+        ------
+        CosimError
+            An FMU call failed; the message names the FMU, the call, the time
+            and the FMU's log message; ``.result`` holds the rows recorded.
+        CosimInterrupted
+            Ctrl-C; ``.result`` holds the rows recorded.
+        """
+        sc = named_scenario(scenario) if isinstance(scenario, str) else scenario
+        algorithm = sc.algorithm if algorithm is None else algorithm
+        if algorithm not in ALGORITHMS:
+            raise CosimError(f"algorithm must be one of {', '.join(ALGORITHMS)}, "
+                             f"got {algorithm!r}")
+        if record_every < 1:
+            raise CosimError(f"record_every must be >= 1, got {record_every!r}")
+        delta = sc.delta
+        n = check_timing(delta, sc.stop)
+        p, c = self.plant, self.controller
+        forced = any(np.any(sc.force(t0 + k * delta)) for k in (0, n // 2, n))
+        with_force = all(name in p.vars and p.vars[name].causality == "input"
+                         for name in FORCE_NAMES)
+        if forced and not with_force:
+            raise CosimError(f"{p.path}: scenario {sc.name!r} applies a force, but the plant "
+                             f"has no inputs {', '.join(FORCE_NAMES)}")
+        for fmu, parameters, extra in (
+                (p, scenario_plant_parameters(sc), plant_parameters_extra),
+                (c, scenario_controller_parameters(sc), controller_parameters_extra)):
+            mark = fmu.logged
+            try:
+                fmu.initialize(t0, {**parameters, **(extra or {})})
+            except CosimError:
+                raise
+            except Exception as exc:
+                raise CosimError(f"{fmu.path.name}: initialization failed: "
+                                 f"{fmu.messages_since(mark)} ({exc})", None, t0) from None
+
+        recorder = Recorder(self.dtype, n // record_every + 2, csv_path)
+        bar = self._progress(n, progress)
+        reference = sc.ref
+        force = sc.force if with_force else None
+        measure = None if sc.sensor is None else sc.sensor.make()
+        start = time.perf_counter()
+        steps = 0
+        ctrl_c = _CtrlC(bar)
+        try:
+            with ctrl_c:
+                steps = run_closed_loop(
+                    _PlantUnit(p, with_force), _ControllerUnit(c), reference=reference,
+                    force=force, measure=measure, record=recorder.add, t0=t0, delta=delta, n=n,
+                    algorithm=algorithm, record_every=record_every,
+                    abort_distance=abort_distance, interrupted=ctrl_c)
+        except KeyboardInterrupt:
+            result = recorder.close()
+            k = ctrl_c.steps - 1            # the step that was about to start
+            t = t0 + k * delta
+            raise CosimInterrupted(
+                f"interrupted at t = {t:.6g} s after {k} of {n} steps; {len(result)} rows kept"
+                + (f" in {csv_path}" if csv_path else ""), result, t) from None
+        except CosimError as exc:
+            exc.result = recorder.close()
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = time.perf_counter() - start
+        return CosimRun(recorder.close(), sc, algorithm, steps, wall,
+                        None if csv_path is None else Path(csv_path),
+                        stopped_early=steps < n, load_time=self.load_time)
+
+
+def cosimulate(scenario: Scenario | str, plant_fmu, controller_fmu, **kwargs) -> CosimRun:
+    """Load both FMUs, run one scenario, free everything; ``kwargs`` go to
+    :meth:`CoSimulation.run`."""
+    with CoSimulation(plant_fmu, controller_fmu) as cs:
+        return cs.run(scenario, **kwargs)

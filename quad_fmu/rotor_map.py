@@ -1,0 +1,84 @@
+"""The rotor map of the paper's eq. 4: rotor speeds w [rad/s] to the input u and back.
+
+    u1 = b (w1^2 + w2^2 + w3^2 + w4^2)
+    u2 = b l (w4^2 - w2^2)
+    u3 = b l (w3^2 - w1^2)
+    u4 = d (w1^2 - w2^2 + w3^2 - w4^2)
+
+u = M w^2 with M invertible; a commanded u whose w^2 leaves [0, w_max^2] cannot be
+produced by real rotors and is clipped (:func:`rotor_speeds_from_u`).
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from .names import N_INPUTS
+from .params import VehicleParams
+
+
+@lru_cache(maxsize=32)
+def _rotor_maps(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+    b, bl, d = p.b, p.b * p.l, p.d
+    M = np.array((
+        (b, b, b, b),
+        (0.0, -bl, 0.0, bl),
+        (-bl, 0.0, bl, 0.0),
+        (d, -d, d, -d),
+    ))
+    M.flags.writeable = False
+    # The inverse in closed form (exact, and finite wherever 1/b, 1/(b l), 1/d are).
+    a, c, e = 0.25 / b, 0.5 / bl, 0.25 / d
+    M_inv = np.array((
+        (a, 0.0, -c, e),
+        (a, -c, 0.0, -e),
+        (a, 0.0, c, e),
+        (a, c, 0.0, -e),
+    ))
+    M_inv.flags.writeable = False
+    return M, M_inv
+
+
+def mixer(p: VehicleParams) -> np.ndarray:
+    """The 4x4 matrix M of eq. 4 with u = M w^2 (w the rotor speeds [rad/s]); read-only."""
+    return _rotor_maps(p)[0]
+
+
+def u_from_rotor_speeds(w: np.ndarray, p: VehicleParams) -> np.ndarray:
+    """The input u (thrust, torques) that rotor speeds w [rad/s] produce (eq. 4)."""
+    w = np.asarray(w, dtype=float)
+    return mixer(p) @ (w * w)
+
+
+def rotor_squares(u: np.ndarray, p: VehicleParams) -> np.ndarray:
+    """The squared rotor speeds w^2 [rad^2/s^2] that produce u; may be negative."""
+    return _rotor_maps(p)[1] @ np.asarray(u, dtype=float)
+
+
+def rotor_speeds_from_u(u: np.ndarray, p: VehicleParams,
+                        w_max: float | np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+    """Rotor speeds for a commanded u, clipped to [0, w_max].
+
+    Parameters
+    ----------
+    u : (4,) array
+        Commanded thrust [N] and torques [N m].
+    p : VehicleParams
+    w_max : float or (4,) array, optional
+        Largest speed of each rotor [rad/s]; ``p.max_rotor_speed`` if None.
+
+    Returns
+    -------
+    w : (4,) array
+        Rotor speeds [rad/s], each in [0, w_max].
+    saturated : bool
+        True if some w_i^2 fell outside [0, w_max^2] and was clipped, i.e. the
+        rotors cannot produce u.
+    """
+    w2 = rotor_squares(u, p)
+    w_max = p.max_rotor_speed if w_max is None else w_max
+    top = np.square(w_max) * np.ones(N_INPUTS)
+    clipped = np.clip(w2, 0.0, top)
+    saturated = bool(np.any(clipped != w2))
+    return np.sqrt(clipped), saturated
