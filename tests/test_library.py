@@ -125,13 +125,42 @@ def test_bl1_matches_central_finite_differences():
             np.testing.assert_allclose(B[:, j], fd, rtol=1e-6, atol=1e-9, err_msg=f"u{j + 1}")
 
 
-@pytest.mark.parametrize("name", list(MODELS))
+@pytest.mark.parametrize("name", ["BL2", "SDC"])
 def test_linear_models_are_exact_at_the_linearization_point(name):
+    # BL2 and SDC fix e = -g e_z, so A x + B u + e == f(x, u) is a property of the
+    # factorization (BL1 defines e = f - A x - B u: see the two tests below).
     rng = np.random.default_rng(7)
     for _ in range(20):
         x, u = random_point(rng)
         A, B, e = MODELS[name](x, u, P)
         np.testing.assert_allclose(A @ x + B @ u + e, f(x, u, P), rtol=0, atol=1e-12)
+
+
+def test_bl1_affine_term_at_hover_is_minus_g_in_z_dot():
+    # At hover x = 0, so e = f - B u = -B[:, 0] m g; B[z_dot, 0] = cos 0 cos 0 / m is
+    # the only non-zero thrust entry: e = -g in the z_dot row, zero elsewhere.
+    expected = np.zeros(N_STATES)
+    expected[State.z_dot] = -P.g
+    np.testing.assert_allclose(bl1(hover_state(), hover_input(P), P).e, expected,
+                               rtol=0, atol=1e-15)
+
+
+def test_bl1_prediction_error_is_second_order_in_the_distance():
+    # A first-order Taylor model: |f(x + dx, u + du) - (A (x + dx) + B (u + du) + e)|
+    # shrinks 4x when (dx, du) is halved (a wrong e leaves an O(1) error, ratio 1;
+    # a wrong A or B an O(h) error, ratio 2).
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        x, u = random_point(rng)
+        A, B, e = bl1(x, u, P)
+        dx, du = rng.normal(size=N_STATES), rng.normal(size=4) * np.array([0.2, 0.05, 0.05, 0.05])
+
+        def error(h):
+            xh, uh = x + h * dx, u + h * du
+            return np.linalg.norm(f(xh, uh, P) - (A @ xh + B @ uh + e))
+
+        ratio = error(1e-2) / error(5e-3)
+        assert 3.8 < ratio < 4.2, ratio
 
 
 def test_bl1_literal_drops_the_affine_term():
