@@ -395,13 +395,33 @@ def test_large_yaw_rhc_converges_where_hover_lqr_fails():
 
 
 def test_delayed_and_instant_timings_differ_by_one_period():
-    ref = reference("steps")
-    a = simulate(RecedingHorizonController(), ref, stop=0.05, timing="delayed")
-    b = simulate(RecedingHorizonController(), ref, stop=0.05, timing="instant")
-    # Delayed: the first period runs on the initial hover input.
-    np.testing.assert_array_equal(a["u1"][0], P.m * P.g)
+    from quad_fmu.names import INPUT_NAMES
+    from quad_fmu.records import CONTROLLER_OUTPUTS, PLANT_OUTPUTS, result_columns
+    ctrl_cols = list(result_columns()[-len(CONTROLLER_OUTPUTS):])
+    plant_cols = list(PLANT_OUTPUTS)
+    ref = reference("steps")         # from t0 = 1 s: the x step is active at t_0
+    a = simulate(RecedingHorizonController(), ref, t0=1.0, stop=0.05, timing="delayed")
+    b = simulate(RecedingHorizonController(), ref, t0=1.0, stop=0.05, timing="instant")
     assert len(a) == len(b) == 6
-    np.testing.assert_array_equal(a["time"], 0.01 * np.arange(6))
+    np.testing.assert_array_equal(a["time"], 1.0 + 0.01 * np.arange(6))
+    # Delayed: the first period runs on the initial hover input, so x(t_1) = hover.
+    np.testing.assert_array_equal([a[n][0] for n in INPUT_NAMES], hover_input(P))
+    for n in STATE_NAMES:
+        assert a[n][1] == 0.0, n
+    # Both runs compute their first control from the same x(t_0) and r(t_0): the
+    # delayed run applies it one period later, so it records at row 1 what the
+    # instant run records at row 0, and reaches at t_2 the state the instant run
+    # reaches at t_1 (same start, hover, same input over one period).
+    assert any(b[n][0] != h for n, h in zip(INPUT_NAMES, hover_input(P)))
+    for n in ctrl_cols:
+        assert a[n][1] == b[n][0], n
+    for n in plant_cols:
+        assert a[n][1] == b[n][0] and a[n][2] == b[n][1], n
+    assert any(b[n][1] != 0.0 for n in STATE_NAMES)
+    # From then on the loops differ: the second control sees hover in the delayed
+    # run and the moved state in the instant one.
+    assert any(a[n][2] != b[n][1] for n in INPUT_NAMES)
+    assert any(a[n][3] != b[n][2] for n in STATE_NAMES)
 
 
 def test_references_are_named_and_sampled():
