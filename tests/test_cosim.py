@@ -127,9 +127,16 @@ def test_extracted_folders_are_removed(built_fmus):
 
 
 def test_cosimulate_one_shot(built_fmus):
+    start = time.perf_counter()
     run = cosimulate("hover", built_fmus["plant"], built_fmus["controller"])
-    assert run.load_time > 0 and run.wall_time > 0 and run.real_time_factor > 0
+    elapsed = time.perf_counter() - start
+    # hover: stop 10 s, delta 0.01 s -> 1000 steps, 1001 rows, the in-process run.
+    assert run.steps == 1000 and not run.stopped_early
+    assert_same_trajectory(run.result, scenario("hover").simulate())
     assert run.result["z"][-1] == pytest.approx(1.0, abs=0.02)
+    # Loading and stepping are disjoint parts of the call, timed from outside.
+    assert 0 < run.load_time and 0 < run.wall_time and run.load_time + run.wall_time <= elapsed
+    assert run.real_time_factor == pytest.approx(10.0 / run.wall_time, rel=1e-12)
 
 
 # --- CLI --------------------------------------------------------------------------------
@@ -143,12 +150,27 @@ def test_cli_simulate_writes_results_metrics_and_figures(built_fmus, tmp_path, c
     rc = main(["simulate", "--scenario", "vcca2015-fig3", "--stop", "2", "--out", str(out),
                "--fmu-dir", fmu_dir(built_fmus)])
     assert rc == 0
-    for name in ("results.csv", "metrics.json", "outputs.png", "inputs.png", "path3d.png"):
-        assert (out / name).stat().st_size > 0, name
+    for name in ("outputs.png", "inputs.png", "path3d.png"):
+        assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    # --stop 2 at delta 0.01: 200 steps, rows at 0.00 .. 2.00 s, the in-process run.
+    sc = scenario("vcca2015-fig3").with_overrides(stop=2.0)
+    expected = sc.simulate()
+    with open(out / "results.csv") as fh:
+        rows = list(csv.reader(fh))
+    assert tuple(rows[0]) == RESULT_COLUMNS and len(rows) == 1 + 201
+    for j, name in enumerate(RESULT_COLUMNS):
+        np.testing.assert_allclose([float(r[j]) for r in rows[1:]], expected[name],
+                                   rtol=0, atol=1e-9, err_msg=name)
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["steps"] == 200 and metrics["real_time_factor"] > 0
-    assert set(metrics["rmse"]) == {"x", "y", "z", "psi"}
-    assert "real-time factor" in capsys.readouterr().out
+    assert metrics["steps"] == 200 and metrics["stop"] == 2.0 and metrics["delta"] == 0.01
+    assert metrics["real_time_factor"] == pytest.approx(2.0 / metrics["wall_time_s"], rel=1e-12)
+    m = tracking_metrics(expected, sc.ref.steps, stop=2.0)
+    for key in ("rmse", "max_error"):
+        assert metrics[key].keys() == {"x", "y", "z", "psi"}
+        for name, value in getattr(m, key).items():
+            assert metrics[key][name] == pytest.approx(value, rel=1e-9, abs=1e-12), (key, name)
+    assert (f"real-time factor {metrics['real_time_factor']:.1f}"
+            in capsys.readouterr().out)
 
 
 def test_cli_user_errors_are_one_line(built_fmus, tmp_path, capsys):
