@@ -189,9 +189,31 @@ def test_cli_user_errors_are_one_line(built_fmus, tmp_path, capsys):
 
 def test_cli_info_lists_variables_with_units(built_fmus, capsys):
     assert main(["info", str(built_fmus["plant"])]) == 0
-    out = capsys.readouterr().out
-    for text in ("u1", "N", "theta_dot", "rad/s", "Fx_ext", "tau_motor"):
-        assert text in out
+    import re
+    lines = capsys.readouterr().out.splitlines()
+
+    def row(name):
+        found = [ln for ln in lines if ln.split(" ", 1)[0] == name]
+        assert len(found) == 1, (name, found)
+        return found[0]
+
+    assert re.fullmatch(r"name\s+causality\s+type\s+unit\s+start\s+description", row("name"))
+    # name, causality, type, unit, start (m g = 0.05 * 9.81 for u1), description
+    m = re.fullmatch(r"u1\s+input\s+Real\s+N\s+(\S+)\s+commanded total thrust "
+                     r"\(held over the step\)", row("u1"))
+    assert m and float(m[1]) == pytest.approx(0.05 * 9.81, rel=1e-15)
+    assert re.fullmatch(r"u4\s+input\s+Real\s+N\.m\s+0\.0\s+commanded yaw torque "
+                        r"\(held over the step\)", row("u4"))
+    assert re.fullmatch(r"Fx_ext\s+input\s+Real\s+N\s+0\.0\s+external force along the "
+                        r"inertial x axis \(wind, gust\)", row("Fx_ext"))
+    assert re.fullmatch(r"theta_dot\s+output\s+Real\s+rad/s\s+pitch Euler-angle rate",
+                        row("theta_dot"))
+    assert re.fullmatch(r"tau_motor\s+parameter\s+Real\s+s\s+0\.0\s+motor time constant .*",
+                        row("tau_motor"))
+    # w_max defaults to twice the hover speed sqrt(m g / (4 b)).
+    m = re.fullmatch(r"w_max\s+parameter\s+Real\s+rad/s\s+(\S+)\s+largest rotor speed.*",
+                     row("w_max"))
+    assert m and float(m[1]) == pytest.approx(2 * math.sqrt(0.05 * 9.81 / (4 * 2.98e-6)))
 
 
 def test_cli_list_names_every_scenario(capsys):
