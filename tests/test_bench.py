@@ -35,7 +35,18 @@ def test_fast_riccati_path_matches_schur_every_step_over_fig3():
     assert acc["angle_rad"] <= 1e-6, f"angles differ by {acc['angle_rad']:.3g} rad"
     assert acc["held"] == 0
     assert acc["worst_riccati_residual_fast"] < 1e-8, acc["worst_riccati_residual_fast"]
-    assert acc["met"]
+    # The bench's numbers (and its verdict) against the two closed loops run here:
+    # the scenario's controller, and the same with Schur from scratch every step.
+    import dataclasses
+    sc = SCENARIOS["vcca2015-fig3"]
+    fast = sc.simulate(controller=sc.make_controller())
+    schur = sc.simulate(controller=dataclasses.replace(sc.make_controller(), warm_start=False))
+    assert len(fast) == len(schur) == 2001
+    position = max(np.abs(fast[c] - schur[c]).max() for c in ("x", "y", "z"))
+    angle = max(np.abs(fast[c] - schur[c]).max() for c in ("phi", "theta", "psi"))
+    assert position <= 1e-6 and angle <= 1e-6, (position, angle)
+    assert (acc["position_m"], acc["angle_rad"]) == (position, angle)
+    assert acc["met"] is True
 
 
 def test_naive_jacobians_match_the_analytic_ones():
