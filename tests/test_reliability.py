@@ -228,8 +228,19 @@ def test_reliability_bench_runs_headless(built_fmus, tmp_path):
     assert summary["runs"] == 25 and summary["exceptions"] == 0, summary
     assert summary["runs_with_non_finite_values"] == 0, summary
     assert hover["weak-rotor"]["saturated"] > 0 and hover["none"]["saturated"] == 0
-    for name, cell in table["fmu"]["faults"].items():
-        assert cell["error"] is None and cell["identical_to_in_process"], (name, cell)
+    # The FMU cells against runs made here: each fault on hover (1.5 s) through the
+    # FMUs and in process, compared column by column.
+    assert set(table["fmu"]["faults"]) == {"sensor-noise", "weak-rotor"}
+    with CoSimulation(built_fmus["plant"], built_fmus["controller"]) as cs:
+        for name, cell in table["fmu"]["faults"].items():
+            sc = with_fault(scenario("hover").with_overrides(stop=1.5), name)
+            fmu, ref = cs.run(sc).result, sc.simulate()
+            assert len(fmu) == len(ref) == 151, name
+            for c in ref.dtype.names:
+                assert np.array_equal(fmu[c], ref[c]), (name, c)
+            assert cell["error"] is None and cell["steps"] == 150, (name, cell)
+            assert cell["max_difference_to_in_process"] == 0.0, (name, cell)
+            assert cell["identical_to_in_process"] is True, (name, cell)
     assert all((tmp_path / f"reliability_{b}.png").stat().st_size > 10_000
                for b in ("hover", "vcca2015-fig3"))
     text = "\n".join(report.reliability_tables(table))
