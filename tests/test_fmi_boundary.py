@@ -13,11 +13,12 @@ test instead of taking pytest down:
   and sometimes a reset and a fresh initialization at the end.
 
 Every call must either succeed or raise ``FMICallException`` with status
-discard, error or fatal, having logged in that call a message that names a
-variable of the FMU (or the step size); an instance must still terminate and
-free after any of it. A call that runs longer than :data:`CALL_TIMEOUT`
-counts as hung: a watchdog prints the call and the stacks and ends the
-process.
+discard, error or fatal, having logged in that call a message that names, as a
+whole word, the culprit: the variable that call set, or one of those set on the
+instance before it (or the step size, for a step size outside (0, 1] s); an
+instance must still terminate and free after any of it. A call that runs
+longer than :data:`CALL_TIMEOUT` counts as hung: a watchdog prints the call
+and the stacks and ends the process.
 """
 from __future__ import annotations
 
@@ -95,9 +96,14 @@ class Driver:
         self.stats = {"calls": 0, "ok": 0, "discard": 0, "error": 0, "fatal": 0,
                       "ok_steps": 0, "ok_steps_with_non_finite_outputs": 0,
                       "set": {}, "instances": 0}
-        names = sorted(self.vars, key=len, reverse=True)
-        self._names = re.compile(r"(?<![\w.])(" + "|".join(map(re.escape, names))
-                                 + r")(?![\w])")
+
+    @staticmethod
+    def names(message: str, culprit: str) -> bool:
+        """True if the message names the culprit: the step size, or the variable as a
+        whole word (``m`` in "m must be positive", not the m of "must" or "m/s")."""
+        if culprit == "step size":
+            return "step size" in message
+        return re.search(rf"(?<![\w.]){re.escape(culprit)}(?![\w/.])", message) is not None
 
     # -- one instance ----------------------------------------------------------------------
     def instantiate(self):
@@ -120,10 +126,13 @@ class Driver:
         self.stats["instances"] += 1
         fmu.instantiate(callbacks=cb, loggingOn=True)
         fmu._boundary = (cb, messages)           # keep the callbacks alive with the instance
+        fmu._culprits = []                       # the variables set on it so far
         return fmu
 
-    def call(self, fmu, what: str, fn, *args, allow_unnamed: str | None = None):
-        """Call; return True if it succeeded. Raise BoundaryViolation if it broke the rule."""
+    def call(self, fmu, what: str, fn, *args, culprits=(), allow_unnamed: str | None = None):
+        """Call; return True if it succeeded. Raise BoundaryViolation if it broke the rule:
+        a refusal must log a message naming one of ``culprits``, the variables (or the
+        step size) this call or the calls before it on the instance set to a bad value."""
         from fmpy.fmi1 import FMICallException
 
         messages = fmu._boundary[1]
@@ -148,10 +157,11 @@ class Driver:
             raise BoundaryViolation(f"{what}: returned status {status}")
         self.stats[STATUS_NAMES[status]] += 1
         logged = [m for s, m in messages[mark:] if s >= FMI_WARNING]
-        named = [m for m in logged if self._names.search(m) or "step size" in m]
+        named = [m for m in logged if any(self.names(m, c) for c in culprits)]
         if not named and not (allow_unnamed and any(allow_unnamed in m for m in logged)):
             raise BoundaryViolation(f"{what}: returned {STATUS_NAMES[status]} and logged "
-                                    f"{logged or 'nothing'}: no message names a variable")
+                                    f"{logged or 'nothing'}: no message names "
+                                    f"{' or '.join(map(repr, culprits)) or 'a culprit'}")
         return False
 
     def set(self, fmu, name: str, value) -> bool:
@@ -160,20 +170,31 @@ class Driver:
                   "Boolean": fmu.setBoolean}[v.type]
         self.stats["set"].setdefault(name, 0)
         self.stats["set"][name] += 1
-        return self.call(fmu, f"set {name} = {value!r}", setter, [v.valueReference], [value])
+        ok = self.call(fmu, f"set {name} = {value!r}", setter, [v.valueReference], [value],
+                       culprits=(name,))
+        if ok and name not in fmu._culprits:
+            fmu._culprits.append(name)
+        return ok
 
     def read_all(self, fmu) -> None:
         reals = [v for v in self.md.modelVariables if v.type == "Real"]
         ints = [v for v in self.md.modelVariables if v.type == "Integer"]
         bools = [v for v in self.md.modelVariables if v.type == "Boolean"]
-        self.call(fmu, "getReal(all)", fmu.getReal, [v.valueReference for v in reals])
+        culprits = tuple(fmu._culprits)
+        self.call(fmu, "getReal(all)", fmu.getReal, [v.valueReference for v in reals],
+                  culprits=culprits)
         if ints:
-            self.call(fmu, "getInteger(all)", fmu.getInteger, [v.valueReference for v in ints])
+            self.call(fmu, "getInteger(all)", fmu.getInteger, [v.valueReference for v in ints],
+                      culprits=culprits)
         if bools:
-            self.call(fmu, "getBoolean(all)", fmu.getBoolean, [v.valueReference for v in bools])
+            self.call(fmu, "getBoolean(all)", fmu.getBoolean, [v.valueReference for v in bools],
+                      culprits=culprits)
 
     def step(self, fmu, t: float, h: float, initialized: bool) -> bool:
+        # The step size is a culprit unless it is a plain one in (0, 1] s.
+        bad_h = () if math.isfinite(h) and 0.0 < h <= 1.0 else ("step size",)
         ok = self.call(fmu, f"doStep(t = {t!r}, h = {h!r})", fmu.doStep, t, h,
+                       culprits=tuple(fmu._culprits) + bad_h,
                        allow_unnamed=None if initialized else "before a successful "
                                                               "initialization")
         if ok:
@@ -187,7 +208,7 @@ class Driver:
     def close(self, fmu) -> None:
         """terminate and free, which must work whatever happened before."""
         try:
-            if not self.call(fmu, "terminate", fmu.terminate):
+            if not self.call(fmu, "terminate", fmu.terminate, culprits=tuple(fmu._culprits)):
                 raise BoundaryViolation("terminate failed")
         finally:
             self.watchdog.current = ("freeInstance", time.monotonic())
@@ -205,7 +226,8 @@ class Driver:
             for name, value in {**parameters, **init_inputs}.items():
                 self.set(fmu, name, value)
             initialized = self.call(fmu, f"exitInitializationMode after {parameters}",
-                                    fmu.exitInitializationMode)
+                                    fmu.exitInitializationMode,
+                                    culprits=tuple(fmu._culprits))
             self.read_all(fmu)
             t = start_time
             for inputs, h in steps:
@@ -216,7 +238,8 @@ class Driver:
                 self.read_all(fmu)
             if reset_after:
                 # After whatever went wrong: reset, and the defaults work again.
-                self.call(fmu, "reset", fmu.reset)
+                self.call(fmu, "reset", fmu.reset, culprits=tuple(fmu._culprits))
+                fmu._culprits.clear()
                 self.call(fmu, "setupExperiment(0)", fmu.setupExperiment, None, 0.0)
                 self.call(fmu, "enterInitializationMode", fmu.enterInitializationMode)
                 if not self.call(fmu, "exitInitializationMode (defaults)",
