@@ -125,7 +125,8 @@ def test_tracking_bench_runs_headless(tmp_path):
                                   stop=1.2, plot=True, out_dir=tmp_path)
     assert set(table["scenarios"]) == {"yaw180", "hover"}
     cell = table["scenarios"]["hover"]["cells"]["RHC BL2"]
-    assert cell["held"] > 0, "BL2's F is singular: its steps are held"
+    # BL2: F is singular at every state, so each of the 120 steps (1.2 s / 0.01 s) is held.
+    assert cell["held"] == 120, cell["held"]
     assert set(cell["rmse"]) == {"x", "y", "z", "psi"}
     assert "z@1" in cell["settling_time"]
     assert [p.endswith("tracking_yaw180.png") for p in table["plots"]] == [True]
