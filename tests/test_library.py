@@ -126,13 +126,42 @@ def test_bl1_matches_central_finite_differences():
             np.testing.assert_allclose(B[:, j], fd, rtol=1e-6, atol=1e-9, err_msg=f"u{j + 1}")
 
 
-@pytest.mark.parametrize("name", list(MODELS))
+@pytest.mark.parametrize("name", ["BL2", "SDC"])
 def test_linear_models_are_exact_at_the_linearization_point(name):
+    # BL2 and SDC fix e = -g e_z, so A x + B u + e == f(x, u) is a property of the
+    # factorization (BL1 defines e = f - A x - B u: see the two tests below).
     rng = np.random.default_rng(7)
     for _ in range(20):
         x, u = random_point(rng)
         A, B, e = MODELS[name](x, u, P)
         np.testing.assert_allclose(A @ x + B @ u + e, f(x, u, P), rtol=0, atol=1e-12)
+
+
+def test_bl1_affine_term_at_hover_is_minus_g_in_z_dot():
+    # At hover x = 0, so e = f - B u = -B[:, 0] m g; B[z_dot, 0] = cos 0 cos 0 / m is
+    # the only non-zero thrust entry: e = -g in the z_dot row, zero elsewhere.
+    expected = np.zeros(N_STATES)
+    expected[State.z_dot] = -P.g
+    np.testing.assert_allclose(bl1(hover_state(), hover_input(P), P).e, expected,
+                               rtol=0, atol=1e-15)
+
+
+def test_bl1_prediction_error_is_second_order_in_the_distance():
+    # A first-order Taylor model: |f(x + dx, u + du) - (A (x + dx) + B (u + du) + e)|
+    # shrinks 4x when (dx, du) is halved (a wrong e leaves an O(1) error, ratio 1;
+    # a wrong A or B an O(h) error, ratio 2).
+    rng = np.random.default_rng(11)
+    for _ in range(10):
+        x, u = random_point(rng)
+        A, B, e = bl1(x, u, P)
+        dx, du = rng.normal(size=N_STATES), rng.normal(size=4) * np.array([0.2, 0.05, 0.05, 0.05])
+
+        def error(h):
+            xh, uh = x + h * dx, u + h * du
+            return np.linalg.norm(f(xh, uh, P) - (A @ xh + B @ uh + e))
+
+        ratio = error(1e-2) / error(5e-3)
+        assert 3.8 < ratio < 4.2, ratio
 
 
 def test_bl1_literal_drops_the_affine_term():
@@ -366,14 +395,34 @@ def test_large_yaw_rhc_converges_where_hover_lqr_fails():
     assert m_lqr.diverged or m_lqr.max_position_error > 10 * m_rhc.max_position_error
 
 
-def test_delayed_and_instant_timings_differ_by_one_period():
-    ref = reference("steps")
-    a = simulate(RecedingHorizonController(), ref, stop=0.05, algorithm="jacobi")
-    b = simulate(RecedingHorizonController(), ref, stop=0.05, algorithm="gauss-seidel")
-    # Delayed: the first period runs on the initial hover input.
-    np.testing.assert_array_equal(a["u1"][0], P.m * P.g)
+def test_jacobi_and_gauss_seidel_differ_by_one_period():
+    from quad_fmu.names import INPUT_NAMES
+    from quad_fmu.records import CONTROLLER_OUTPUTS, PLANT_OUTPUTS, result_columns
+    ctrl_cols = list(result_columns()[-len(CONTROLLER_OUTPUTS):])
+    plant_cols = list(PLANT_OUTPUTS)
+    ref = reference("steps")         # from t0 = 1 s: the x step is active at t_0
+    a = simulate(RecedingHorizonController(), ref, t0=1.0, stop=0.05, algorithm="jacobi")
+    b = simulate(RecedingHorizonController(), ref, t0=1.0, stop=0.05, algorithm="gauss-seidel")
     assert len(a) == len(b) == 6
-    np.testing.assert_array_equal(a["time"], 0.01 * np.arange(6))
+    np.testing.assert_array_equal(a["time"], 1.0 + 0.01 * np.arange(6))
+    # Delayed: the first period runs on the initial hover input, so x(t_1) = hover.
+    np.testing.assert_array_equal([a[n][0] for n in INPUT_NAMES], hover_input(P))
+    for n in STATE_NAMES:
+        assert a[n][1] == 0.0, n
+    # Both runs compute their first control from the same x(t_0) and r(t_0): the
+    # delayed run applies it one period later, so it records at row 1 what the
+    # instant run records at row 0, and reaches at t_2 the state the instant run
+    # reaches at t_1 (same start, hover, same input over one period).
+    assert any(b[n][0] != h for n, h in zip(INPUT_NAMES, hover_input(P)))
+    for n in ctrl_cols:
+        assert a[n][1] == b[n][0], n
+    for n in plant_cols:
+        assert a[n][1] == b[n][0] and a[n][2] == b[n][1], n
+    assert any(b[n][1] != 0.0 for n in STATE_NAMES)
+    # From then on the loops differ: the second control sees hover in the delayed
+    # run and the moved state in the instant one.
+    assert any(a[n][2] != b[n][1] for n in INPUT_NAMES)
+    assert any(a[n][3] != b[n][2] for n in STATE_NAMES)
 
 
 def test_references_are_named_and_sampled():
