@@ -38,11 +38,12 @@ quad_fmu.fmi.slaves.variables.PLANT_VARIABLES.
 """
 from __future__ import annotations
 
+from quad_fmu.errors import InputError
 from quad_fmu.names import FORCE_NAMES, INPUT_NAMES
 from quad_fmu.plant import Plant
 
 from .slave_base import SlaveBase
-from .variables import PLANT_VARIABLES, build_plant, plant_outputs
+from .variables import PLANT_VARIABLES, START_NAMES, build_plant, plant_outputs
 
 
 class QuadrotorPlant(SlaveBase):
@@ -59,7 +60,16 @@ class QuadrotorPlant(SlaveBase):
 
     def step(self, plant: Plant, values, t: float, h: float) -> None:
         plant.set_input([values[n] for n in INPUT_NAMES], [values[n] for n in FORCE_NAMES])
-        plant.advance(h)
+        at_start = bool((plant.x == plant.x0).all())
+        try:
+            plant.advance(h)
+        except InputError as exc:
+            if not (at_start and plant.x0.any()):
+                raise
+            # Still at the initial state: name the parameters that set its largest entries.
+            largest = sorted(zip(START_NAMES, plant.x0.tolist()), key=lambda nv: -abs(nv[1]))
+            raise InputError(f"{exc} (the initial state: " + ", ".join(
+                f"{name}={v!r}" for name, v in largest[:3]) + ")") from None
 
     def outputs(self, plant: Plant) -> dict:
         return plant_outputs(plant)

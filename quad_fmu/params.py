@@ -73,11 +73,21 @@ class VehicleParams:
                 raise ParameterError(
                     f"{label} = {value!r} is out of range: it and its reciprocal must be "
                     f"positive and finite")
+        # The gyroscopic coefficients of eq. 5.
+        for label, value in (("(Iy - Iz) / Ix", (self.Iy - self.Iz) / self.Ix),
+                             ("(Iz - Ix) / Iy", (self.Iz - self.Ix) / self.Iy),
+                             ("(Ix - Iy) / Iz", (self.Ix - self.Iy) / self.Iz)):
+            if not math.isfinite(value):
+                raise ParameterError(f"{label} overflows (Ix = {self.Ix!r}, Iy = {self.Iy!r}, "
+                                     f"Iz = {self.Iz!r}): the inertias are out of range")
         hover = self.hover_speed
+        if not math.isfinite(hover):
+            raise ParameterError(f"the hover rotor speed sqrt(m g / (4 b)) overflows "
+                                 f"(m = {self.m!r}, g = {self.g!r}, b = {self.b!r})")
         if self.w_max is not None and self.w_max <= hover:
             raise ParameterError(
-                f"w_max must exceed the hover rotor speed {hover:.6g} rad/s, got {self.w_max!r}"
-            )
+                f"w_max must exceed the hover rotor speed {hover:.6g} rad/s = sqrt(m g / (4 b)) "
+                f"with m = {self.m!r}, g = {self.g!r}, b = {self.b!r}; got {self.w_max!r}")
 
     @property
     def hover_thrust(self) -> float:

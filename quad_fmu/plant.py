@@ -170,9 +170,21 @@ class Plant:
             bad = ["the attitude"] if x is None else \
                 [name for name, v in zip(STATE_NAMES, x.tolist()) if not math.isfinite(v)]
             inputs = ", ".join(f"{name}={v!r}" for name, v in
-                               zip(INPUT_NAMES, self.actuator.applied(0.0).tolist()))
-            raise InputError(f"{bad[0]} overflowed over the step of {h!r} s with inputs "
-                             f"{inputs}; step refused")
+                               zip(INPUT_NAMES + FORCE_NAMES,
+                                   self.actuator.applied(0.0).tolist() + self.force.tolist()))
+            p = self.params
+            # The parameters of the overflowed state's equation (eq. 5).
+            translational = bad[0] in STATE_NAMES[:6]
+            coefficients = {"m": p.m, "g": p.g} if translational else \
+                {"Ix": p.Ix, "Iy": p.Iy, "Iz": p.Iz}
+            start = [(name, v) for name, v in sorted(zip(STATE_NAMES, self.x.tolist()),
+                                                     key=lambda nv: -abs(nv[1]))[:3] if v]
+            raise InputError(
+                f"{bad[0]} overflowed over the step of {h!r} s with inputs {inputs}, "
+                + ", ".join(f"{k}={v!r}" for k, v in coefficients.items())
+                + ("" if not start else ", from a state whose largest entries are "
+                   + ", ".join(f"{name}={v!r}" for name, v in start))
+                + "; step refused")
         self.actuator.advance(h)
         self.x = x
         return x
