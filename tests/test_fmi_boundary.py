@@ -107,25 +107,15 @@ class Driver:
 
     # -- one instance ----------------------------------------------------------------------
     def instantiate(self):
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE,
-                               fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                               fmi2CallbackLoggerTYPE)
-        messages: list[tuple[int, str]] = []
+        """A raw FMU2Slave (the driver makes every call itself), set up by the project's
+        FMPy helper with a logger of its own that keeps every message."""
+        from quad_fmu.fmi.instance import FmuInstance
 
-        def logger(env, instance, status, category, message):
-            messages.append((status, message.decode("utf-8", "replace")))
-
-        cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(logger)
-        cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                        modelIdentifier=self.md.coSimulation.modelIdentifier,
-                        instanceName=f"i{self.stats['instances']}")
+        instance = FmuInstance(unzipdir=self.unzipdir, model_description=self.md,
+                               instance_name=f"i{self.stats['instances']}", keep_messages=None)
         self.stats["instances"] += 1
-        fmu.instantiate(callbacks=cb, loggingOn=True)
-        fmu._boundary = (cb, messages)           # keep the callbacks alive with the instance
+        fmu = instance.fmu
+        fmu._boundary = (instance, instance.messages)  # keep the logger alive with it
         fmu._culprits = []                       # the variables set on it so far
         return fmu
 

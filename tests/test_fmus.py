@@ -23,15 +23,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from quad_fmu.fmi.bundle import FMUS
 from quad_fmu.fmi.build import fmus_stale
+from quad_fmu.fmi.instance import FmuInstance
 from quad_fmu.controller import RecedingHorizonController, Status
 from quad_fmu.dynamics import f, hover_input
 from quad_fmu.names import (FORCE_NAMES, FORCE_UNIT, INPUT_NAMES, INPUT_UNITS, OUTPUT_UNITS,
@@ -62,71 +62,19 @@ def fmus(built_fmus, tmp_path_factory):
     return out
 
 
-class Slave:
-    """One FMU instance through fmpy.fmi2.FMU2Slave, its log messages captured."""
-
-    def __init__(self, fmu, name="instance", logging=True):
-        unzipdir, self.md = fmu
-        self.unzipdir = unzipdir
-        self.vars = {v.name: v for v in self.md.modelVariables}
-        self.messages = []
-
-        def logger(env, instance, status, category, message):
-            self.messages.append((status, message.decode("utf-8", "replace")))
-
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = fmi2CallbackLoggerTYPE(logger)
-        self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipdir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier,
-                             instanceName=name)
-        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging)
-        self.outputs = [v.name for v in self.md.modelVariables if v.causality == "output"]
-        self.real_outputs = [v.name for v in self.md.modelVariables
-                             if v.causality == "output" and v.type == "Real"]
-
-    def vrs(self, names):
-        return [self.vars[n].valueReference for n in names]
-
-    def set(self, **values):
-        for name, value in values.items():
-            v = self.vars[name]
-            setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
-                      "Boolean": self.fmu.setBoolean}[v.type]
-            setter([v.valueReference], [value])
-
-    def set_reals(self, names, values):
-        self.fmu.setReal(self.vrs(names), [float(v) for v in values])
-
-    def get(self, names):
-        return np.array(self.fmu.getReal(self.vrs(names)))
-
-    def get_int(self, names):
-        return self.fmu.getInteger(self.vrs(names))
-
-    def initialize(self, **parameters):
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.set(**parameters)
-        self.fmu.exitInitializationMode()
-
-    def step(self, t, h=DELTA):
-        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-
-    def errors(self):
-        return [m for s, m in self.messages if s == FMI_ERROR]
-
-    def close(self):
-        self.fmu.terminate()
-        self.fmu.freeInstance()
+def Slave(fmu, name="instance", logging=True) -> FmuInstance:
+    """An instance of an FMU extracted once per session, through the project's one helper
+    for FMPy instances (its log messages captured as (status, text) pairs)."""
+    unzipdir, md = fmu
+    return FmuInstance(unzipdir=unzipdir, model_description=md, instance_name=name,
+                       logging=logging)
 
 
 @contextmanager
 def running(fmu, name="instance", **parameters):
     s = Slave(fmu, name)
     try:
-        s.initialize(**parameters)
+        s.initialize(0.0, parameters)
         yield s
     finally:
         s.close()
@@ -145,8 +93,8 @@ def jacobi(plant, ctrl, ref, n, t0=0.0):
         rows.append(np.concatenate([x, u]))
         plant.set_reals(INPUT_NAMES, u)
         ctrl.set_reals(STATE_NAMES + REFERENCE_NAMES, np.concatenate([x, ref(t)]))
-        plant.step(t)
-        ctrl.step(t)
+        plant.step(t, DELTA)
+        ctrl.step(t, DELTA)
     return np.array(rows)
 
 
@@ -316,7 +264,7 @@ def test_plant_hover_stays_at_hover(fmus):
         assert np.array_equal(p.get(INPUT_NAMES), hover_input(P)), "default inputs: hover"
         np.testing.assert_allclose(p.get(ROTOR_NAMES), P.hover_speed, rtol=1e-14)
         for k in range(200):
-            p.step(k * DELTA)
+            p.step(k * DELTA, DELTA)
         x = p.get(STATE_NAMES)
         assert np.max(np.abs(x)) < 1e-12, f"drifted from hover: {x}"
         np.testing.assert_allclose(p.get(ROTOR_NAMES), P.hover_speed, rtol=1e-14)
@@ -328,7 +276,7 @@ def test_plant_u2_step_moves_the_vehicle_as_quad_fmu_says(fmus):
     with running(fmus["plant"]) as p:
         p.set(u2=1e-3)
         for k in range(100):
-            p.step(k * DELTA)
+            p.step(k * DELTA, DELTA)
             plant.set_input(u, np.zeros(3))
             plant.advance(DELTA)
             assert np.array_equal(p.get(STATE_NAMES), plant.x), f"step {k}"
@@ -372,7 +320,7 @@ def test_plant_rotor_limits_clip(fmus):
     u = np.array([10 * P.hover_thrust, 0.0, 0.0, 0.0])
     with running(fmus["plant"], rotor_limits=True) as p:
         p.set_reals(INPUT_NAMES, u)
-        p.step(0.0)
+        p.step(0.0, DELTA)
         np.testing.assert_allclose(p.get(ROTOR_NAMES), P.max_rotor_speed, rtol=1e-15)
         # The airframe feels what rotors at w_max give, not the 10 m g commanded.
         plant = Plant(P, Actuator(P, rotor_limits=True))
@@ -384,13 +332,13 @@ def test_plant_rotor_limits_clip(fmus):
         # A yaw torque beyond what the rotors give: negative squares clip to 0.
         u1, u4 = P.hover_thrust, -0.02
         p.set_reals(INPUT_NAMES, [u1, 0.0, 0.0, u4])
-        p.step(DELTA)
+        p.step(DELTA, DELTA)
         w = p.get(ROTOR_NAMES)
         assert w[0] == 0.0 and w[2] == 0.0, w
         assert w[1] == w[3] == pytest.approx(math.sqrt((u1 / P.b - u4 / P.d) / 4), rel=1e-12)
     with running(fmus["plant"]) as p:          # ideal actuator: no clipping
         p.set_reals(INPUT_NAMES, u)
-        p.step(0.0)
+        p.step(0.0, DELTA)
         assert np.all(p.get(ROTOR_NAMES) > P.max_rotor_speed)
 
 
@@ -400,7 +348,7 @@ def test_plant_motor_lag(fmus):
     with running(fmus["plant"], rotor_limits=True, tau_motor=0.05) as p:
         p.set_reals(INPUT_NAMES, u)
         for k in range(20):
-            p.step(k * DELTA)
+            p.step(k * DELTA, DELTA)
             plant.set_input(u, np.zeros(3))
             plant.advance(DELTA)
             assert np.array_equal(p.get(STATE_NAMES + ROTOR_NAMES),
@@ -419,7 +367,7 @@ def test_plant_external_force_and_initial_state(fmus):
         assert np.array_equal(p.get(STATE_NAMES), x0), "outputs before the first step: x0"
         p.set(Fx_ext=0.1, Fz_ext=-0.05)
         for k in range(10):
-            p.step(k * DELTA)
+            p.step(k * DELTA, DELTA)
             plant.set_input(hover_input(P), np.array([0.1, 0.0, -0.05]))
             plant.advance(DELTA)
         assert np.array_equal(p.get(STATE_NAMES), plant.x)
@@ -438,7 +386,7 @@ def test_plant_accuracy_against_dop853_over_the_fig3_inputs(fmus, fig3):
         for k in range(n):
             u = U[k]
             p.set_reals(INPUT_NAMES, u)
-            p.step(k * DELTA)
+            p.step(k * DELTA, DELTA)
             sol = solve_ivp(lambda t, y: f(y, u, P), (0.0, DELTA), x_ref, method="DOP853",
                             rtol=1e-10, atol=1e-12)
             x_ref = sol.y[:, -1]
@@ -458,7 +406,7 @@ def test_controller_outputs_the_hover_input_before_the_first_step_and_at_hover(f
         np.testing.assert_allclose(c.get(ROTOR_NAMES), P.hover_speed, rtol=1e-14)
         assert c.get_int(["status", "held_steps"]) == [0, 0]
         for k in range(5):
-            c.step(k * DELTA)
+            c.step(k * DELTA, DELTA)
         np.testing.assert_allclose(c.get(INPUT_NAMES), hover_input(P), rtol=0, atol=1e-12)
         assert c.get_int(["status", "held_steps"]) == [Status.OK, 0]
     with running(fmus["controller"], m=0.06) as c:
@@ -475,7 +423,7 @@ def test_controller_matches_quad_fmu_step_for_step(fmus, fig3, model, n):
     with running(fmus["controller"], model=model) as c:
         for k in range(n):
             c.set_reals(STATE_NAMES + REFERENCE_NAMES, np.concatenate([X[k], R[k]]))
-            c.step(k * DELTA)
+            c.step(k * DELTA, DELTA)
             step = ref.step(X[k], R[k])
             assert np.array_equal(c.get(INPUT_NAMES), step.u), f"{name} step {k}"
             assert np.array_equal(c.get(ROTOR_NAMES), step.w), f"{name} step {k}"
@@ -487,7 +435,7 @@ def test_controller_bl2_holds_and_counts_held_steps(fmus):
     with running(fmus["controller"], model=2) as c:
         c.set(x_ref=1.0)
         for k in range(10):
-            c.step(k * DELTA)
+            c.step(k * DELTA, DELTA)
             assert c.get_int(["status", "held_steps"]) == [Status.SINGULAR_F_HELD, k + 1]
         assert np.array_equal(c.get(INPUT_NAMES), hover_input(P))
 
@@ -509,18 +457,18 @@ def test_closed_loop_through_both_fmus_reproduces_quad_fmu(fmus, fig3):
 ])
 def test_non_finite_input_refuses_the_step_naming_it(fmus, role, name, value):
     with running(fmus[role]) as s:
-        s.step(0.0)
+        s.step(0.0, DELTA)
         before = s.get(s.real_outputs)
         s.set(**{name: value})
         with pytest.raises(FMICallException) as info:
-            s.step(DELTA)
+            s.step(DELTA, DELTA)
         # pythonfmu's runtime reports a refused step as fmi2Discard.
         assert info.value.function == "fmi2DoStep" and info.value.status == FMI_DISCARD
         assert any(m.startswith(f"input {name} must be finite") for m in s.errors()), \
             s.messages
         assert np.array_equal(s.get(s.real_outputs), before), "a refused step changes nothing"
         s.set(**{name: 0.0})
-        s.step(DELTA)                       # and the instance goes on
+        s.step(DELTA, DELTA)                       # and the instance goes on
 
 
 @pytest.mark.parametrize("role,parameters,message", [
@@ -547,12 +495,12 @@ def test_invalid_parameter_fails_initialization_naming_it(fmus, role, parameters
     assert info.value.status >= FMI_ERROR
     assert any(message in m for m in s.errors()), s.messages
     with pytest.raises(FMICallException):           # no step without an initialization
-        s.step(0.0)
+        s.step(0.0, DELTA)
     assert any("before a successful initialization" in m for m in s.errors())
     s.close()                                       # terminate and free still work
     gc.collect()
     with running(fmus[role]) as ok:                 # and the process is sound
-        ok.step(0.0)
+        ok.step(0.0, DELTA)
         assert np.all(np.isfinite(ok.get(ok.real_outputs)))
 
 
@@ -648,7 +596,7 @@ def test_parameters_are_fixed_after_initialization(fmus):
         assert any("m is fixed after initialization" in m for s, m in p.messages)
         assert p.get(["m"])[0] == P.m
         for k in range(50):
-            p.step(k * DELTA)
+            p.step(k * DELTA, DELTA)
         assert np.max(np.abs(p.get(STATE_NAMES))) < 1e-12, "still the 0.05 kg vehicle"
 
 
@@ -665,8 +613,8 @@ def test_reset_returns_to_the_initial_state(fmus, fig3):
             for k in range(60):
                 p.set(u2=1e-3)
                 c.set_reals(STATE_NAMES + REFERENCE_NAMES, np.concatenate([X[k], R[k]]))
-                p.step(k * DELTA)
-                c.step(k * DELTA)
+                p.step(k * DELTA, DELTA)
+                c.step(k * DELTA, DELTA)
                 out.append(np.concatenate([p.get(p.real_outputs), c.get(c.real_outputs)]))
             return np.array(out)
 
@@ -719,13 +667,13 @@ def test_two_instances_are_independent(fmus, fig3):
             s.set(u2=torque)
         for k in range(50):
             for s, plant, torque in zip((a, b), plants, torques):
-                s.step(k * DELTA)
+                s.step(k * DELTA, DELTA)
                 plant.set_input(hover_input(P) + [0.0, torque, 0.0, 0.0], np.zeros(3))
                 plant.advance(DELTA)
             j = 300 + k                        # where the vehicle is on its way
             for c, ref in zip((c1, c3), refs):
                 c.set_reals(STATE_NAMES + REFERENCE_NAMES, np.concatenate([X[j], R[j]]))
-                c.step(k * DELTA)
+                c.step(k * DELTA, DELTA)
                 assert np.array_equal(c.get(INPUT_NAMES), ref.step(X[j], R[j]).u)
         assert np.array_equal(a.get(STATE_NAMES), plants[0].x)
         assert np.array_equal(b.get(STATE_NAMES), plants[1].x)

@@ -17,12 +17,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import calloc, extract, free, read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
-from quad_fmu.fmi.master import (CoSimulation, scenario_controller_parameters as controller_parameters,
-                                  scenario_plant_parameters as plant_parameters)
+from quad_fmu.fmi.instance import FmuInstance
+from quad_fmu.fmi.master import CoSimulation
+from quad_fmu.fmi.master import scenario_controller_parameters as controller_parameters
+from quad_fmu.fmi.master import scenario_plant_parameters as plant_parameters
 from quad_fmu.names import FORCE_NAMES, INPUT_NAMES, REFERENCE_NAMES, STATE_NAMES
 from quad_fmu.scenarios import scenario, with_fault
 
@@ -109,43 +108,11 @@ def test_same_noisy_scenario_twice_through_the_fmus_is_bit_identical(built_fmus)
     assert np.count_nonzero(first["u2"] != clean["u2"]) > 400
 
 
-class _Instance:
-    """One FMU instance through FMU2Slave, initialized with parameters by name."""
-
-    def __init__(self, path, parameters: dict, name: str) -> None:
-        md = read_model_description(str(path))
-        self.unzipdir = extract(str(path))
-        self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        types = {v.name: v.type for v in md.modelVariables}
-        self.messages: list[str] = []
-
-        def logger(env, instance, status, category, message):
-            self.messages.append(message.decode("utf-8", "replace"))
-
-        self._cb = fmi2CallbackFunctions()
-        self._cb.logger = fmi2CallbackLoggerTYPE(logger)
-        self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-        self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=name)
-        self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        for key, value in parameters.items():
-            setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
-                      "Boolean": self.fmu.setBoolean}[types[key]]
-            setter([self.vr[key]], [value])
-        self.fmu.exitInitializationMode()
-
-    def vrs(self, names):
-        return [self.vr[n] for n in names]
-
-    def close(self) -> None:
-        import shutil
-        self.fmu.terminate()
-        self.fmu.freeInstance()
-        shutil.rmtree(self.unzipdir, ignore_errors=True)
+def _instance(path, parameters: dict, name: str) -> FmuInstance:
+    """One FMU instance through the project's FMPy helper, initialized at t = 0."""
+    instance = FmuInstance(path, instance_name=name)
+    instance.initialize(0.0, parameters)
+    return instance
 
 
 def test_rollback_of_both_fmus_mid_run_reproduces_the_noisy_closed_loop(built_fmus):
@@ -157,8 +124,8 @@ def test_rollback_of_both_fmus_mid_run_reproduces_the_noisy_closed_loop(built_fm
     # draw per step, so that a replay from t_k uses the same draws.
     measure = sc.sensor.make()
     noise = [measure(k * delta, np.zeros(len(STATE_NAMES))) for k in range(n + 1)]
-    plant = _Instance(built_fmus["plant"], plant_parameters(sc), "plant")
-    ctrl = _Instance(built_fmus["controller"], controller_parameters(sc), "controller")
+    plant = _instance(built_fmus["plant"], plant_parameters(sc), "plant")
+    ctrl = _instance(built_fmus["controller"], controller_parameters(sc), "controller")
     x_vr, u_vr = plant.vrs(STATE_NAMES), ctrl.vrs(INPUT_NAMES)
     p_in, c_in = plant.vrs(INPUT_NAMES + FORCE_NAMES), ctrl.vrs(STATE_NAMES + REFERENCE_NAMES)
     saved: dict[int, tuple] = {}

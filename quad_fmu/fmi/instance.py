@@ -46,19 +46,23 @@ class FmuInstance:
     instance_name : str
     logging : bool
         ``loggingOn`` of the instance.
+    keep_messages : int or None
+        Log messages kept in :attr:`messages` (the last ones; None: all).
 
     Use as a context manager, or call :meth:`close`.
     """
 
     def __init__(self, path=None, *, unzipdir=None, model_description=None,
                  role: str = "FMU", expect: dict | None = None,
-                 instance_name: str = "instance", logging: bool = True) -> None:
+                 instance_name: str = "instance", logging: bool = True,
+                 keep_messages: int | None = _KEEP_MESSAGES) -> None:
         fmpy = require("fmpy", "fmi", "running an FMU")
         from fmpy.fmi2 import FMU2Slave
 
         self.role = role
         self.messages: list[tuple[int, str]] = []
         self.logged = 0
+        self._keep = keep_messages
         self.fmu = None
         self.unzipdir: str | None = None
         self._owns_unzipdir = False
@@ -88,6 +92,7 @@ class FmuInstance:
                         f"{self.path}: variable {name!r} must be an {causality} of the {role} "
                         f"FMU, but it {found} (is this the {role} FMU?)")
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        self.real_outputs = [n for n in self.outputs if self.vars[n].type == "Real"]
         if unzipdir is None:
             self.unzipdir = fmpy.extract(str(self.path))
             self._owns_unzipdir = True
@@ -115,7 +120,8 @@ class FmuInstance:
             text = message.decode("utf-8", "replace").replace("%%", "%") if message else ""
             self.messages.append((status, text))
             self.logged += 1
-            del self.messages[:-_KEEP_MESSAGES]
+            if self._keep is not None:
+                del self.messages[:-self._keep]
 
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(logger)
