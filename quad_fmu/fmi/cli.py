@@ -107,6 +107,13 @@ def cmd_info(args) -> int:
     return 0
 
 
+def cmd_variables(args) -> int:
+    from .slaves.variables import VARIABLES, markdown_table
+    for role in ([args.role] if args.role else list(VARIABLES)):
+        print(markdown_table(VARIABLES[role]), end="")
+    return 0
+
+
 def _summary(result: np.ndarray, sc, run) -> dict:
     from ..controller import Status
     from ..metrics import tracking_metrics
@@ -237,6 +244,12 @@ def make_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("info", help="variables, units and defaults of an FMU")
     p.add_argument("fmu")
     p.set_defaults(func=cmd_info)
+
+    p = sub.add_parser("variables", help="the FMU variables as Markdown tables (from the "
+                       "variable table the FMUs are built from)")
+    p.add_argument("role", nargs="?", choices=["plant", "controller"],
+                   help="one FMU (default: both)")
+    p.set_defaults(func=cmd_variables)
 
     p = sub.add_parser("bench", help="tracking and speed bench")
     p.add_argument("--quick", action="store_true", help="fewer repeats, about a minute")
