@@ -1,0 +1,16 @@
+"""Integration tier: every mutation of eq. 4 and eq. 5 in tests/mutations.py is killed."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.integration
+def test_every_mutation_of_the_equations_is_killed():
+    proc = subprocess.run([sys.executable, "tests/mutations.py"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=3600)
+    assert proc.returncode == 0, (
+        f"tests/mutations.py exited with {proc.returncode}:\n{proc.stdout}\n{proc.stderr}")
