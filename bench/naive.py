@@ -7,7 +7,7 @@
   (``last``, ``step``, ``reset``), so it runs in the same closed loop.
 - :func:`ivp_closed_loop`: the closed loop with ``scipy.integrate.solve_ivp``
   over every period, the control computed from x(t_k) applied from t_{k+1}
-  (the paper's Fig. 2, the in-process ``"delayed"`` timing). With
+  (the paper's Fig. 2, the ``"jacobi"`` algorithm). With
   :class:`NaiveRHC` and a user's tolerances it is the naive closed loop; with
   the project's controller and DOP853 at rtol 1e-10 it is the accuracy
   reference of the plant trajectory.
@@ -95,7 +95,7 @@ def ivp_closed_loop(scenario, controller, *, method: str = "RK45", rtol: float =
                     atol: float = 1e-6, stop: float | None = None) -> np.ndarray:
     """The closed loop of a scenario, the plant integrated by ``solve_ivp`` per period.
 
-    Delayed timing (the paper's Fig. 2): over [t_k, t_{k+1}) the plant gets
+    The jacobi algorithm (the paper's Fig. 2): over [t_k, t_{k+1}) the plant gets
     the control computed from x(t_{k-1}) (hover over the first period). Ideal
     actuator, no external force (the scenarios the speed bench uses).
 

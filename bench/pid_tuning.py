@@ -3,7 +3,7 @@
 Each position axis of the PID is a triple pole at -omega (kd = 3 omega,
 kp = 3 omega^2, ki = omega^3). This grid search picked ``omega_xy`` and
 ``omega_z`` once, on the ``hover`` and ``circle`` scenarios (vcca2015, no rotor
-limits, delta = 0.01 s, delayed timing), minimizing
+limits, delta = 0.01 s, jacobi algorithm), minimizing
 
     sum over both runs of RMSE(x) + RMSE(y) + RMSE(z)  +  0.05 * settling time of z in hover
 

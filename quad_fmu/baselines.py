@@ -145,8 +145,8 @@ class CascadedPID:
 
     Gains and how they were chosen: the inner loops by bandwidth separation,
     rate loop 20 rad/s (roll, pitch) and 10 rad/s (yaw), attitude 5 rad/s and
-    3 rad/s, below the about 1/(1.5 delta) the one-period delay of the delayed
-    timing allows at delta = 0.01 s. The position loops by pole placement, each
+    3 rad/s, below the about 1/(1.5 delta) the one-period delay of the jacobi
+    algorithm allows at delta = 0.01 s. The position loops by pole placement, each
     axis a triple pole at -omega (kd = 3 omega, kp = 3 omega^2, ki = omega^3),
     with omega_xy and omega_z chosen once by a grid search on the ``hover``
     and ``circle`` scenarios (vcca2015, no rotor limits), minimizing the sum

@@ -1,4 +1,4 @@
-"""Vehicle parameters of the quadrotor and the two presets of the design page."""
+"""Vehicle parameters of the quadrotor and its two presets (docs/model-and-algorithm.md)."""
 from __future__ import annotations
 
 import math

@@ -1,6 +1,7 @@
 """Mutation testing of the quadrotor's equations (paper eq. 4 and eq. 5).
 
-Each mutation is a small, deliberate mistake in ``quad_fmu/dynamics.py`` or
+Each mutation is a small, deliberate mistake in ``quad_fmu/dynamics.py``,
+``quad_fmu/rotor_map.py`` or
 ``quad_fmu/linear_models.py``: a flipped sign, a swapped rotor index, a swapped
 inertia, a torque over the wrong inertia, a sin for a cos, m or g dropped. Some
 are made in f alone, some consistently in f and the linear models (so that a
@@ -47,6 +48,7 @@ PYTEST = ("-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-m", "not integ
 TIMEOUT = 600.0  # seconds for one test run
 
 DYN = "quad_fmu/dynamics.py"
+ROTOR = "quad_fmu/rotor_map.py"
 LM = "quad_fmu/linear_models.py"
 
 
@@ -101,8 +103,8 @@ def _negate(item: str) -> str:
 
 def map_and_inverse(name: str, map_rows, inverse_rows) -> Mutation:
     """M and its inverse replaced by these rows, consistently (the round trip still holds)."""
-    return mutation(name, (DYN, _block(MAP), _block(map_rows), 1),
-                    (DYN, _block(INVERSE), _block(inverse_rows), 1))
+    return mutation(name, (ROTOR, _block(MAP), _block(map_rows), 1),
+                    (ROTOR, _block(INVERSE), _block(inverse_rows), 1))
 
 
 def _eq4_mutations() -> list[Mutation]:
@@ -115,14 +117,14 @@ def _eq4_mutations() -> list[Mutation]:
                 new = items.copy()
                 new[k] = _negate(item)
                 out.append(mutation(f"eq. 4 {row}: sign of w{k + 1}^2 (map)",
-                                    (DYN, text, _tuple(new), 1)))
+                                    (ROTOR, text, _tuple(new), 1)))
         for i in range(4):
             for j in range(i + 1, 4):
                 if items[i] != items[j]:
                     new = items.copy()
                     new[i], new[j] = items[j], items[i]
                     out.append(mutation(f"eq. 4 {row}: rotors {i + 1} and {j + 1} swapped (map)",
-                                        (DYN, text, _tuple(new), 1)))
+                                        (ROTOR, text, _tuple(new), 1)))
     # In the inverse alone: each sign.
     for row, text in zip(("w1^2", "w2^2", "w3^2", "w4^2"), INVERSE):
         items = _items(text)
@@ -131,23 +133,23 @@ def _eq4_mutations() -> list[Mutation]:
                 new = items.copy()
                 new[k] = _negate(item)
                 out.append(mutation(f"eq. 4 inverse {row}: sign of its u{k + 1} term",
-                                    (DYN, text, _tuple(new), 1)))
+                                    (ROTOR, text, _tuple(new), 1)))
     out += [
         mutation("eq. 4 inverse: 1/(2b) for 1/(4b)",
-                 (DYN, COEFFICIENTS, "a, c, e = 0.5 / b, 0.5 / bl, 0.25 / d", 1)),
+                 (ROTOR, COEFFICIENTS, "a, c, e = 0.5 / b, 0.5 / bl, 0.25 / d", 1)),
         mutation("eq. 4 inverse: 1/(4bl) for 1/(2bl)",
-                 (DYN, COEFFICIENTS, "a, c, e = 0.25 / b, 0.25 / bl, 0.25 / d", 1)),
+                 (ROTOR, COEFFICIENTS, "a, c, e = 0.25 / b, 0.25 / bl, 0.25 / d", 1)),
         mutation("eq. 4 inverse: 1/(2d) for 1/(4d)",
-                 (DYN, COEFFICIENTS, "a, c, e = 0.25 / b, 0.5 / bl, 0.5 / d", 1)),
+                 (ROTOR, COEFFICIENTS, "a, c, e = 0.25 / b, 0.5 / bl, 0.5 / d", 1)),
         # Consistently in the map and its inverse.
         mutation("eq. 4 u1: d for b (map and inverse)",
-                 (DYN, MAP[0], "(d, d, d, d)", 1),
-                 (DYN, COEFFICIENTS, "a, c, e = 0.25 / d, 0.5 / bl, 0.25 / d", 1)),
+                 (ROTOR, MAP[0], "(d, d, d, d)", 1),
+                 (ROTOR, COEFFICIENTS, "a, c, e = 0.25 / d, 0.5 / bl, 0.25 / d", 1)),
         mutation("eq. 4 u4: b for d (map and inverse)",
-                 (DYN, MAP[3], "(b, -b, b, -b)", 1),
-                 (DYN, COEFFICIENTS, "a, c, e = 0.25 / b, 0.5 / bl, 0.25 / b", 1)),
+                 (ROTOR, MAP[3], "(b, -b, b, -b)", 1),
+                 (ROTOR, COEFFICIENTS, "a, c, e = 0.25 / b, 0.5 / bl, 0.25 / b", 1)),
         mutation("eq. 4 u2, u3: arm l dropped (map and inverse)",
-                 (DYN, "b, bl, d = p.b, p.b * p.l, p.d", "b, bl, d = p.b, p.b, p.d", 1)),
+                 (ROTOR, "b, bl, d = p.b, p.b * p.l, p.d", "b, bl, d = p.b, p.b, p.d", 1)),
         map_and_inverse("eq. 4 u2: rotors 2 and 4 swapped (map and inverse)",
                         (MAP[0], "(0.0, bl, 0.0, -bl)", MAP[2], MAP[3]),
                         (INVERSE[0], "(a, c, 0.0, -e)", INVERSE[2], "(a, -c, 0.0, -e)")),
@@ -164,13 +166,13 @@ def _eq4_mutations() -> list[Mutation]:
                          "(a, 0.0, c, -e)")),
         # Clipping to [0, w_max] in rotor_speeds_from_u.
         mutation("rotor speeds: w^2 not clipped at 0",
-                 (DYN, "np.clip(w2, 0.0, top)", "np.clip(w2, -np.inf, top)", 1)),
+                 (ROTOR, "np.clip(w2, 0.0, top)", "np.clip(w2, -np.inf, top)", 1)),
         mutation("rotor speeds: clipped at w_max instead of w_max^2",
-                 (DYN, "top = np.square(w_max) *", "top = w_max *", 1)),
+                 (ROTOR, "top = np.square(w_max) *", "top = w_max *", 1)),
         mutation("rotor speeds: saturation only if all rotors clip",
-                 (DYN, "np.any(clipped != w2)", "np.all(clipped != w2)", 1)),
+                 (ROTOR, "np.any(clipped != w2)", "np.all(clipped != w2)", 1)),
         mutation("rotor speeds: w_max argument ignored",
-                 (DYN, "w_max = p.w_max if w_max is None else w_max", "w_max = p.w_max", 1)),
+                 (ROTOR, "w_max = p.max_rotor_speed if w_max is None else w_max", "w_max = p.max_rotor_speed", 1)),
     ]
     return out
 

@@ -75,7 +75,7 @@ def test_naive_step_agrees_with_the_project_step_along_a_run():
 
 
 def test_ivp_closed_loop_reproduces_the_simulator():
-    """The naive closed loop's timing is the simulator's (delayed), so the two agree."""
+    """The naive closed loop's timing is the simulator's (jacobi), so the two agree."""
     sc = SCENARIOS["vcca2015-fig3"].with_overrides(stop=1.5)
     ours = sc.simulate()
     ref = naive.ivp_closed_loop(sc, sc.make_controller(), method="DOP853", rtol=1e-10,

@@ -21,7 +21,8 @@ import math
 import numpy as np
 import pytest
 
-from quad_fmu.dynamics import f, mixer, rotor_speeds_from_u, rotor_squares, u_from_rotor_speeds
+from quad_fmu.dynamics import f
+from quad_fmu.rotor_map import mixer, rotor_speeds_from_u, rotor_squares, u_from_rotor_speeds
 from quad_fmu.linear_models import bl1, bl2, sdc
 from quad_fmu.names import N_INPUTS, N_STATES, State as S
 from quad_fmu.params import VehicleParams

@@ -1,4 +1,5 @@
 """Unit tier: the quad_fmu library on its own (no FMI)."""
+import dataclasses
 import math
 
 import numpy as np
@@ -33,7 +34,7 @@ def F_matrix(A, B):
 
 # --- parameters -----------------------------------------------------------------------
 
-def test_presets_match_the_design_page():
+def test_presets_are_the_papers_and_luukkonens_vehicles():
     assert (P.b, P.l, P.d, P.m, P.g, P.Ix, P.Iy, P.Iz) == (
         2.98e-6, 0.3, 1.14e-7, 0.05, 9.81, 0.1, 0.1, 0.02)
     assert LUUKKONEN2011.m == 0.468 and LUUKKONEN2011.Iz == 8.801e-3
@@ -366,7 +367,8 @@ def test_rotor_limits_saturate_without_raising_or_nan():
     assert np.any(res["status"] == Status.SATURATED)
     for name in STATE_NAMES + ("u1", "u2", "u3", "u4"):
         assert np.all(np.isfinite(res[name])), name
-    # What happens (design page: the paper's weights ask for more than rotors give):
+    # What happens (docs/model-and-algorithm.md: the paper's weights ask for more
+    # than rotors give):
     # the vehicle is lost; the simulator stops once it is 1 km off, keeping the record.
     m = tracking_metrics(res, reference("steps").steps, stop=20.0)
     assert m.diverged
@@ -405,13 +407,13 @@ def test_jacobi_and_gauss_seidel_differ_by_one_period():
     b = simulate(RecedingHorizonController(), ref, t0=1.0, stop=0.05, algorithm="gauss-seidel")
     assert len(a) == len(b) == 6
     np.testing.assert_array_equal(a["time"], 1.0 + 0.01 * np.arange(6))
-    # Delayed: the first period runs on the initial hover input, so x(t_1) = hover.
+    # Jacobi: the first period runs on the initial hover input, so x(t_1) = hover.
     np.testing.assert_array_equal([a[n][0] for n in INPUT_NAMES], hover_input(P))
     for n in STATE_NAMES:
         assert a[n][1] == 0.0, n
     # Both runs compute their first control from the same x(t_0) and r(t_0): the
-    # delayed run applies it one period later, so it records at row 1 what the
-    # instant run records at row 0, and reaches at t_2 the state the instant run
+    # jacobi run applies it one period later, so it records at row 1 what the
+    # gauss-seidel run records at row 0, and reaches at t_2 the state the gauss-seidel run
     # reaches at t_1 (same start, hover, same input over one period).
     assert any(b[n][0] != h for n, h in zip(INPUT_NAMES, hover_input(P)))
     for n in ctrl_cols:
@@ -419,8 +421,8 @@ def test_jacobi_and_gauss_seidel_differ_by_one_period():
     for n in plant_cols:
         assert a[n][1] == b[n][0] and a[n][2] == b[n][1], n
     assert any(b[n][1] != 0.0 for n in STATE_NAMES)
-    # From then on the loops differ: the second control sees hover in the delayed
-    # run and the moved state in the instant one.
+    # From then on the loops differ: the second control sees hover in the jacobi
+    # run and the moved state in the gauss-seidel one.
     assert any(a[n][2] != b[n][1] for n in INPUT_NAMES)
     assert any(a[n][3] != b[n][2] for n in STATE_NAMES)
 
@@ -496,3 +498,20 @@ def test_warm_start_needs_few_newton_steps_and_no_fallback():
     # Newton step at most sampling instants (deterministic counts, not timings).
     assert ctrl.schur_fallbacks == 0
     assert ctrl.newton_steps < 1.3 * ctrl.diagnostics.steps
+
+
+def test_a_copy_with_another_vehicle_gets_that_vehicles_rotor_limit():
+    # luukkonen2011: hover speed sqrt(m g / (4 b)) = sqrt(0.468 * 9.81 / 1.192e-5) = 620.6
+    # rad/s, so the default limit is 1241.2 rad/s, not vcca2015's 405.7.
+    heavier = VCCA2015.replace(m=0.468, l=0.225, Ix=4.856e-3, Iy=4.856e-3, Iz=8.801e-3)
+    assert heavier.max_rotor_speed == pytest.approx(2 * 620.61, rel=1e-4)
+    assert VCCA2015.max_rotor_speed == pytest.approx(2 * 202.853, rel=1e-5)
+    # The controller resolves its limit from the parameters it is built with, so
+    # dataclasses.replace with another vehicle hovers on that vehicle's thrust:
+    # m g = 0.468 * 9.81 = 4.59108 N (with the old 405.7 rad/s limit the rotors
+    # would give only 4 b w_max^2 = 1.962 N).
+    c = dataclasses.replace(RecedingHorizonController(rotor_limits=True), params=LUUKKONEN2011)
+    step = c.step(np.zeros(12), np.zeros(4))
+    assert step.status is Status.OK
+    assert step.u[0] == pytest.approx(4.59108, rel=1e-9)
+    np.testing.assert_allclose(step.w, 620.61, rtol=1e-4)

@@ -11,6 +11,7 @@ slave sources travel as package data, and no top-level ``bench`` or
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 import venv
@@ -32,8 +33,14 @@ def run(args, cwd, timeout=900) -> subprocess.CompletedProcess:
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("wheel")
+    # From a copy of the sources: setuptools builds in the source tree, and a build/
+    # left there (where the FMUs also go) must neither be written nor packaged.
+    source = out / "source"
+    shutil.copytree(ROOT, source, ignore=shutil.ignore_patterns(
+        ".git", ".venv", "build", "out", "*.egg-info", "__pycache__", ".pytest_cache",
+        ".hypothesis"))
     proc = run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--quiet",
-                "--disable-pip-version-check", "-w", out, ROOT], cwd=out)
+                "--disable-pip-version-check", "-w", out, source], cwd=out)
     assert proc.returncode == 0, proc.stderr[-3000:]
     (path,) = out.glob("quad_fmu-*.whl")
     return path
