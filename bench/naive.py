@@ -123,11 +123,11 @@ def ivp_closed_loop(scenario, controller, *, method: str = "RK45", rtol: float =
     for k in range(n + 1):
         t = k * delta
         r = np.asarray(ref(t), dtype=float)
-        fz = scenario.force(t)
+        force = scenario.force(t)
         if k == n:
-            rows.append(_row(t, x, u_applied, r, fz))
+            rows.append(_row(t, x, u_applied, r, force))
             break
-        rows.append(_row(t, x, u_applied, r, fz))
+        rows.append(_row(t, x, u_applied, r, force))
         u_now = u_applied.u
         sol = scipy.integrate.solve_ivp(lambda _t, s: f(s, u_now, p), (t, t + delta), x,
                                         method=method, rtol=rtol, atol=atol)
@@ -136,9 +136,9 @@ def ivp_closed_loop(scenario, controller, *, method: str = "RK45", rtol: float =
     return to_structured(rows, RESULT_COLUMNS)
 
 
-def _row(t, x, c: ControlStep, r, fz) -> tuple:
+def _row(t, x, c: ControlStep, r, force) -> tuple:
     # Rotor speeds of the plant: those of the applied command (ideal actuator).
-    return (t, *x.tolist(), *c.w.tolist(), *r.tolist(), *np.asarray(fz).tolist(),
+    return (t, *x.tolist(), *c.w.tolist(), *r.tolist(), *np.asarray(force).tolist(),
             *c.u.tolist(), *c.w.tolist(), int(c.status), 0)
 
 
