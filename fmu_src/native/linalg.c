@@ -1,0 +1,438 @@
+/* Small dense linear algebra for the quad-fmu native FMUs; see linalg.h. */
+#include "linalg.h"
+
+#include <math.h>
+#include <string.h>
+
+#define N2MAX (2 * QF_NMAX)
+#define SIGN_MAX_ITER 100
+
+int qf_lu(int n, double *a, int *piv)
+{
+    int info = 0;
+    for (int k = 0; k < n; ++k) {
+        int p = k;
+        double best = fabs(a[k * n + k]);
+        for (int i = k + 1; i < n; ++i) {
+            double v = fabs(a[i * n + k]);
+            if (v > best) { best = v; p = i; }
+        }
+        piv[k] = p;
+        if (p != k) {
+            for (int j = 0; j < n; ++j) {
+                double t = a[k * n + j]; a[k * n + j] = a[p * n + j]; a[p * n + j] = t;
+            }
+        }
+        double pivot = a[k * n + k];
+        if (pivot == 0.0) {
+            if (info == 0) info = k + 1;
+            continue;
+        }
+        for (int i = k + 1; i < n; ++i) {
+            double l = a[i * n + k] / pivot;
+            a[i * n + k] = l;
+            if (l != 0.0)
+                for (int j = k + 1; j < n; ++j) a[i * n + j] -= l * a[k * n + j];
+        }
+    }
+    return info;
+}
+
+void qf_lu_solve(int n, const double *lu, const int *piv, double *b)
+{
+    for (int k = 0; k < n; ++k) {
+        if (piv[k] != k) { double t = b[k]; b[k] = b[piv[k]]; b[piv[k]] = t; }
+    }
+    for (int i = 1; i < n; ++i) {
+        double s = b[i];
+        for (int j = 0; j < i; ++j) s -= lu[i * n + j] * b[j];
+        b[i] = s;
+    }
+    for (int i = n - 1; i >= 0; --i) {
+        double s = b[i];
+        for (int j = i + 1; j < n; ++j) s -= lu[i * n + j] * b[j];
+        b[i] = s / lu[i * n + i];
+    }
+}
+
+double qf_norm1(int n, const double *a)
+{
+    double best = 0.0;
+    for (int j = 0; j < n; ++j) {
+        double s = 0.0;
+        for (int i = 0; i < n; ++i) s += fabs(a[i * n + j]);
+        if (s > best || s != s) best = s;
+    }
+    return best;
+}
+
+static void inverse_from_lu(int n, const double *lu, const int *piv, double *inv)
+{
+    double col[N2MAX];
+    for (int j = 0; j < n; ++j) {
+        for (int i = 0; i < n; ++i) col[i] = (i == j) ? 1.0 : 0.0;
+        qf_lu_solve(n, lu, piv, col);
+        for (int i = 0; i < n; ++i) inv[i * n + j] = col[i];
+    }
+}
+
+double qf_cond1(int n, const double *a, const double *lu, const int *piv)
+{
+    double inv[N2MAX * N2MAX];
+    for (int k = 0; k < n; ++k)
+        if (lu[k * n + k] == 0.0) return INFINITY;
+    inverse_from_lu(n, lu, piv, inv);
+    return qf_norm1(n, a) * qf_norm1(n, inv);
+}
+
+int qf_inverse(int n, const double *a, double *inv)
+{
+    double lu[N2MAX * N2MAX];
+    int piv[N2MAX];
+    memcpy(lu, a, sizeof(double) * (size_t)(n * n));
+    int info = qf_lu(n, lu, piv);
+    if (info == 0) inverse_from_lu(n, lu, piv, inv);
+    return info;
+}
+
+int qf_cholesky_ok(int n, const double *a)
+{
+    double c[QF_NMAX * QF_NMAX];
+    for (int j = 0; j < n; ++j) {
+        double s = a[j * n + j];
+        for (int k = 0; k < j; ++k) s -= c[j * n + k] * c[j * n + k];
+        if (!(s > 0.0)) return -1;          /* also nan */
+        double d = sqrt(s);
+        c[j * n + j] = d;
+        for (int i = j + 1; i < n; ++i) {
+            double t = a[i * n + j];
+            for (int k = 0; k < j; ++k) t -= c[i * n + k] * c[j * n + k];
+            c[i * n + j] = t / d;
+        }
+    }
+    return 0;
+}
+
+/* c = a b with a (r x k), b (k x s) */
+static void matmul(int r, int k, int s, const double *a, const double *b, double *c)
+{
+    for (int i = 0; i < r; ++i)
+        for (int j = 0; j < s; ++j) {
+            double t = 0.0;
+            for (int l = 0; l < k; ++l) t += a[i * k + l] * b[l * s + j];
+            c[i * s + j] = t;
+        }
+}
+
+/* c = a' b with a (k x r), b (k x s) */
+static void matmul_tn(int r, int k, int s, const double *a, const double *b, double *c)
+{
+    for (int i = 0; i < r; ++i)
+        for (int j = 0; j < s; ++j) {
+            double t = 0.0;
+            for (int l = 0; l < k; ++l) t += a[l * r + i] * b[l * s + j];
+            c[i * s + j] = t;
+        }
+}
+
+/* c = a b' with a (r x k), b (s x k) */
+static void matmul_nt(int r, int k, int s, const double *a, const double *b, double *c)
+{
+    for (int i = 0; i < r; ++i)
+        for (int j = 0; j < s; ++j) {
+            double t = 0.0;
+            for (int l = 0; l < k; ++l) t += a[i * k + l] * b[j * k + l];
+            c[i * s + j] = t;
+        }
+}
+
+static void symmetrize(int n, double *x)
+{
+    for (int i = 0; i < n; ++i)
+        for (int j = i + 1; j < n; ++j) {
+            double v = 0.5 * (x[i * n + j] + x[j * n + i]);
+            x[i * n + j] = v; x[j * n + i] = v;
+        }
+}
+
+static int all_finite(int count, const double *x)
+{
+    for (int i = 0; i < count; ++i)
+        if (!isfinite(x[i])) return 0;
+    return 1;
+}
+
+static double fro(int count, const double *x)
+{
+    double s = 0.0;
+    for (int i = 0; i < count; ++i) s += x[i] * x[i];
+    return sqrt(s);
+}
+
+/* One scaled Newton step of the sign iteration on Z (order n) in place; inv, lu
+ * scratch. With w != NULL also the Lyapunov companion W <- (c W + Z^-T W Z^-1 / c) / 2.
+ * Returns the 1-norm of the change of Z, or -1 if Z is singular. */
+static double sign_step(int n, double *z, double *w, int scale, double *inv, double *lu)
+{
+    int piv[N2MAX];
+    memcpy(lu, z, sizeof(double) * (size_t)(n * n));
+    if (qf_lu(n, lu, piv) != 0) return -1.0;
+    inverse_from_lu(n, lu, piv, inv);
+    double c = 1.0;
+    if (scale) {
+        double logdet = 0.0;
+        for (int k = 0; k < n; ++k) logdet += log(fabs(lu[k * n + k]));
+        c = exp(-logdet / n);
+        if (!isfinite(c) || c <= 0.0) c = 1.0;
+    }
+    if (w != NULL) {
+        double t[N2MAX * N2MAX];
+        matmul(n, n, n, w, inv, t);          /* W Z^-1 */
+        matmul_tn(n, n, n, inv, t, lu);      /* Z^-T W Z^-1 (lu reused as scratch) */
+        for (int i = 0; i < n * n; ++i) w[i] = 0.5 * (c * w[i] + lu[i] / c);
+        symmetrize(n, w);
+    }
+    double delta = 0.0;
+    for (int j = 0; j < n; ++j) {
+        double s = 0.0;
+        for (int i = 0; i < n; ++i) {
+            double nz = 0.5 * (c * z[i * n + j] + inv[i * n + j] / c);
+            s += fabs(nz - z[i * n + j]);
+            z[i * n + j] = nz;
+        }
+        if (s > delta || s != s) delta = s;
+    }
+    return delta;
+}
+
+/* Iterate Z to sign(Z) (and W along). Returns 0 once converged, -1 otherwise. */
+static int sign_iterate(int n, double *z, double *w)
+{
+    double inv[N2MAX * N2MAX], lu[N2MAX * N2MAX];
+    int scale = 1, extra = -1;
+    for (int it = 0; it < SIGN_MAX_ITER; ++it) {
+        double delta = sign_step(n, z, w, scale, inv, lu);
+        if (!(delta >= 0.0) || !all_finite(n * n, z)) return -1;
+        if (extra >= 0) {
+            if (--extra < 0) return 0;
+            continue;
+        }
+        double nrm = qf_norm1(n, z);
+        if (delta <= 1e-2 * nrm) scale = 0;  /* near convergence scaling only hurts */
+        if (delta <= 1e-10 * nrm) extra = 1; /* quadratic: two more steps reach rounding */
+    }
+    return -1;
+}
+
+int qf_lyapunov(int n, const double *A, const double *W, double *X)
+{
+    double z[QF_NMAX * QF_NMAX], w[QF_NMAX * QF_NMAX];
+    if (n < 1 || n > QF_NMAX) return -1;
+    memcpy(z, A, sizeof(double) * (size_t)(n * n));
+    memcpy(w, W, sizeof(double) * (size_t)(n * n));
+    if (sign_iterate(n, z, w) != 0) return -1;
+    /* sign(A) = -I exactly when A is Hurwitz */
+    for (int i = 0; i < n; ++i) z[i * n + i] += 1.0;
+    if (!(qf_norm1(n, z) <= 1e-8)) return -1;
+    for (int i = 0; i < n * n; ++i) X[i] = 0.5 * w[i];
+    symmetrize(n, X);
+    return all_finite(n * n, X) ? 0 : -1;
+}
+
+double qf_care_residual(int n, int m, const double *A, const double *B, const double *Q,
+                        const double *Rinv, const double *L)
+{
+    double AL[QF_NMAX * QF_NMAX], LB[QF_NMAX * QF_MMAX], LBR[QF_NMAX * QF_MMAX];
+    double quad[QF_NMAX * QF_NMAX], res[QF_NMAX * QF_NMAX];
+    matmul_tn(n, n, n, A, L, AL);
+    matmul(n, n, m, L, B, LB);
+    matmul(n, m, m, LB, Rinv, LBR);
+    matmul_nt(n, m, n, LBR, LB, quad);
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j)
+            res[i * n + j] = AL[i * n + j] + AL[j * n + i] - quad[i * n + j] + Q[i * n + j];
+    int nn = n * n;
+    return fro(nn, res) / (2.0 * fro(nn, AL) + fro(nn, quad) + fro(nn, Q));
+}
+
+/* K = (B Rinv)' L; the next Newton-Kleinman iterate X from L. 0 or -1. */
+static int newton_step(int n, int m, const double *A, const double *B, const double *Q,
+                       const double *R, const double *Rinv, const double *L, double *X)
+{
+    double BR[QF_NMAX * QF_MMAX], K[QF_MMAX * QF_NMAX], RK[QF_MMAX * QF_NMAX];
+    double Acl[QF_NMAX * QF_NMAX], W[QF_NMAX * QF_NMAX];
+    matmul(n, m, m, B, Rinv, BR);
+    matmul_tn(m, n, n, BR, L, K);
+    matmul(n, m, n, B, K, Acl);
+    for (int i = 0; i < n * n; ++i) Acl[i] = A[i] - Acl[i];
+    matmul(m, m, n, R, K, RK);
+    matmul_tn(n, m, n, K, RK, W);
+    for (int i = 0; i < n * n; ++i) W[i] += Q[i];
+    if (qf_lyapunov(n, Acl, W, X) != 0) return -1;
+    return all_finite(n * n, X) ? 0 : -1;
+}
+
+/* Householder least squares: x (n x s) minimizing ||M x - rhs||, M (p x n), p >= n.
+ * M and rhs are overwritten. 0, or -1 if M is rank deficient. */
+static int least_squares(int p, int n, int s, double *M, double *rhs, double *x)
+{
+    for (int k = 0; k < n; ++k) {
+        double norm = 0.0;
+        for (int i = k; i < p; ++i) norm += M[i * n + k] * M[i * n + k];
+        norm = sqrt(norm);
+        if (!(norm > 0.0)) return -1;
+        double alpha = M[k * n + k] > 0.0 ? -norm : norm;
+        double v[2 * N2MAX];
+        for (int i = k; i < p; ++i) v[i] = M[i * n + k];
+        v[k] -= alpha;
+        double vv = 0.0;
+        for (int i = k; i < p; ++i) vv += v[i] * v[i];
+        if (vv > 0.0) {
+            for (int j = k; j < n; ++j) {
+                double t = 0.0;
+                for (int i = k; i < p; ++i) t += v[i] * M[i * n + j];
+                t = 2.0 * t / vv;
+                for (int i = k; i < p; ++i) M[i * n + j] -= t * v[i];
+            }
+            for (int j = 0; j < s; ++j) {
+                double t = 0.0;
+                for (int i = k; i < p; ++i) t += v[i] * rhs[i * s + j];
+                t = 2.0 * t / vv;
+                for (int i = k; i < p; ++i) rhs[i * s + j] -= t * v[i];
+            }
+        }
+    }
+    for (int j = 0; j < s; ++j)
+        for (int i = n - 1; i >= 0; --i) {
+            double t = rhs[i * s + j];
+            for (int l = i + 1; l < n; ++l) t -= M[i * n + l] * x[l * s + j];
+            if (M[i * n + i] == 0.0) return -1;
+            x[i * s + j] = t / M[i * n + i];
+        }
+    return 0;
+}
+
+int qf_care_scratch(int n, int m, const double *A, const double *B, const double *Q,
+                    const double *R, const double *Rinv, int max_iter, double tol,
+                    double *L, double *residual)
+{
+    int N = 2 * n;
+    double Z[N2MAX * N2MAX], G[QF_NMAX * QF_NMAX], BR[QF_NMAX * QF_MMAX];
+    double M[N2MAX * QF_NMAX], rhs[N2MAX * QF_NMAX], X[QF_NMAX * QF_NMAX];
+    if (n < 1 || n > QF_NMAX || m < 1 || m > QF_MMAX) return -1;
+    matmul(n, m, m, B, Rinv, BR);
+    matmul_nt(n, m, n, BR, B, G);
+    /* H = [[A, -G], [-Q, -A']] */
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) {
+            Z[i * N + j] = A[i * n + j];
+            Z[i * N + n + j] = -G[i * n + j];
+            Z[(n + i) * N + j] = -Q[i * n + j];
+            Z[(n + i) * N + n + j] = -A[j * n + i];
+        }
+    if (sign_iterate(N, Z, NULL) != 0) return -1;
+    /* [Z12; Z22 + I] X = -[Z11 + I; Z21] */
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) {
+            double d = (i == j) ? 1.0 : 0.0;
+            M[i * n + j] = Z[i * N + n + j];
+            M[(n + i) * n + j] = Z[(n + i) * N + n + j] + d;
+            rhs[i * n + j] = -(Z[i * N + j] + d);
+            rhs[(n + i) * n + j] = -Z[(n + i) * N + j];
+        }
+    if (least_squares(N, n, n, M, rhs, X) != 0) return -1;
+    symmetrize(n, X);
+    if (!all_finite(n * n, X)) return -1;
+    /* Newton-Kleinman polishing: iterate to the tolerance, then one step more. */
+    /* Like the Schur method it replaces, the result need not meet tol (an
+     * ill-conditioned equation may not allow it; the next warm Newton solve
+     * polishes it): the best stabilizing iterate is kept if its residual is at
+     * most sqrt(tol). */
+    double r = INFINITY;
+    int polished = 0, ok = 0;
+    for (int it = 0; it < max_iter && polished < 2; ++it) {
+        if (newton_step(n, m, A, B, Q, R, Rinv, X, L) != 0) break;
+        double rn = qf_care_residual(n, m, A, B, Q, Rinv, L);
+        if (ok && !(rn <= r)) break;        /* keep the best converged X */
+        memcpy(X, L, sizeof(double) * (size_t)(n * n));
+        r = rn;
+        ok = 1;
+        if (r <= tol) ++polished;
+    }
+    if (!ok || !(r <= sqrt(tol)) || qf_cholesky_ok(n, X) != 0) return -1;
+    memcpy(L, X, sizeof(double) * (size_t)(n * n));
+    *residual = r;
+    return 0;
+}
+
+int qf_riccati_init(qf_riccati *s, int n, int m, const double *Q, const double *R)
+{
+    if (n < 1 || n > QF_NMAX || m < 1 || m > QF_MMAX) return -1;
+    memset(s, 0, sizeof *s);
+    s->n = n; s->m = m;
+    memcpy(s->Q, Q, sizeof(double) * (size_t)(n * n));
+    memcpy(s->R, R, sizeof(double) * (size_t)(m * m));
+    if (qf_inverse(m, R, s->Rinv) != 0) return -1;
+    s->tol = 1e-10;
+    s->max_iter = 10;
+    s->warm_start = 1;
+    return 0;
+}
+
+void qf_riccati_reset(qf_riccati *s)
+{
+    s->have = 0;
+    s->newton_steps = 0;
+    s->schur_fallbacks = 0;
+}
+
+/* Newton-Kleinman from L0 as quad_fmu.riccati.RiccatiSolver._newton: 0 or -1. */
+static int newton(qf_riccati *s, const double *A, const double *B, const double *L0,
+                  double *L, double *residual)
+{
+    int n = s->n;
+    double X[QF_NMAX * QF_NMAX];
+    memcpy(X, L0, sizeof(double) * (size_t)(n * n));
+    for (int it = 0; it < s->max_iter; ++it) {
+        int rc = newton_step(n, s->m, A, B, s->Q, s->R, s->Rinv, X, L);
+        ++s->newton_steps;
+        if (rc != 0) return -1;
+        double r = qf_care_residual(n, s->m, A, B, s->Q, s->Rinv, L);
+        if (r <= s->tol) {
+            if (qf_cholesky_ok(n, L) != 0) return -1;
+            *residual = r;
+            return 0;
+        }
+        memcpy(X, L, sizeof(double) * (size_t)(n * n));
+    }
+    return -1;
+}
+
+int qf_riccati_solve(qf_riccati *s, const double *A, const double *B, double *L, double *K,
+                     double *residual, int *method)
+{
+    int n = s->n, m = s->m, rc = -1;
+    if (s->warm_start && s->have >= 1) {
+        if (s->have >= 2) {
+            double E[QF_NMAX * QF_NMAX];
+            for (int i = 0; i < n * n; ++i) E[i] = 2.0 * s->L[i] - s->L_prev[i];
+            rc = newton(s, A, B, E, L, residual);
+        }
+        if (rc != 0) rc = newton(s, A, B, s->L, L, residual);
+        if (rc != 0) ++s->schur_fallbacks;
+        if (rc == 0 && method) *method = QF_METHOD_NEWTON;
+    }
+    if (rc != 0) {
+        rc = qf_care_scratch(n, m, A, B, s->Q, s->R, s->Rinv, s->max_iter, s->tol, L,
+                             residual);
+        if (rc != 0) return -1;
+        if (method) *method = QF_METHOD_SCRATCH;
+    }
+    double BR[QF_NMAX * QF_MMAX];
+    matmul(n, m, m, B, s->Rinv, BR);
+    matmul_tn(m, n, n, BR, L, K);
+    memcpy(s->L_prev, s->L, sizeof(double) * (size_t)(n * n));
+    memcpy(s->L, L, sizeof(double) * (size_t)(n * n));
+    if (s->have < 2) ++s->have;
+    return 0;
+}

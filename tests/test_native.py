@@ -1,0 +1,456 @@
+"""The C sources of the native FMUs (fmu_src/native) against the Python library.
+
+A shared library of linalg.c and model.c (and a small shim giving ctypes the struct
+sizes and fields) is compiled with zig cc into a temporary folder and called with
+ctypes: the Riccati solver against scipy, eq. 4/5 and the linear models, the plant
+trajectory and the controller step along the paper's Fig. 3 run.
+"""
+import ctypes
+import time
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from quad_fmu.controller import RecedingHorizonController, Status
+from quad_fmu.dynamics import f
+from quad_fmu.linear_models import bl1, bl2, sdc
+from quad_fmu.params import LUUKKONEN2011, VCCA2015
+from quad_fmu.plant import Actuator, Plant
+from quad_fmu.references import reference
+from quad_fmu.rotor_map import mixer, rotor_speeds_from_u
+from quad_fmu.scenarios import scenario
+from quad_fmu.simulate import simulate
+
+pytest.importorskip("ziglang")
+
+from quad_fmu.fmi.native import NATIVE_SOURCES, compile_shared  # noqa: E402
+
+SHIM = r"""
+#include "model.h"
+#define EXPORT __attribute__((visibility("default")))
+EXPORT size_t shim_sizeof_plant(void) { return sizeof(qf_plant); }
+EXPORT size_t shim_sizeof_controller(void) { return sizeof(qf_controller); }
+EXPORT const double *shim_plant_x(const qf_plant *s) { return s->x; }
+EXPORT const double *shim_plant_w(const qf_plant *s) { return s->w; }
+EXPORT const double *shim_controller_u(const qf_controller *c) { return c->u; }
+EXPORT const double *shim_controller_w(const qf_controller *c) { return c->w; }
+EXPORT int shim_controller_status(const qf_controller *c) { return c->status; }
+EXPORT const qf_diagnostics *shim_controller_diag(const qf_controller *c) { return &c->diag; }
+EXPORT long shim_controller_newton(const qf_controller *c) { return c->riccati.newton_steps; }
+EXPORT long shim_controller_fallbacks(const qf_controller *c)
+    { return c->riccati.schur_fallbacks; }
+EXPORT int shim_lyapunov(int n, const double *A, const double *W, double *X)
+    { return qf_lyapunov(n, A, W, X); }
+EXPORT int shim_care(int n, int m, const double *A, const double *B, const double *Q,
+                     const double *R, double *L, double *res)
+{
+    double Rinv[QF_MMAX * QF_MMAX];
+    if (qf_inverse(m, R, Rinv) != 0) return -1;
+    return qf_care_scratch(n, m, A, B, Q, R, Rinv, 10, 1e-10, L, res);
+}
+EXPORT double shim_cond1(int n, const double *a)
+{
+    double lu[QF_NMAX * QF_NMAX]; int piv[QF_NMAX];
+    for (int i = 0; i < n * n; ++i) lu[i] = a[i];
+    qf_lu(n, lu, piv);
+    return qf_cond1(n, a, lu, piv);
+}
+EXPORT void shim_f(const double *x, const double *u, const qf_vehicle *p, const double *force,
+                   double *xdot) { qf_f(x, u, p, force, xdot); }
+EXPORT void shim_linear(int model, int literal, const double *x, const double *u,
+                        const qf_vehicle *p, double *A, double *B, double *e)
+{
+    if (model == QF_BL1) qf_bl1(x, u, p, literal, A, B, e);
+    else if (model == QF_BL2) qf_bl2(x, u, p, A, B, e);
+    else qf_sdc(x, u, p, A, B, e);
+}
+EXPORT int shim_rotor_speeds(const qf_vehicle *p, const double *w_max, const double *u,
+                             double *w, double *M)
+{
+    double Minv[16];
+    qf_rotor_maps(p, M, Minv);
+    return qf_rotor_speeds(Minv, w_max, u, w);
+}
+"""
+
+D = ctypes.POINTER(ctypes.c_double)
+
+
+class Vehicle(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_double) for n in ("b", "l", "d", "m", "g", "Ix", "Iy", "Iz",
+                                               "w_max")]
+
+
+class Diag(ctypes.Structure):
+    _fields_ = [("cond_F", ctypes.c_double), ("riccati_residual", ctypes.c_double),
+                ("worst_riccati_residual", ctypes.c_double), ("steps", ctypes.c_long),
+                ("saturated", ctypes.c_long), ("singular_F", ctypes.c_long),
+                ("riccati_failed", ctypes.c_long)]
+
+
+def vehicle(p):
+    return Vehicle(**{k: float(v) for k, v in p.as_dict().items()})
+
+
+def ptr(a):
+    return a.ctypes.data_as(D)
+
+
+def arr(values):
+    return np.ascontiguousarray(values, dtype=float)
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("native")
+    shim = tmp / "shim.c"
+    shim.write_text(SHIM)
+    path = compile_shared(tmp / "libqf.so", [NATIVE_SOURCES / "linalg.c",
+                                             NATIVE_SOURCES / "model.c", shim],
+                          hidden=False)
+    lib = ctypes.CDLL(str(path))
+    lib.shim_sizeof_plant.restype = ctypes.c_size_t
+    lib.shim_sizeof_controller.restype = ctypes.c_size_t
+    for name in ("shim_plant_x", "shim_plant_w", "shim_controller_u", "shim_controller_w"):
+        getattr(lib, name).restype = D
+    lib.shim_controller_diag.restype = ctypes.POINTER(Diag)
+    lib.shim_controller_newton.restype = ctypes.c_long
+    lib.shim_controller_fallbacks.restype = ctypes.c_long
+    lib.shim_cond1.restype = ctypes.c_double
+    lib.qf_plant_advance.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_char_p,
+                                     ctypes.c_size_t]
+    lib.qf_plant_init.argtypes = [ctypes.c_void_p, ctypes.POINTER(Vehicle), ctypes.c_int,
+                                  ctypes.c_double, D, D, ctypes.c_double]
+    lib.qf_controller_init_full.argtypes = [ctypes.c_void_p, ctypes.POINTER(Vehicle),
+                                            ctypes.c_int, D, D, ctypes.c_int, D, ctypes.c_int,
+                                            ctypes.c_double, ctypes.c_int]
+    return lib
+
+
+# --- Riccati ------------------------------------------------------------------------------
+
+def c_care(lib, A, B, Q, R):
+    n, m = B.shape
+    L = np.zeros((n, n))
+    res = ctypes.c_double()
+    rc = lib.shim_care(n, m, ptr(arr(A)), ptr(arr(B)), ptr(arr(Q)), ptr(arr(R)), ptr(L),
+                       ctypes.byref(res))
+    return rc, L, res.value
+
+
+def _random_system(rng, n, m):
+    A = rng.standard_normal((n, n))
+    B = rng.standard_normal((n, m))
+    X = rng.standard_normal((n, n))
+    Q = X @ X.T + 0.1 * np.eye(n)
+    Y = rng.standard_normal((m, m))
+    return A, B, Q, Y @ Y.T + 0.5 * np.eye(m)
+
+
+def test_care_matches_scipy_on_random_systems(lib):
+    """Random (almost surely stabilizable) systems of order 2-16 whose CARE is
+    reasonably conditioned (scipy's own residual <= 1e-12): within 1e-9."""
+    from quad_fmu.riccati import relative_residual
+    rng = np.random.default_rng(2015)
+    worst, tried = 0.0, 0
+    while tried < 150:
+        n = int(rng.integers(2, 17))
+        m = int(rng.integers(1, min(n, 8) + 1))
+        A, B, Q, R = _random_system(rng, n, m)
+        L_ref = scipy.linalg.solve_continuous_are(A, B, Q, R)
+        if relative_residual(A, B, Q, np.linalg.inv(R), L_ref) > 1e-12:
+            continue
+        tried += 1
+        rc, L, res = c_care(lib, A, B, Q, R)
+        assert rc == 0, (n, m)
+        err = np.abs(L - L_ref).max() / np.abs(L_ref).max()
+        worst = max(worst, err)
+        assert err <= 1e-9, (n, m, err)
+        assert res <= 1e-10
+    print(f"worst relative difference from scipy over {tried} systems: {worst:.2e}")
+
+
+def test_care_matches_scipy_on_bl1_along_a_flight(lib):
+    """The BL1 models the controller meets along the Fig. 3 run."""
+    sc = scenario("vcca2015-fig3")
+    models = []
+    ctrl = sc.make_controller()
+    orig = ctrl._linearize
+
+    def spy(x, u, p):
+        lm = orig(x, u, p)
+        models.append((lm.A.copy(), lm.B.copy()))
+        return lm
+    ctrl._linearize = spy
+    sc.with_overrides(stop=6.0).simulate(ctrl)
+    worst = 0.0
+    for A, B in models[::10]:
+        L_ref = scipy.linalg.solve_continuous_are(A, B, np.eye(12), np.eye(4))
+        rc, L, _ = c_care(lib, A, B, np.eye(12), np.eye(4))
+        assert rc == 0
+        err = np.abs(L - L_ref).max() / np.abs(L_ref).max()
+        worst = max(worst, err)
+    assert worst <= 1e-9, worst
+    print(f"BL1 along the flight: {len(models[::10])} models, worst {worst:.2e}")
+
+
+def test_care_refuses_an_unstabilizable_system(lib):
+    A = np.diag([1.0, -1.0])
+    B = np.array([[0.0], [1.0]])           # the unstable mode is not reachable
+    rc, _, _ = c_care(lib, A, B, np.eye(2), np.eye(1))
+    assert rc != 0
+
+
+def test_lyapunov_matches_scipy_and_detects_instability(lib):
+    rng = np.random.default_rng(5)
+    for n in (1, 3, 8, 12, 16):
+        A = rng.standard_normal((n, n))
+        A -= (np.abs(np.linalg.eigvals(A).real).max() + 0.5) * np.eye(n)
+        W = np.eye(n)
+        X = np.zeros((n, n))
+        assert lib.shim_lyapunov(n, ptr(arr(A)), ptr(W), ptr(X)) == 0
+        X_ref = scipy.linalg.solve_continuous_lyapunov(A.T, -W)
+        assert np.abs(X - X_ref).max() <= 1e-10 * np.abs(X_ref).max()
+        unstable = arr(A + (np.abs(np.linalg.eigvals(A).real).max() + 0.1) * np.eye(n))
+        assert lib.shim_lyapunov(n, ptr(unstable), ptr(W), ptr(X)) != 0
+
+
+def test_exact_condition_bounds_lapack_estimate(lib):
+    from scipy.linalg.lapack import dgecon, dgetrf
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        F = rng.standard_normal((16, 16))
+        exact = np.linalg.norm(F, 1) * np.linalg.norm(np.linalg.inv(F), 1)
+        lu, piv, _ = dgetrf(F)
+        estimate = 1.0 / dgecon(lu, np.abs(F).sum(axis=0).max(), norm="1")[0]
+        c = lib.shim_cond1(16, ptr(arr(F)))
+        assert c == pytest.approx(exact, rel=1e-9)
+        assert c >= estimate * (1 - 1e-9)
+
+
+# --- eq. 4, eq. 5, linear models ------------------------------------------------------------
+
+def _states(rng, k):
+    return [rng.uniform(-1.0, 1.0, 12) * np.array([3, 2, 3, 2, 3, 2, 1, 3, 1, 3, 3, 3])
+            for _ in range(k)]
+
+
+@pytest.mark.parametrize("p", [VCCA2015, LUUKKONEN2011])
+def test_dynamics_rotor_map_and_linear_models_match(lib, p):
+    rng = np.random.default_rng(1)
+    v = vehicle(p)
+    M_ref = mixer(p)
+    worst = 0.0
+    for x in _states(rng, 50):
+        u = np.array([p.hover_thrust * rng.uniform(0.2, 3.0), *rng.uniform(-0.2, 0.2, 3)])
+        force = rng.uniform(-0.1, 0.1, 3)
+        for fc in (None, force):
+            out = np.zeros(12)
+            lib.shim_f(ptr(arr(x)), ptr(u), ctypes.byref(v),
+                       None if fc is None else ptr(arr(fc)), ptr(out))
+            ref = f(x, u, p, fc)
+            worst = max(worst, np.abs(out - ref).max() / max(1.0, np.abs(ref).max()))
+        w_max = np.full(4, p.max_rotor_speed)
+        w = np.zeros(4)
+        M = np.zeros(16)
+        sat = lib.shim_rotor_speeds(ctypes.byref(v), ptr(w_max), ptr(u), ptr(w), ptr(M))
+        w_ref, sat_ref = rotor_speeds_from_u(u, p)
+        assert bool(sat) == sat_ref
+        assert np.array_equal(M.reshape(4, 4), M_ref)
+        assert np.abs(w - w_ref).max() <= 1e-15 * np.abs(w_ref).max()
+        for code, fn in ((1, bl1), (2, bl2), (3, sdc)):
+            for literal in ((0, 1) if code == 1 else (0,)):
+                A, B, e = np.zeros((12, 12)), np.zeros((12, 4)), np.zeros(12)
+                lib.shim_linear(code, literal, ptr(arr(x)), ptr(u), ctypes.byref(v), ptr(A),
+                                ptr(B), ptr(e))
+                lm = fn(x, u, p, literal=True) if literal else fn(x, u, p)
+                assert np.array_equal(A, lm.A)
+                assert np.array_equal(B, lm.B)
+                scale = max(1.0, np.abs(lm.e).max())
+                worst = max(worst, np.abs(e - lm.e).max() / scale)
+    assert worst <= 1e-14, worst
+
+
+# --- plant --------------------------------------------------------------------------------
+
+class CPlant:
+    def __init__(self, lib, p, rotor_limits=False, tau_motor=0.0, w_max=None, x0=None,
+                 max_step=0.005):
+        self.lib = lib
+        self.buf = ctypes.create_string_buffer(lib.shim_sizeof_plant())
+        w_max = arr(np.full(4, p.max_rotor_speed) if w_max is None else w_max)
+        x0 = arr(np.zeros(12) if x0 is None else x0)
+        lib.qf_plant_init(self.buf, ctypes.byref(vehicle(p)), int(rotor_limits), tau_motor,
+                          ptr(w_max), ptr(x0), max_step)
+
+    def set_input(self, u, force):
+        self.lib.qf_plant_set_input(self.buf, ptr(arr(u)), ptr(arr(force)))
+
+    def advance(self, h):
+        msg = ctypes.create_string_buffer(512)
+        rc = self.lib.qf_plant_advance(self.buf, h, msg, 512)
+        if rc != 0:
+            raise ValueError(msg.value.decode())
+
+    @property
+    def x(self):
+        return np.ctypeslib.as_array(self.lib.shim_plant_x(self.buf), (12,)).copy()
+
+    @property
+    def w(self):
+        return np.ctypeslib.as_array(self.lib.shim_plant_w(self.buf), (4,)).copy()
+
+
+@pytest.mark.parametrize("actuator", [dict(), dict(rotor_limits=True),
+                                      dict(rotor_limits=True, tau_motor=0.03),
+                                      dict(rotor_limits=True, tau_motor=0.02,
+                                           fractions=(1.0, 0.6, 1.0, 1.0))])
+def test_plant_trajectory_matches(lib, actuator):
+    p = VCCA2015
+    fractions = np.asarray(actuator.pop("fractions", (1.0,) * 4))
+    w_max = p.max_rotor_speed * fractions
+    x0 = np.array([0.1, 0, -0.2, 0, 0.3, 0, 0.05, 0, -0.04, 0, 0.2, 0.1])
+    py = Plant(p, Actuator(p, w_max=w_max, **actuator), x0)
+    c = CPlant(lib, p, w_max=w_max, x0=x0, **actuator)
+    rng = np.random.default_rng(7)
+    worst = 0.0
+    for k in range(400):
+        u = np.array([p.hover_thrust * rng.uniform(0.6, 1.4), *rng.uniform(-2e-3, 2e-3, 3)])
+        force = rng.uniform(-0.02, 0.02, 3) if k % 3 else np.zeros(3)
+        h = 0.01 if k % 5 else 0.013
+        py.set_input(u, force)
+        c.set_input(u, force)
+        py.advance(h)
+        c.advance(h)
+        worst = max(worst, np.abs(c.x - py.x).max() / max(1.0, np.abs(py.x).max()))
+        assert np.abs(c.w - py.rotor_speeds).max() <= 1e-12 * p.max_rotor_speed
+    assert worst <= 1e-12, worst
+
+
+def test_plant_refusals(lib):
+    c = CPlant(lib, VCCA2015)
+    with pytest.raises(ValueError, match="inner steps"):
+        c.advance(600.0)
+    with pytest.raises(ValueError, match="finite"):
+        c.advance(float("nan"))
+    c.set_input([1e308, 0, 0, 0], [0, 0, 0])
+    before = c.x
+    with pytest.raises(ValueError, match="overflowed"):
+        c.advance(1.0)
+    assert np.array_equal(c.x, before)
+
+
+# --- controller ---------------------------------------------------------------------------
+
+class CController:
+    def __init__(self, lib, ctrl: RecedingHorizonController, cond_max=1e12):
+        self.lib = lib
+        self.buf = ctypes.create_string_buffer(lib.shim_sizeof_controller())
+        w_max = arr(np.asarray(ctrl._w_max) * np.ones(4))
+        model = {"BL1": 1, "BL2": 2, "SDC": 3}[ctrl.model]
+        rc = lib.qf_controller_init_full(self.buf, ctypes.byref(vehicle(ctrl.params)), model,
+                                         ptr(arr(ctrl.Q)), ptr(arr(ctrl.R)),
+                                         int(ctrl.rotor_limits), ptr(w_max), int(ctrl.literal),
+                                         cond_max, int(ctrl.warm_start))
+        assert rc == 0
+
+    def step(self, x, y_ref):
+        return self.lib.qf_controller_step(self.buf, ptr(arr(x)), ptr(arr(y_ref)))
+
+    @property
+    def u(self):
+        return np.ctypeslib.as_array(self.lib.shim_controller_u(self.buf), (4,)).copy()
+
+    @property
+    def w(self):
+        return np.ctypeslib.as_array(self.lib.shim_controller_w(self.buf), (4,)).copy()
+
+    @property
+    def diag(self):
+        return self.lib.shim_controller_diag(self.buf).contents
+
+
+class Recording:
+    """A Python controller that records what it is given."""
+
+    def __init__(self, ctrl):
+        self.ctrl = ctrl
+        self.calls = []
+
+    @property
+    def last(self):
+        return self.ctrl.last
+
+    @property
+    def diagnostics(self):
+        return self.ctrl.diagnostics
+
+    def step(self, x, y_ref):
+        step = self.ctrl.step(x, y_ref)
+        self.calls.append((np.array(x, float), np.array(y_ref, float), step.u.copy(),
+                           step.w.copy(), step.status))
+        return step
+
+
+SCENARIOS = [("vcca2015-fig3", {}), ("vcca2015-fig3", {"model": "SDC"}),
+             ("vcca2015-fig3", {"model": "BL2"}), ("vcca2015-fig3", {"literal": True}),
+             ("rotor-limits", {}), ("rotor-limits-tuned", {}), ("mass-mismatch", {}),
+             ("yaw180", {}), ("gust", {})]
+
+
+@pytest.mark.parametrize("name,changes", SCENARIOS)
+def test_controller_step_matches_along_the_run(lib, name, changes):
+    sc = scenario(name).with_overrides(**changes)
+    rec = Recording(sc.make_controller())
+    sc.simulate(rec)
+    c = CController(lib, sc.make_controller())
+    worst = 0.0
+    statuses = {}
+    for x, y_ref, u_ref, w_ref, status_ref in rec.calls:
+        status = c.step(x, y_ref)
+        assert status == int(status_ref)
+        statuses[Status(status).name] = statuses.get(Status(status).name, 0) + 1
+        scale = max(1.0, np.abs(u_ref).max())
+        worst = max(worst, np.abs(c.u - u_ref).max() / scale)
+        assert np.abs(c.w - w_ref).max() <= 1e-9 * max(1.0, np.abs(w_ref).max())
+    assert worst <= 1e-9, worst
+    d, py = c.diag, rec.ctrl.diagnostics
+    assert (d.steps, d.saturated, d.singular_F, d.riccati_failed) == \
+        (py.steps, py.saturated, py.singular_F, py.riccati_failed)
+    print(f"{name} {changes}: {len(rec.calls)} steps {statuses}, worst u difference "
+          f"{worst:.2e}, Newton steps C {lib.shim_controller_newton(c.buf)} "
+          f"Python {rec.ctrl.newton_steps}")
+
+
+def test_controller_start_is_hover(lib):
+    c = CController(lib, RecedingHorizonController())
+    py = RecedingHorizonController()
+    assert np.array_equal(c.u, py.last.u)
+    assert np.abs(c.w - py.last.w).max() <= 1e-12
+
+
+def test_controller_holds_on_an_ill_conditioned_F(lib):
+    """cond_max gates: with cond_max = 2 nothing passes (status SINGULAR_F_HELD)."""
+    c = CController(lib, RecedingHorizonController(), cond_max=2.0)
+    u0 = c.u
+    assert c.step(np.zeros(12), np.zeros(4)) == Status.SINGULAR_F_HELD
+    assert np.array_equal(c.u, u0)
+
+
+def test_controller_step_timing(lib):
+    """The median C control step along the Fig. 3 run (printed; a loose bound)."""
+    sc = scenario("vcca2015-fig3")
+    rec = Recording(sc.make_controller())
+    sc.with_overrides(stop=10.0).simulate(rec)
+    c = CController(lib, sc.make_controller())
+    times = []
+    for x, y_ref, *_ in rec.calls:
+        xs, ys = arr(x), arr(y_ref)
+        t0 = time.perf_counter()
+        c.lib.qf_controller_step(c.buf, ptr(xs), ptr(ys))
+        times.append(time.perf_counter() - t0)
+    median = float(np.median(times)) * 1e6
+    print(f"C controller step: median {median:.1f} us, max {max(times) * 1e6:.1f} us "
+          f"over {len(times)} steps")
+    assert median < 5000
