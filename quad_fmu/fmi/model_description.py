@@ -94,16 +94,65 @@ def model_description(info: dict, bundle: Bundle, default_experiment: dict[str, 
         raise BuildError(f"{model_id}: the model description's variables are not the "
                          f"slave's VARIABLES, in order")
 
-    root.set("description", info["description"])
+    capabilities = dict(CAPABILITIES)
+    return complete(root, variables, model_id, info["description"],
+                    f"quad-fmu {__version__} build, PythonFMU {bundle.pythonfmu_version} runtime",
+                    "{%s}" % uuid.uuid5(uuid.NAMESPACE_URL,
+                                        f"quad-fmu:{model_id}:{bundle.digest}:{build_digest}"),
+                    capabilities, default_experiment)
+
+
+def table_variables(role: str) -> list[dict]:
+    """The variable table of a role as the dicts :func:`complete` works on."""
+    return [{**asdict(v), "fmi_variability": v.fmi_variability} for v in VARIABLES[role]]
+
+
+def skeleton(model_id: str, variables: list[dict]) -> ET.Element:
+    """The bare model description of a native FMU, as pythonfmu's ``to_xml`` writes
+    one for a slave: the variables with value reference = index in the table."""
+    root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName=model_id,
+                      guid="", variableNamingConvention="structured")
+    ET.SubElement(root, "CoSimulation", modelIdentifier=model_id)
+    mv = ET.SubElement(root, "ModelVariables")
+    for vr, var in enumerate(variables):
+        el = ET.SubElement(mv, "ScalarVariable", name=var["name"], valueReference=str(vr),
+                           causality=var["causality"], variability=var["fmi_variability"])
+        ET.SubElement(el, var["type"])
+    ET.SubElement(root, "ModelStructure")
+    return root
+
+
+def native_model_description(role: str, model_id: str, description: str, guid: str,
+                             default_experiment: dict[str, str],
+                             source_files: list[str]) -> bytes:
+    """The ``modelDescription.xml`` of a native (C) FMU of ``role``: the generator
+    of the pythonfmu FMUs on the same variable table, no execution tool needed,
+    the C sources listed (FMI 2.0 ``SourceFiles``)."""
+    variables = table_variables(role)
+    capabilities = {**CAPABILITIES, "needsExecutionTool": "false"}
+    return complete(skeleton(model_id, variables), variables, model_id, description,
+                    f"quad-fmu {__version__} build, native C99 (zig cc)", guid, capabilities,
+                    default_experiment, source_files)
+
+
+def complete(root: ET.Element, variables: list[dict], model_id: str, description: str,
+             generation_tool: str, guid: str, capabilities: dict[str, str],
+             default_experiment: dict[str, str],
+             source_files: list[str] | None = None) -> bytes:
+    """Complete a bare model description from the variable table (see the module doc)."""
+    elements = root.find("ModelVariables").findall("ScalarVariable")
+    root.set("description", description)
     root.set("version", __version__)
-    root.set("generationTool", f"quad-fmu {__version__} build, PythonFMU "
-                               f"{bundle.pythonfmu_version} runtime")
-    root.set("guid", "{%s}" % uuid.uuid5(uuid.NAMESPACE_URL,
-                                         f"quad-fmu:{model_id}:{bundle.digest}:{build_digest}"))
+    root.set("generationTool", generation_tool)
+    root.set("guid", guid)
     cosim = root.find("CoSimulation")
-    for key, value in CAPABILITIES.items():
+    for key, value in capabilities.items():
         cosim.set(key, value)
     cosim.set("modelIdentifier", model_id)
+    if source_files:
+        files = ET.SubElement(cosim, "SourceFiles")
+        for name in source_files:
+            ET.SubElement(files, "File", name=name)
 
     used_units = set()
     for element, var in zip(elements, variables):

@@ -24,10 +24,14 @@ multiply-add), so the native FMUs agree with the library to rounding.
 """
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import subprocess
 import sys
+import tempfile
+import uuid
+import zipfile
 from pathlib import Path
 
 from . import slaves
@@ -127,3 +131,72 @@ def compile_shared(out: str | os.PathLike, sources, *, include_dirs=(), target: 
     if proc.returncode != 0:
         raise BuildError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{proc.stderr}")
     return out
+
+
+# --- packaging ----------------------------------------------------------------------------
+
+def _descriptions() -> dict[str, str]:
+    from .slaves.quadrotor_plant import QuadrotorPlant
+    from .slaves.rhc_controller import RHCController
+    suffix = "; native C99 build of the same model and variables"
+    return {"plant": QuadrotorPlant.description + suffix,
+            "controller": RHCController.description + suffix}
+
+
+def sources_digest(role: str) -> str:
+    """Digest of everything a native FMU is made of (sources, headers, variable table)."""
+    h = hashlib.sha256()
+    for name in C_SOURCES + C_HEADERS:
+        h.update(name.encode() + b"\0" + (NATIVE_SOURCES / name).read_bytes() + b"\0")
+    h.update(config_header(role).encode())
+    h.update(Path(__file__).read_bytes())
+    return h.hexdigest()[:16]
+
+
+def build_native_fmu(role: str, out_dir: str | os.PathLike = "build",
+                     platforms=tuple(PLATFORMS)) -> Path:
+    """Build ``out_dir/native/<model>.fmu`` with binaries for ``platforms``; its path."""
+    from .build import default_experiment
+    from .model_description import native_model_description
+
+    model_id = MODEL_IDENTIFIERS[role]
+    out = Path(out_dir) / "native"
+    out.mkdir(parents=True, exist_ok=True)
+    target = out / f"{model_id}.fmu"
+    guid = "{%s}" % uuid.uuid5(uuid.NAMESPACE_URL,
+                               f"quad-fmu-native:{model_id}:{sources_digest(role)}")
+    header = config_header(role, guid)
+    sources = {name: (NATIVE_SOURCES / name).read_bytes() for name in C_SOURCES + C_HEADERS}
+    flat = {Path(name).name: data for name, data in sources.items()}
+    flat["config.h"] = header.encode()
+    xml = native_model_description(role, model_id, _descriptions()[role], guid,
+                                   default_experiment(), list(C_SOURCES))
+    with tempfile.TemporaryDirectory(prefix=f"quadfmu_native_{role}_") as tmp:
+        tmp = Path(tmp)
+        (tmp / "config.h").write_text(header)
+        binaries = {}
+        for platform in platforms:
+            zig_target, suffix = PLATFORMS[platform]
+            pdir = tmp / platform
+            pdir.mkdir()
+            binaries[platform] = compile_shared(
+                pdir / f"{model_id}{suffix}", [NATIVE_SOURCES / s for s in C_SOURCES],
+                include_dirs=[tmp], target=zig_target)
+        partial = out / f".{target.name}.{os.getpid()}.partial"
+        try:
+            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
+                zf.writestr("modelDescription.xml", xml)
+                for platform, path in binaries.items():
+                    zf.write(path, f"binaries/{platform}/{path.name}")
+                for name, data in sorted(flat.items()):
+                    zf.writestr(f"sources/{name}", data)
+            os.replace(partial, target)
+        finally:
+            partial.unlink(missing_ok=True)
+    return target
+
+
+def build_native_fmus(out_dir: str | os.PathLike = "build",
+                      platforms=tuple(PLATFORMS)) -> dict[str, Path]:
+    """Both native FMUs into ``out_dir/native``: ``{"plant": ..., "controller": ...}``."""
+    return {role: build_native_fmu(role, out_dir, platforms) for role in MODEL_IDENTIFIERS}

@@ -1,0 +1,730 @@
+/* The FMI 2.0 co-simulation interface of both quad-fmu native FMUs.
+ *
+ * One file for QuadrotorPlant and RHCController: config.h (generated from the
+ * variable table by quad_fmu.fmi.native.config_header) says which model this
+ * FMU is (QF_ROLE_PLANT or QF_ROLE_CONTROLLER) and holds its variables. The
+ * rules are those of the pythonfmu slaves (fmu_src/slave_base.py):
+ *
+ * - values live in one array indexed by value reference; parameters are applied
+ *   by fmi2ExitInitializationMode, which checks them with the rules of
+ *   build_plant / build_controller and VehicleParams (fmi2Error naming the
+ *   parameter and the rule); after it they are fixed (setting one: fmi2Warning);
+ * - fmi2DoStep refuses a non-finite input or step size and a step the plant
+ *   cannot take (fmi2Error, naming the variable), leaving the state as it was;
+ * - all state is in one instance struct (allocated by fmi2Instantiate, freed by
+ *   fmi2FreeInstance); an FMU state is a copy of its qf_state part, and its
+ *   serialization those bytes behind a header (same build and platform only).
+ * Every refused call logs through the host's logger and returns fmi2Error; the
+ * instance stays usable for fmi2Terminate, fmi2Reset and fmi2FreeInstance.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "config.h"
+#include "model.h"
+
+#if !defined(QF_ROLE_PLANT) && !defined(QF_ROLE_CONTROLLER)
+#error "config.h must define QF_ROLE_PLANT or QF_ROLE_CONTROLLER"
+#endif
+
+#define QF_MSG 1024
+#define QF_SERIAL_MAGIC 0x554d4651u /* "QFMU" */
+#define QF_SERIAL_VERSION 1u
+
+/* Everything an FMU state holds. */
+typedef struct {
+    double values[QF_N_VARIABLES];
+    int initialized;
+#ifdef QF_ROLE_PLANT
+    qf_plant core;
+#else
+    qf_controller core;
+#endif
+} qf_state;
+
+typedef struct {
+    unsigned magic, version, size, n_variables;
+    char model[16];
+} qf_serial_header;
+
+typedef struct {
+    fmi2CallbackFunctions cb;
+    char *instance_name;
+    char *resource_path;
+    int logging_on;
+    int in_init;
+    qf_state s;
+} qf_instance;
+
+/* ---- logging -------------------------------------------------------------------------- */
+
+static void log_msg(const qf_instance *inst, fmi2Status status, const char *fmt, ...)
+{
+    char msg[QF_MSG];
+    va_list ap;
+    if (inst == NULL || inst->cb.logger == NULL) return;
+    if (status == fmi2OK && !inst->logging_on) return;
+    char escaped[2 * QF_MSG];
+    size_t k = 0;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    /* The message is the format itself ('%' doubled), with no arguments: hosts such
+     * as FMPy cannot pass variadic arguments on to their own logger. */
+    for (const char *p = msg; *p && k + 2 < sizeof escaped; ++p) {
+        if (*p == '%') escaped[k++] = '%';
+        escaped[k++] = *p;
+    }
+    escaped[k] = '\0';
+    inst->cb.logger(inst->cb.componentEnvironment, inst->instance_name, status,
+                    status == fmi2Error ? "logStatusError"
+                    : status == fmi2Warning ? "logStatusWarning" : "logAll", escaped);
+}
+
+static char *copy_string(const char *text)
+{
+    size_t n = strlen(text) + 1;
+    char *out = malloc(n);
+    if (out != NULL) memcpy(out, text, n);
+    return out;
+}
+
+/* file:/path, file:///path, file://localhost/path -> path, percent-decoded. */
+static char *resource_path(const char *uri)
+{
+    const char *p;
+    if (uri == NULL) return NULL;
+    if (strncmp(uri, "file:///", 8) == 0) p = uri + 7;
+    else if (strncmp(uri, "file://localhost/", 17) == 0) p = uri + 16;
+    else if (strncmp(uri, "file:/", 6) == 0) p = uri + 5;
+    else return NULL;
+#ifdef _WIN32
+    if (p[0] == '/' && p[1] != '\0' && p[2] == ':') ++p;   /* /C:/... -> C:/... */
+#endif
+    char *out = malloc(strlen(p) + 1), *q = out;
+    if (out == NULL) return NULL;
+    while (*p) {
+        if (p[0] == '%' && p[1] && p[2]) {
+            char hex[3] = {p[1], p[2], 0};
+            *q++ = (char)strtol(hex, NULL, 16);
+            p += 3;
+        } else {
+            *q++ = *p++;
+        }
+    }
+    *q = '\0';
+    return out;
+}
+
+/* ---- the model behind the variables ----------------------------------------------------- */
+
+static const fmi2ValueReference STATE_VR[QF_NX] = {
+    VR_x, VR_x_dot, VR_y, VR_y_dot, VR_z, VR_z_dot, VR_phi, VR_phi_dot, VR_theta,
+    VR_theta_dot, VR_psi, VR_psi_dot};
+
+static void vehicle(const double *v, qf_vehicle *p)
+{
+    p->b = v[VR_b]; p->l = v[VR_l]; p->d = v[VR_d]; p->m = v[VR_m]; p->g = v[VR_g];
+    p->Ix = v[VR_Ix]; p->Iy = v[VR_Iy]; p->Iz = v[VR_Iz]; p->w_max = v[VR_w_max];
+}
+
+/* SlaveBase._check_finite, then the model's rules, then SlaveBase._check_bounds. */
+static int check_finite(const double *v, char *msg, size_t size)
+{
+    for (int i = 0; i < QF_N_VARIABLES; ++i) {
+        const qf_variable *var = &QF_VARIABLES[i];
+        if (var->causality == QF_PARAMETER && var->type != QF_BOOLEAN && !isfinite(v[i])) {
+            snprintf(msg, size, "%s must be finite, got %.17g", var->name, v[i]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+static int check_bounds(const double *v, char *msg, size_t size)
+{
+    for (int i = 0; i < QF_N_VARIABLES; ++i) {
+        const qf_variable *var = &QF_VARIABLES[i];
+        if (var->causality != QF_PARAMETER || var->type == QF_BOOLEAN) continue;
+        if (var->has_min && v[i] < var->min) {
+            snprintf(msg, size, "%s must be >= %.17g, got %.17g", var->name, var->min, v[i]);
+            return -1;
+        }
+        if (var->has_max && v[i] > var->max) {
+            snprintf(msg, size, "%s must be <= %.17g, got %.17g", var->name, var->max, v[i]);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+#ifdef QF_ROLE_PLANT
+
+static const fmi2ValueReference FRACTION_VR[4] = {
+    VR_rotor_fraction1, VR_rotor_fraction2, VR_rotor_fraction3, VR_rotor_fraction4};
+static const fmi2ValueReference START_VR[QF_NX] = {
+    VR_x_start, VR_x_dot_start, VR_y_start, VR_y_dot_start, VR_z_start, VR_z_dot_start,
+    VR_phi_start, VR_phi_dot_start, VR_theta_start, VR_theta_dot_start, VR_psi_start,
+    VR_psi_dot_start};
+static const fmi2ValueReference REAL_INPUT_VR[7] = {
+    VR_u1, VR_u2, VR_u3, VR_u4, VR_Fx_ext, VR_Fy_ext, VR_Fz_ext};
+#define N_REAL_INPUTS 7
+
+/* quad_fmu.fmi.slaves.variables.build_plant */
+static int build(qf_state *s, char *msg, size_t size)
+{
+    const double *v = s->values;
+    qf_vehicle p;
+    double w_max[4], x0[QF_NX];
+    if (check_finite(v, msg, size)) return -1;
+    vehicle(v, &p);
+    if (qf_vehicle_check(&p, msg, size)) return -1;
+    for (int i = 0; i < 4; ++i) {
+        double f = v[FRACTION_VR[i]];
+        if (!(f > 0.0 && f <= 1.0)) {
+            snprintf(msg, size, "%s must be in (0, 1], got %.17g",
+                     QF_VARIABLES[FRACTION_VR[i]].name, f);
+            return -1;
+        }
+        w_max[i] = p.w_max * f;
+        if (!(isfinite(w_max[i]) && w_max[i] > 0.0)) {
+            snprintf(msg, size, "w_max * %s must be positive and finite, got %.17g",
+                     QF_VARIABLES[FRACTION_VR[i]].name, w_max[i]);
+            return -1;
+        }
+    }
+    if (!(isfinite(v[VR_tau_motor]) && v[VR_tau_motor] >= 0.0)) {
+        snprintf(msg, size, "tau_motor must be finite and >= 0, got %.17g", v[VR_tau_motor]);
+        return -1;
+    }
+    if (!(isfinite(v[VR_max_step]) && v[VR_max_step] > 0.0)) {
+        snprintf(msg, size, "max_step must be positive and finite, got %.17g", v[VR_max_step]);
+        return -1;
+    }
+    if (check_bounds(v, msg, size)) return -1;
+    for (int i = 0; i < QF_NX; ++i) x0[i] = v[START_VR[i]];
+    qf_plant_init(&s->core, &p, v[VR_rotor_limits] != 0.0, v[VR_tau_motor], w_max, x0,
+                  v[VR_max_step]);
+    return 0;
+}
+
+static void publish(qf_state *s)
+{
+    static const fmi2ValueReference W_VR[4] = {VR_w1, VR_w2, VR_w3, VR_w4};
+    for (int i = 0; i < QF_NX; ++i) s->values[STATE_VR[i]] = s->core.x[i];
+    for (int i = 0; i < 4; ++i) s->values[W_VR[i]] = s->core.w[i];
+}
+
+static int step(qf_state *s, double h, char *msg, size_t size)
+{
+    double u[4] = {s->values[VR_u1], s->values[VR_u2], s->values[VR_u3], s->values[VR_u4]};
+    double force[3] = {s->values[VR_Fx_ext], s->values[VR_Fy_ext], s->values[VR_Fz_ext]};
+    qf_plant saved = s->core;
+    qf_plant_set_input(&s->core, u, force);
+    if (qf_plant_advance(&s->core, h, msg, size) != 0) {
+        s->core = saved;               /* the refused step leaves the state as it was */
+        return -1;
+    }
+    return 0;
+}
+
+#else /* QF_ROLE_CONTROLLER */
+
+static const fmi2ValueReference Q_VR[QF_NX] = {
+    VR_q1, VR_q2, VR_q3, VR_q4, VR_q5, VR_q6, VR_q7, VR_q8, VR_q9, VR_q10, VR_q11, VR_q12};
+static const fmi2ValueReference R_VR[QF_NU] = {VR_r1, VR_r2, VR_r3, VR_r4};
+static const fmi2ValueReference REAL_INPUT_VR[16] = {
+    VR_x, VR_x_dot, VR_y, VR_y_dot, VR_z, VR_z_dot, VR_phi, VR_phi_dot, VR_theta,
+    VR_theta_dot, VR_psi, VR_psi_dot, VR_x_ref, VR_y_ref, VR_z_ref, VR_psi_ref};
+#define N_REAL_INPUTS 16
+
+/* quad_fmu.fmi.slaves.variables.build_controller */
+static int build(qf_state *s, char *msg, size_t size)
+{
+    const double *v = s->values;
+    qf_vehicle p;
+    double q[QF_NX], r[QF_NU], w_max[4];
+    if (check_finite(v, msg, size)) return -1;
+    for (int i = 0; i < QF_NX; ++i) {
+        q[i] = v[Q_VR[i]];
+        if (!(q[i] > 0.0)) {
+            snprintf(msg, size, "%s must be positive, got %.17g", QF_VARIABLES[Q_VR[i]].name,
+                     q[i]);
+            return -1;
+        }
+    }
+    for (int i = 0; i < QF_NU; ++i) {
+        r[i] = v[R_VR[i]];
+        if (!(r[i] > 0.0)) {
+            snprintf(msg, size, "%s must be positive, got %.17g", QF_VARIABLES[R_VR[i]].name,
+                     r[i]);
+            return -1;
+        }
+    }
+    int model = (int)v[VR_model];
+    if (model != QF_BL1 && model != QF_BL2 && model != QF_SDC) {
+        snprintf(msg, size, "model must be one of 1 = BL1, 2 = BL2, 3 = SDC, got %d", model);
+        return -1;
+    }
+    vehicle(v, &p);
+    if (qf_vehicle_check(&p, msg, size)) return -1;
+    int literal = v[VR_literal] != 0.0;
+    if (literal && model != QF_BL1) {
+        snprintf(msg, size, "literal applies to model BL1 only (model = %d)", model);
+        return -1;
+    }
+    if (check_bounds(v, msg, size)) return -1;
+    for (int i = 0; i < 4; ++i) w_max[i] = p.w_max;
+    if (qf_controller_init(&s->core, &p, model, q, r, v[VR_rotor_limits] != 0.0, w_max,
+                           literal, 1e12, 1) != 0) {
+        snprintf(msg, size, "the controller could not be set up (R not invertible)");
+        return -1;
+    }
+    return 0;
+}
+
+static void publish(qf_state *s)
+{
+    static const fmi2ValueReference U_VR[4] = {VR_u1, VR_u2, VR_u3, VR_u4};
+    static const fmi2ValueReference W_VR[4] = {VR_w1, VR_w2, VR_w3, VR_w4};
+    for (int i = 0; i < 4; ++i) {
+        s->values[U_VR[i]] = s->core.u[i];
+        s->values[W_VR[i]] = s->core.w[i];
+    }
+    s->values[VR_status] = s->core.status;
+    s->values[VR_held_steps] = (double)qf_controller_held(&s->core);
+}
+
+static int step(qf_state *s, double h, char *msg, size_t size)
+{
+    double x[QF_NX], y_ref[QF_NY] = {s->values[VR_x_ref], s->values[VR_y_ref],
+                                     s->values[VR_z_ref], s->values[VR_psi_ref]};
+    (void)h; (void)msg; (void)size;
+    for (int i = 0; i < QF_NX; ++i) x[i] = s->values[STATE_VR[i]];
+    qf_controller_step(&s->core, x, y_ref);
+    return 0;
+}
+
+#endif
+
+/* Back to the state after fmi2Instantiate: start values, default model, not initialized. */
+static int reset_state(qf_instance *inst)
+{
+    char msg[QF_MSG];
+    for (int i = 0; i < QF_N_VARIABLES; ++i) inst->s.values[i] = QF_VARIABLES[i].start;
+    inst->s.initialized = 0;
+    inst->in_init = 0;
+    if (build(&inst->s, msg, sizeof msg) != 0) {
+        log_msg(inst, fmi2Error, "default parameters rejected: %s", msg);
+        return -1;
+    }
+    publish(&inst->s);
+    return 0;
+}
+
+/* ---- FMI 2.0: common functions ---------------------------------------------------------- */
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[])
+{
+    (void)nCategories; (void)categories;
+    if (c == NULL) return fmi2Error;
+    ((qf_instance *)c)->logging_on = loggingOn ? 1 : 0;
+    return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation,
+                              const fmi2CallbackFunctions *functions, fmi2Boolean visible,
+                              fmi2Boolean loggingOn)
+{
+    qf_instance tmp, *inst;
+    (void)visible;
+    memset(&tmp, 0, sizeof tmp);
+    if (functions != NULL) tmp.cb = *functions;
+    tmp.instance_name = (char *)(instanceName ? instanceName : "?");
+    if (fmuType != fmi2CoSimulation) {
+        log_msg(&tmp, fmi2Error, "fmi2Instantiate: %s supports co-simulation only",
+                QF_MODEL_IDENTIFIER);
+        return NULL;
+    }
+    if (QF_GUID[0] != '\0' && (fmuGUID == NULL || strcmp(fmuGUID, QF_GUID) != 0)) {
+        log_msg(&tmp, fmi2Error, "fmi2Instantiate: GUID %s is not this build's %s",
+                fmuGUID ? fmuGUID : "(null)", QF_GUID);
+        return NULL;
+    }
+    inst = calloc(1, sizeof *inst);
+    if (inst == NULL) {
+        log_msg(&tmp, fmi2Error, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    inst->cb = tmp.cb;
+    inst->logging_on = loggingOn ? 1 : 0;
+    inst->instance_name = copy_string(instanceName ? instanceName : QF_MODEL_IDENTIFIER);
+    inst->resource_path = resource_path(fmuResourceLocation);
+    if (inst->instance_name == NULL || reset_state(inst) != 0) {
+        free(inst->instance_name);
+        free(inst->resource_path);
+        free(inst);
+        return NULL;
+    }
+    if (fmuResourceLocation != NULL && inst->resource_path == NULL)
+        log_msg(inst, fmi2Warning, "resource location %s is not a file: URI (unused)",
+                fmuResourceLocation);
+    return inst;
+}
+
+void fmi2FreeInstance(fmi2Component c)
+{
+    qf_instance *inst = c;
+    if (inst == NULL) return;
+    free(inst->instance_name);
+    free(inst->resource_path);
+    free(inst);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
+                               fmi2Real tolerance, fmi2Real startTime,
+                               fmi2Boolean stopTimeDefined, fmi2Real stopTime)
+{
+    (void)toleranceDefined; (void)tolerance; (void)startTime; (void)stopTimeDefined;
+    (void)stopTime;
+    return c == NULL ? fmi2Error : fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c)
+{
+    if (c == NULL) return fmi2Error;
+    ((qf_instance *)c)->in_init = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    qf_instance *inst = c;
+    char msg[QF_MSG];
+    if (inst == NULL) return fmi2Error;
+    inst->in_init = 0;
+    qf_state *s = &inst->s;
+    s->initialized = 0;
+    if (build(s, msg, sizeof msg) != 0) {
+        log_msg(inst, fmi2Error, "%s", msg);
+        return fmi2Error;
+    }
+    publish(s);
+    s->initialized = 1;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) { return c == NULL ? fmi2Error : fmi2OK; }
+
+fmi2Status fmi2Reset(fmi2Component c)
+{
+    if (c == NULL) return fmi2Error;
+    return reset_state(c) == 0 ? fmi2OK : fmi2Error;
+}
+
+/* ---- values --------------------------------------------------------------------------- */
+
+static fmi2Status check_vr(qf_instance *inst, const char *fn, fmi2ValueReference vr, int type)
+{
+    static const char *const TYPES[] = {"Real", "Integer", "Boolean"};
+    if (vr >= QF_N_VARIABLES) {
+        log_msg(inst, fmi2Error, "%s: no variable has value reference %u", fn, (unsigned)vr);
+        return fmi2Error;
+    }
+    if (QF_VARIABLES[vr].type != type) {
+        log_msg(inst, fmi2Error, "%s: variable %s (value reference %u) is %s, not %s", fn,
+                QF_VARIABLES[vr].name, (unsigned)vr, TYPES[QF_VARIABLES[vr].type],
+                TYPES[type]);
+        return fmi2Error;
+    }
+    return fmi2OK;
+}
+
+static fmi2Status get_values(fmi2Component c, const char *fn, const fmi2ValueReference vr[],
+                             size_t nvr, int type, fmi2Real *r, fmi2Integer *i, fmi2Boolean *b)
+{
+    qf_instance *inst = c;
+    if (inst == NULL) return fmi2Error;
+    if (nvr > 0 && (vr == NULL || (r == NULL && i == NULL && b == NULL))) {
+        log_msg(inst, fmi2Error, "%s: null array", fn);
+        return fmi2Error;
+    }
+    for (size_t k = 0; k < nvr; ++k) {
+        if (check_vr(inst, fn, vr[k], type) != fmi2OK) return fmi2Error;
+        double v = inst->s.values[vr[k]];
+        if (r) r[k] = v;
+        else if (i) i[k] = (fmi2Integer)v;
+        else b[k] = v != 0.0 ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+static fmi2Status set_values(fmi2Component c, const char *fn, const fmi2ValueReference vr[],
+                             size_t nvr, int type, const fmi2Real *r, const fmi2Integer *i,
+                             const fmi2Boolean *b)
+{
+    qf_instance *inst = c;
+    fmi2Status status = fmi2OK;
+    if (inst == NULL) return fmi2Error;
+    if (nvr > 0 && (vr == NULL || (r == NULL && i == NULL && b == NULL))) {
+        log_msg(inst, fmi2Error, "%s: null array", fn);
+        return fmi2Error;
+    }
+    for (size_t k = 0; k < nvr; ++k) {
+        if (check_vr(inst, fn, vr[k], type) != fmi2OK) return fmi2Error;
+        const qf_variable *var = &QF_VARIABLES[vr[k]];
+        double v = r ? r[k] : i ? (double)i[k] : (b[k] ? 1.0 : 0.0);
+        if (var->causality == QF_OUTPUT) {
+            log_msg(inst, fmi2Error, "%s: %s is an output and cannot be set", fn, var->name);
+            return fmi2Error;
+        }
+        if (var->causality == QF_PARAMETER && inst->s.initialized) {
+            log_msg(inst, fmi2Warning, "parameter %s is fixed after initialization; the "
+                    "value %.17g is ignored", var->name, v);
+            status = fmi2Warning;
+            continue;
+        }
+        inst->s.values[vr[k]] = v;
+    }
+    return status;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       fmi2Real value[])
+{ return get_values(c, "fmi2GetReal", vr, nvr, QF_REAL, value, NULL, NULL); }
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Integer value[])
+{ return get_values(c, "fmi2GetInteger", vr, nvr, QF_INTEGER, NULL, value, NULL); }
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          fmi2Boolean value[])
+{ return get_values(c, "fmi2GetBoolean", vr, nvr, QF_BOOLEAN, NULL, NULL, value); }
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         fmi2String value[])
+{
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    log_msg(c, fmi2Error, "fmi2GetString: no variable has value reference %u (no String "
+            "variables)", vr ? (unsigned)vr[0] : 0u);
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                       const fmi2Real value[])
+{ return set_values(c, "fmi2SetReal", vr, nvr, QF_REAL, value, NULL, NULL); }
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Integer value[])
+{ return set_values(c, "fmi2SetInteger", vr, nvr, QF_INTEGER, NULL, value, NULL); }
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                          const fmi2Boolean value[])
+{ return set_values(c, "fmi2SetBoolean", vr, nvr, QF_BOOLEAN, NULL, NULL, value); }
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                         const fmi2String value[])
+{
+    (void)value;
+    if (c == NULL) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    log_msg(c, fmi2Error, "fmi2SetString: no variable has value reference %u (no String "
+            "variables)", vr ? (unsigned)vr[0] : 0u);
+    return fmi2Error;
+}
+
+/* ---- FMU state ------------------------------------------------------------------------ */
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    qf_instance *inst = c;
+    if (inst == NULL || FMUstate == NULL) return fmi2Error;
+    qf_state *copy = *FMUstate != NULL ? (qf_state *)*FMUstate : malloc(sizeof *copy);
+    if (copy == NULL) {
+        log_msg(inst, fmi2Error, "fmi2GetFMUstate: out of memory");
+        return fmi2Error;
+    }
+    *copy = inst->s;
+    *FMUstate = copy;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
+{
+    qf_instance *inst = c;
+    if (inst == NULL) return fmi2Error;
+    if (FMUstate == NULL) {
+        log_msg(inst, fmi2Error, "fmi2SetFMUstate: null state");
+        return fmi2Error;
+    }
+    inst->s = *(const qf_state *)FMUstate;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
+{
+    if (c == NULL) return fmi2Error;
+    if (FMUstate != NULL) {
+        free(*FMUstate);
+        *FMUstate = NULL;
+    }
+    return fmi2OK;
+}
+
+static void serial_header(qf_serial_header *h)
+{
+    memset(h, 0, sizeof *h);
+    h->magic = QF_SERIAL_MAGIC;
+    h->version = QF_SERIAL_VERSION;
+    h->size = (unsigned)sizeof(qf_state);
+    h->n_variables = QF_N_VARIABLES;
+    strncpy(h->model, QF_MODEL_IDENTIFIER, sizeof h->model - 1);
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
+{
+    (void)FMUstate;
+    if (c == NULL || size == NULL) return fmi2Error;
+    *size = sizeof(qf_serial_header) + sizeof(qf_state);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
+                                 fmi2Byte serializedState[], size_t size)
+{
+    qf_serial_header h;
+    if (c == NULL || FMUstate == NULL || serializedState == NULL) return fmi2Error;
+    if (size < sizeof h + sizeof(qf_state)) {
+        log_msg(c, fmi2Error, "fmi2SerializeFMUstate: buffer of %lu bytes, %lu needed",
+                (unsigned long)size, (unsigned long)(sizeof h + sizeof(qf_state)));
+        return fmi2Error;
+    }
+    serial_header(&h);
+    memcpy(serializedState, &h, sizeof h);
+    memcpy(serializedState + sizeof h, FMUstate, sizeof(qf_state));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[],
+                                   size_t size, fmi2FMUstate *FMUstate)
+{
+    qf_serial_header h, expected;
+    if (c == NULL || FMUstate == NULL) return fmi2Error;
+    serial_header(&expected);
+    if (serializedState == NULL || size != sizeof h + sizeof(qf_state)) {
+        log_msg(c, fmi2Error, "fmi2DeSerializeFMUstate: %lu bytes are not a serialized state "
+                "of this %s build", (unsigned long)size, QF_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
+    memcpy(&h, serializedState, sizeof h);
+    if (memcmp(&h, &expected, sizeof h) != 0) {
+        log_msg(c, fmi2Error, "fmi2DeSerializeFMUstate: not a serialized state of this %s "
+                "build", QF_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
+    qf_state *state = *FMUstate != NULL ? (qf_state *)*FMUstate : malloc(sizeof *state);
+    if (state == NULL) return fmi2Error;
+    memcpy(state, serializedState + sizeof h, sizeof *state);
+    *FMUstate = state;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],
+                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
+                                        size_t nKnown, const fmi2Real dvKnown[],
+                                        fmi2Real dvUnknown[])
+{
+    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown;
+    (void)dvUnknown;
+    log_msg(c, fmi2Error, "fmi2GetDirectionalDerivative: not provided");
+    return fmi2Error;
+}
+
+/* ---- co-simulation -------------------------------------------------------------------- */
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                       size_t nvr, const fmi2Integer order[],
+                                       const fmi2Real value[])
+{
+    (void)vr; (void)nvr; (void)order; (void)value;
+    log_msg(c, fmi2Error, "fmi2SetRealInputDerivatives: inputs are held, not interpolated");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[],
+                                        size_t nvr, const fmi2Integer order[],
+                                        fmi2Real value[])
+{
+    (void)vr; (void)nvr; (void)order; (void)value;
+    log_msg(c, fmi2Error, "fmi2GetRealOutputDerivatives: not provided");
+    return fmi2Error;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
+                      fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
+{
+    qf_instance *inst = c;
+    char msg[QF_MSG];
+    double t = currentCommunicationPoint, h = communicationStepSize;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (inst == NULL) return fmi2Error;
+    qf_state *s = &inst->s;
+    if (!s->initialized) {
+        log_msg(inst, fmi2Error, "doStep before a successful initialization: call "
+                "fmi2ExitInitializationMode first (and fix the parameters it reported)");
+        return fmi2Error;
+    }
+    if (!(isfinite(h) && h >= 0.0)) {
+        log_msg(inst, fmi2Error, "communication step size must be finite and >= 0, got %.17g",
+                h);
+        return fmi2Error;
+    }
+    for (int k = 0; k < N_REAL_INPUTS; ++k) {
+        double v = s->values[REAL_INPUT_VR[k]];
+        if (!isfinite(v)) {
+            log_msg(inst, fmi2Error, "input %s must be finite, got %g; step from t = %.17g "
+                    "refused", QF_VARIABLES[REAL_INPUT_VR[k]].name, v, t);
+            return fmi2Error;
+        }
+    }
+    if (step(s, h, msg, sizeof msg) != 0) {
+        log_msg(inst, fmi2Error, "%s; step from t = %.17g refused", msg, t);
+        return fmi2Error;
+    }
+    publish(s);
+    return fmi2OK;
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c)
+{
+    log_msg(c, fmi2Error, "fmi2CancelStep: steps are synchronous");
+    return fmi2Error;
+}
+
+static fmi2Status no_status(fmi2Component c, const char *fn)
+{
+    log_msg(c, fmi2Error, "%s: steps are synchronous, there is no pending status", fn);
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value)
+{ (void)s; (void)value; return no_status(c, "fmi2GetStatus"); }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
+{ (void)s; (void)value; return no_status(c, "fmi2GetRealStatus"); }
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value)
+{ (void)s; (void)value; return no_status(c, "fmi2GetIntegerStatus"); }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value)
+{ (void)s; (void)value; return no_status(c, "fmi2GetBooleanStatus"); }
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value)
+{ (void)s; (void)value; return no_status(c, "fmi2GetStringStatus"); }

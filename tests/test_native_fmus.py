@@ -1,0 +1,197 @@
+"""Integration tier: the native FMUs (quad_fmu.fmi.native) as a host sees them.
+
+Built once per session into a temporary folder (binaries for linux64, win64 and
+darwin64 with zig cc): fmpy's validator, the same variables as the pythonfmu FMUs,
+the closed loop through quad_fmu.fmi.master.CoSimulation against the in-process
+library run, a C host with no Python (and under valgrind), bad inputs and parameters.
+"""
+import shutil
+import subprocess
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("ziglang")
+pytest.importorskip("fmpy")
+
+from fmpy.validation import validate_fmu  # noqa: E402
+
+from quad_fmu.fmi.instance import FmuInstance  # noqa: E402
+from quad_fmu.fmi.master import CoSimulation  # noqa: E402
+from quad_fmu.fmi.native import NATIVE_SOURCES, PLATFORMS, build_native_fmus, compiler  # noqa
+from quad_fmu.fmi.slaves.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES  # noqa: E402
+from quad_fmu.names import STATE_NAMES  # noqa: E402
+from quad_fmu.scenarios import scenario  # noqa: E402
+
+pytestmark = pytest.mark.integration
+
+HOST = Path(__file__).resolve().parent / "native" / "host.c"
+
+
+@pytest.fixture(scope="session")
+def native_fmus(tmp_path_factory):
+    return build_native_fmus(tmp_path_factory.mktemp("native_fmus"))
+
+
+def _variables(fmu):
+    root = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
+    out = []
+    for sv in root.find("ModelVariables"):
+        typed = sv[0]
+        out.append((sv.get("name"), sv.get("valueReference"), sv.get("causality"),
+                    sv.get("variability"), sv.get("initial"), typed.tag,
+                    typed.get("unit"), typed.get("start"), typed.get("min"),
+                    typed.get("max")))
+    return root, out
+
+
+@pytest.mark.parametrize("role", ["plant", "controller"])
+def test_native_fmu_is_valid_and_complete(native_fmus, role):
+    fmu = native_fmus[role]
+    assert validate_fmu(str(fmu)) == []
+    names = set(zipfile.ZipFile(fmu).namelist())
+    model = fmu.stem
+    for platform, (_, suffix) in PLATFORMS.items():
+        assert f"binaries/{platform}/{model}{suffix}" in names
+    root, _ = _variables(fmu)
+    cosim = root.find("CoSimulation")
+    assert cosim.get("needsExecutionTool") == "false"
+    listed = [f.get("name") for f in cosim.find("SourceFiles")]
+    assert listed and all(f"sources/{name}" in names for name in listed)
+    assert "sources/config.h" in names
+
+
+@pytest.mark.parametrize("role", ["plant", "controller"])
+def test_native_fmu_has_the_variables_of_the_pythonfmu_fmu(native_fmus, built_fmus, role):
+    _, native = _variables(native_fmus[role])
+    _, python = _variables(built_fmus[role])
+    assert native == python
+    table = PLANT_VARIABLES if role == "plant" else CONTROLLER_VARIABLES
+    assert [(v[0], int(v[1])) for v in native] == [(v.name, i) for i, v in enumerate(table)]
+
+
+NAMED = ["vcca2015-fig3", "hover", "circle", "figure8", "yaw180", "gust", "mass-mismatch",
+         "rotor-limits", "rotor-limits-tuned"]
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_native_cosimulation_equals_the_library(native_fmus, algorithm):
+    worst = {}
+    with CoSimulation(native_fmus["plant"], native_fmus["controller"]) as cs:
+        for name in NAMED + ["sdc"]:
+            sc = (scenario("vcca2015-fig3").with_overrides(model="SDC") if name == "sdc"
+                  else scenario(name)).with_overrides(algorithm=algorithm)
+            run = cs.run(sc)
+            ref = sc.simulate()
+            res = run.result
+            assert len(res) == len(ref), name
+            err = max(float(np.max(np.abs(res[s] - ref[s]) / np.maximum(1.0, np.abs(ref[s]))))
+                      for s in STATE_NAMES)
+            assert err <= 1e-9, (name, err)
+            assert np.array_equal(res["status"], ref["status"]), name
+            assert np.array_equal(res["held_steps"], ref["held_steps"]), name
+            worst[name] = (err, run.real_time_factor)
+    print(f"{algorithm}: " + ", ".join(f"{k} {e:.1e} (rtf {r:.0f})"
+                                       for k, (e, r) in worst.items()))
+
+
+@pytest.mark.parametrize("role,name", [("plant", "u1"), ("plant", "Fy_ext"),
+                                       ("controller", "theta"), ("controller", "z_ref")])
+def test_native_non_finite_input_refuses_the_step(native_fmus, role, name):
+    with FmuInstance(native_fmus[role], role=role) as fmu:
+        fmu.initialize(0.0, {})
+        before = fmu.get(fmu.outputs[:4])
+        fmu.set(**{name: float("nan")})
+        mark = fmu.logged
+        with pytest.raises(Exception):
+            fmu.step(0.0, 0.01)
+        assert f"input {name} must be finite" in fmu.messages_since(mark)
+        assert np.array_equal(fmu.get(fmu.outputs[:4]), before)
+        fmu.set(**{name: 0.0})
+        fmu.step(0.0, 0.01)              # usable again
+
+
+def test_native_fmu_state_round_trip(native_fmus):
+    with FmuInstance(native_fmus["plant"], role="plant") as fmu:
+        fmu.initialize(0.0, {"tau_motor": 0.02, "rotor_limits": True})
+        fmu.set(u1=0.6)
+        fmu.step(0.0, 0.01)
+        state = fmu.fmu.getFMUstate()
+        blob = fmu.fmu.serializeFMUstate(state)
+        fmu.step(0.01, 0.01)
+        a = fmu.get(STATE_NAMES)
+        fmu.fmu.setFMUstate(fmu.fmu.deSerializeFMUstate(blob))
+        fmu.step(0.01, 0.01)
+        assert np.array_equal(fmu.get(STATE_NAMES), a)
+        fmu.fmu.freeFMUstate(state)
+
+
+@pytest.mark.parametrize("role,parameters,message", [
+    ("controller", {"model": 4}, "model must be one of"),
+    ("controller", {"q3": 0.0}, "q3 must be positive"),
+    ("controller", {"literal": True, "model": 3}, "literal applies to model BL1 only"),
+    ("controller", {"m": float("nan")}, "m must be finite"),
+    ("plant", {"w_max": 10.0}, "w_max must exceed the hover rotor speed"),
+    ("plant", {"rotor_fraction2": 1.5}, "rotor_fraction2 must be in (0, 1]"),
+    ("plant", {"tau_motor": -1.0}, "tau_motor must be finite and >= 0"),
+    ("plant", {"max_step": 0.0}, "max_step must be positive"),
+    ("plant", {"Ix": -1.0}, "Ix must be positive"),
+])
+def test_native_invalid_parameter_fails_initialization(native_fmus, role, parameters,
+                                                       message):
+    fmu = FmuInstance(native_fmus[role], role=role)
+    try:
+        mark = fmu.logged
+        with pytest.raises(Exception):
+            fmu.initialize(0.0, parameters)
+        assert message in fmu.messages_since(mark)
+        fmu.initialize(0.0, {})          # reset, then the defaults initialize again
+        fmu.step(0.0, 0.01)
+    finally:
+        fmu.close()
+
+
+def _host(native_fmus, tmp_path):
+    dirs = {}
+    for role, fmu in native_fmus.items():
+        dirs[role] = tmp_path / role
+        zipfile.ZipFile(fmu).extractall(dirs[role])
+    exe = tmp_path / "host"
+    proc = subprocess.run([*compiler(), "-mcpu=baseline", "-std=c99", "-D_POSIX_C_SOURCE=199309L",
+                           "-Wall",
+                           "-Wextra", "-Werror", "-O2", f"-I{NATIVE_SOURCES / 'fmi2'}",
+                           str(HOST), "-o", str(exe), "-ldl", "-lm"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    guids = [ET.fromstring((dirs[r] / "modelDescription.xml").read_bytes()).get("guid")
+             for r in ("plant", "controller")]
+    return [str(exe), str(dirs["plant"] / "binaries/linux64/QuadrotorPlant.so"),
+            str(dirs["controller"] / "binaries/linux64/RHCController.so"), *guids,
+            (dirs["plant"] / "resources").as_uri()]
+
+
+def test_c_host_runs_the_closed_loop_without_python(native_fmus, tmp_path):
+    # the value references the host uses are those of the table
+    names = [v.name for v in CONTROLLER_VARIABLES]
+    assert (names.index("x"), names.index("x_ref"), names.index("u1"),
+            names.index("status"), names.index("model")) == (0, 12, 16, 24, 26)
+    assert [v.name for v in PLANT_VARIABLES].index("x") == 7
+    cmd = _host(native_fmus, tmp_path)
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    print(proc.stdout)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert "all checks passed" in proc.stdout
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")
+def test_c_host_is_clean_under_valgrind(native_fmus, tmp_path):
+    cmd = _host(native_fmus, tmp_path)
+    proc = subprocess.run(["valgrind", "--error-exitcode=3", "--leak-check=full",
+                           "--errors-for-leak-kinds=definite", *cmd],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert "ERROR SUMMARY: 0 errors" in proc.stderr
+    assert "definitely lost: 0 bytes" in proc.stderr or "no leaks are possible" in proc.stderr
