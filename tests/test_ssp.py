@@ -1,0 +1,312 @@
+"""The closed loop as an SSP package, and the N-component master that runs SSPs."""
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quad_fmu.names import STATE_NAMES
+
+pytest.importorskip("fmpy")
+pytest.importorskip("lxml")
+
+from quad_fmu.fmi.ssp import (Component, Connection, Connector, SSD_NAME, SystemSpec,  # noqa: E402
+                              quadrotor_system, read_ssp, schema_errors, write_quadrotor_ssp,
+                              write_ssp)
+from quad_fmu.fmi.system import (SystemCheckError, SystemSimulation,  # noqa: E402
+                                 gauss_seidel_order)
+
+
+# --- no FMU needed ---------------------------------------------------------------------------
+
+def test_gauss_seidel_order_is_topological_and_breaks_cycles_by_document_order():
+    assert gauss_seidel_order(["a", "b", "c"], {("c", "b"), ("b", "a")}) == ["c", "b", "a"]
+    # a cycle a -> b -> a: the first in document order goes first
+    assert gauss_seidel_order(["ctrl", "plant"], {("ctrl", "plant"), ("plant", "ctrl")}) \
+        == ["ctrl", "plant"]
+    assert gauss_seidel_order(["c", "p", "s"], {("c", "p"), ("p", "s"), ("s", "c")}) \
+        == ["c", "p", "s"]
+    assert gauss_seidel_order(["x", "y"], set()) == ["x", "y"]
+
+
+# --- with the built FMUs -----------------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def ssp(built_fmus, tmp_path_factory):
+    return write_quadrotor_ssp(built_fmus, tmp_path_factory.mktemp("ssp") / "QuadrotorRHC.ssp")
+
+
+@pytest.fixture(scope="module")
+def builtin(built_fmus):
+    from quad_fmu.fmi.master import CoSimulation
+    with CoSimulation(built_fmus["plant"], built_fmus["controller"]) as cs:
+        return {alg: cs.run("vcca2015-fig3", algorithm=alg).result
+                for alg in ("jacobi", "gauss-seidel")}
+
+
+@pytest.mark.integration
+def test_ssp_is_valid_against_the_ssp_schemas(ssp):
+    with zipfile.ZipFile(ssp) as zf:
+        names = zf.namelist()
+        assert schema_errors(zf.read(SSD_NAME), "ssd") == []
+        ssvs = [n for n in names if n.endswith(".ssv")]
+        assert sorted(ssvs) == ["resources/QuadrotorPlant.ssv", "resources/RHCController.ssv"]
+        for name in ssvs:
+            assert schema_errors(zf.read(name), "ssv") == []
+        assert {"resources/QuadrotorPlant.fmu", "resources/RHCController.fmu"} <= set(names)
+    # FMPy's reader (which validates too) sees the same structure
+    from fmpy.ssp.ssd import read_ssd
+    ssd = read_ssd(str(ssp))
+    assert [e.name for e in ssd.system.elements] == ["RHCController", "QuadrotorPlant"]
+    assert len(ssd.system.connections) == 12 + 4 + 4 + 3
+
+
+@pytest.mark.integration
+def test_ssp_content(ssp, tmp_path):
+    spec = read_ssp(ssp, tmp_path, validate=True)
+    assert (spec.start_time, spec.stop_time, spec.step_size, spec.algorithm, spec.scenario) \
+        == (0.0, 20.0, 0.01, "jacobi", "vcca2015-fig3")
+    assert [c.name for c in spec.connectors] == ["x_ref", "y_ref", "z_ref", "psi_ref",
+                                                 "Fx_ext", "Fy_ext", "Fz_ext"]
+    assert {c.name: c.unit for c in spec.connectors}["psi_ref"] == "rad"
+    plant = spec.component("QuadrotorPlant")
+    units = {c.name: c.unit for c in plant.connectors}
+    assert units["x_dot"] == "m/s" and units["u2"] == "N.m" and units["Fz_ext"] == "N"
+    assert spec.units["N"] == {"kg": 1, "m": 1, "s": -2, "factor": 1.0, "offset": 0.0}
+    from quad_fmu.fmi.master import scenario_controller_parameters, scenario_plant_parameters
+    from quad_fmu.scenarios import scenario
+    sc = scenario("vcca2015-fig3")
+    assert {p.name: p.value for p in plant.parameters} == scenario_plant_parameters(sc)
+    assert {p.name: p.value for p in spec.component("RHCController").parameters} \
+        == scenario_controller_parameters(sc)
+    ends = {(c.start(), c.end()) for c in spec.connections}
+    assert ("QuadrotorPlant.psi_dot", "RHCController.psi_dot") in ends
+    assert ("RHCController.u4", "QuadrotorPlant.u4") in ends
+    assert ("x_ref", "RHCController.x_ref") in ends and ("Fy_ext", "QuadrotorPlant.Fy_ext") in ends
+    assert all(c.fmu is not None and c.fmu.is_file() for c in spec.components)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_ssp_round_trip_equals_the_builtin_master_bit_for_bit(ssp, builtin, algorithm):
+    with SystemSimulation(ssp, validate=True) as sim:
+        run = sim.run(algorithm=algorithm)
+    assert run.quadrotor and run.order == ["RHCController", "QuadrotorPlant"]
+    ref = builtin[algorithm]
+    assert run.result.dtype == ref.dtype
+    assert run.result.tobytes() == ref.tobytes()
+
+
+@pytest.mark.integration
+def test_replacing_the_plant_by_role_and_by_name(ssp, built_fmus, builtin, tmp_path):
+    other = tmp_path / "MyPlant.fmu"
+    other.write_bytes(Path(built_fmus["plant"]).read_bytes())
+    for key in ("plant", "QuadrotorPlant"):
+        with SystemSimulation(ssp, replace={key: other}) as sim:
+            assert sim.units[1].fmu.path == other
+            run = sim.run(stop=1.0)
+        assert run.result.tobytes() == builtin["jacobi"][:101].tobytes()
+
+
+@pytest.mark.integration
+def test_replacing_the_plant_by_a_mismatched_fmu_names_every_connection(ssp, tmp_path):
+    sensor = _sensor_fmu(tmp_path)
+    with pytest.raises(SystemCheckError) as info:
+        SystemSimulation(ssp, replace={"plant": sensor})
+    problems = info.value.problems
+    text = str(info.value)
+    assert len(problems) == 7           # u1 .. u4, Fx_ext .. Fz_ext; the outputs x .. exist
+    for name in ("u1", "u4", "Fx_ext", "Fz_ext"):
+        assert f"connector QuadrotorPlant.{name}: FMU Sensor.fmu has no variable" in text
+
+
+# --- a third FMU in the loop -----------------------------------------------------------------
+
+_SENSOR = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Real
+
+NAMES = {names!r}
+
+
+class Sensor(Fmi2Slave):
+    """A sensor: its outputs are its inputs (sampled at the end of a step) when T = 0,
+    a first-order filter y' = (u - y) / T otherwise (exact over a held step)."""
+
+    description = "pass-through or first-order filter, for the SSP tests"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.T = 0.0
+        self.register_variable(Real("T", causality=Fmi2Causality.parameter,
+                                    variability=__import__("pythonfmu").Fmi2Variability.tunable))
+        for n in NAMES:
+            setattr(self, n + "_in", 0.0)
+            setattr(self, n, 0.0)
+            self.register_variable(Real(n + "_in", causality=Fmi2Causality.input, start=0.0))
+            self.register_variable(Real(n, causality=Fmi2Causality.output))
+
+    def do_step(self, t, h):
+        import math
+        a = 1.0 if self.T == 0.0 else 1.0 - math.exp(-h / self.T)
+        for n in NAMES:
+            u = getattr(self, n + "_in")
+            setattr(self, n, u if a == 1.0 else getattr(self, n) + a * (u - getattr(self, n)))
+        return True
+'''
+
+
+def _sensor_fmu(folder: Path) -> Path:
+    pytest.importorskip("pythonfmu")
+    from pythonfmu.builder import FmuBuilder
+    script = folder / "sensor_src" / "sensor.py"
+    script.parent.mkdir(parents=True, exist_ok=True)
+    script.write_text(_SENSOR.format(names=STATE_NAMES))
+    return Path(FmuBuilder.build_FMU(script, dest=folder))
+
+
+def _with_sensor(built_fmus, sensor: Path, T: float = 0.0) -> SystemSpec:
+    """The quadrotor loop with the sensor between the plant's outputs and the controller."""
+    from quad_fmu.fmi.ssp import Parameter
+    spec = quadrotor_system(built_fmus)
+    units = {c.name: c.unit for c in spec.component("QuadrotorPlant").connectors}
+    spec.connections = [c for c in spec.connections if c.start_element != "QuadrotorPlant"]
+    spec.connections += [Connection("QuadrotorPlant", n, "Sensor", n + "_in")
+                         for n in STATE_NAMES]
+    spec.connections += [Connection("Sensor", n, "RHCController", n) for n in STATE_NAMES]
+    spec.components.append(Component(
+        "Sensor", "resources/Sensor.fmu",
+        [Connector(n + "_in", "input", "Real", units[n]) for n in STATE_NAMES]
+        + [Connector(n, "output", "Real", units[n]) for n in STATE_NAMES],
+        [Parameter("T", "Real", T)], fmu=sensor))
+    return spec
+
+
+@pytest.mark.integration
+def test_a_third_fmu_in_the_loop(built_fmus, builtin, tmp_path):
+    sensor = _sensor_fmu(tmp_path)
+    path = write_ssp(_with_sensor(built_fmus, sensor), tmp_path / "with_sensor.ssp")
+    with zipfile.ZipFile(path) as zf:
+        assert schema_errors(zf.read(SSD_NAME)) == []
+    with SystemSimulation(path) as sim:
+        assert not sim.quadrotor
+        assert sim.order == ["RHCController", "QuadrotorPlant", "Sensor"]
+        gs = sim.run(algorithm="gauss-seidel").result
+        jac = sim.run(algorithm="jacobi").result
+    assert gs.dtype.names[:3] == ("time", "RHCController.u1", "RHCController.u2")
+    assert "QuadrotorPlant.psi_dot" in gs.dtype.names and "Sensor.x" in gs.dtype.names
+    # Gauss-Seidel through a pass-through sensor: the controller still sees x(t_k), so the
+    # loop is the built-in Gauss-Seidel bit for bit; the sensor holds x(t_k) in row k.
+    ref = builtin["gauss-seidel"]
+    assert np.array_equal(gs["time"], ref["time"])
+    for n in STATE_NAMES:
+        assert gs[f"Sensor.{n}"].tobytes() == ref[n].tobytes()
+    for n in ("u1", "u2", "u3", "u4"):
+        assert gs[f"RHCController.{n}"].tobytes() == ref[n].tobytes()
+    # Jacobi: the sensor is one more period of delay, and the loop still tracks.
+    assert np.array_equal(jac["Sensor.x"][1:], jac["QuadrotorPlant.x"][:-1])
+    assert abs(jac["QuadrotorPlant.x"][-1] - 1.0) < 0.05
+    assert abs(jac["QuadrotorPlant.psi"][-1] - 0.8) < 0.05
+
+
+# --- bad SSPs ----------------------------------------------------------------------------------
+
+def _edit(ssp: Path, out: Path, replace=(), drop=()) -> Path:
+    """A copy of ``ssp`` with text replacements in the SSD and members dropped."""
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(out, "w") as dst:
+        for name in src.namelist():
+            if name in drop:
+                continue
+            data = src.read(name)
+            if name == SSD_NAME:
+                text = data.decode()
+                for old, new in replace:
+                    assert old in text, old
+                    text = text.replace(old, new, 1)
+                data = text.encode()
+            dst.writestr(name, data)
+    return out
+
+
+_LAST_CONNECTION = ('<ssd:Connection startConnector="Fz_ext" endElement="QuadrotorPlant" '
+                    'endConnector="Fz_ext" />')
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("case, edit, expected", [
+    ("missing FMU", {"drop": ["resources/QuadrotorPlant.fmu"]},
+     ["component QuadrotorPlant: FMU 'resources/QuadrotorPlant.fmu' is missing from the SSP"]),
+    ("dangling connection", {"replace": [(_LAST_CONNECTION, _LAST_CONNECTION +
+        '<ssd:Connection startElement="QuadrotorPlant" startConnector="x" '
+        'endElement="Nowhere" endConnector="x" />'
+        '<ssd:Connection startElement="QuadrotorPlant" startConnector="x" '
+        'endElement="RHCController" endConnector="no_such_input" />')]},
+     ["connection QuadrotorPlant.x -> Nowhere.x: no element 'Nowhere' (end)",
+      "connection QuadrotorPlant.x -> RHCController.no_such_input: component RHCController "
+      "has no connector 'no_such_input' (end)"]),
+    ("unit mismatch", {"replace": [('<ssd:Connector name="x_ref" kind="input">\n'
+                                    '        <ssc:Real unit="m" />',
+                                    '<ssd:Connector name="x_ref" kind="input">\n'
+                                    '        <ssc:Real unit="rad" />')]},
+     ["connection x_ref -> RHCController.x_ref: unit rad -> m"]),
+    ("duplicate component", {"replace": [('<ssd:Component name="QuadrotorPlant"',
+                                          '<ssd:Component name="RHCController"')]},
+     ["duplicate component name 'RHCController'"]),
+    ("input connected twice", {"replace": [(_LAST_CONNECTION, _LAST_CONNECTION +
+        '<ssd:Connection startElement="RHCController" startConnector="u1" '
+        'endElement="QuadrotorPlant" endConnector="u2" />')]},
+     ["input QuadrotorPlant.u2 is connected 2 times: RHCController.u2 -> QuadrotorPlant.u2, "
+      "RHCController.u1 -> QuadrotorPlant.u2"]),
+    ("wrong causality", {"replace": [('startElement="QuadrotorPlant" startConnector="x" '
+                                      'endElement="RHCController" endConnector="x"',
+                                      'startElement="RHCController" startConnector="x" '
+                                      'endElement="QuadrotorPlant" endConnector="x"')]},
+     ["connection RHCController.x -> QuadrotorPlant.x: starts at RHCController.x of kind "
+      "'input'", "ends at QuadrotorPlant.x of kind 'output'"]),
+])
+def test_a_bad_ssp_is_refused_before_any_step_naming_the_element(ssp, tmp_path, case, edit,
+                                                                   expected):
+    bad = _edit(ssp, tmp_path / "bad.ssp", **edit)
+    with pytest.raises(SystemCheckError) as info:
+        SystemSimulation(bad)
+    for text in expected:
+        assert text in str(info.value), (case, str(info.value))
+
+
+@pytest.mark.integration
+def test_an_input_without_a_signal_or_start_value_is_refused(ssp, tmp_path):
+    # a system input nothing drives: no scenario annotated, none given
+    bad = _edit(ssp, tmp_path / "bad.ssp", replace=[(' scenario="vcca2015-fig3"', "")])
+    with SystemSimulation(bad) as sim:
+        with pytest.raises(SystemCheckError) as info:
+            sim.run()
+        assert "system input x_ref has no signal" in str(info.value)
+        assert "system input Fz_ext has no signal" in str(info.value)
+        assert all(not u.fmu.initialized for u in sim.units)
+        run = sim.run(scenario="hover", stop=0.5)          # a scenario drives them
+        from quad_fmu.scenarios import scenario
+        hover = scenario("hover")
+        assert [r["z_ref"] for r in run.result] == [hover.ref(t)[2] for t in run.result["time"]]
+    # an FMU input without a start value (left unconnected): FMPy refuses the FMU
+    sensor = _sensor_fmu(tmp_path)
+    nostart = tmp_path / "NoStart.fmu"
+    with zipfile.ZipFile(sensor) as src, zipfile.ZipFile(nostart, "w") as dst:
+        for name in src.namelist():
+            data = src.read(name)
+            if name == "modelDescription.xml":
+                text = data.decode()
+                i = text.index('name="x_in"')
+                j = text.index('<Real start="0"/>', i)
+                data = (text[:j] + "<Real/>" + text[j + len('<Real start="0"/>'):]).encode()
+            dst.writestr(name, data)
+    spec = _with_sensor_unconnected(nostart)
+    with pytest.raises(SystemCheckError) as info:
+        SystemSimulation(spec)
+    assert "component Sensor" in str(info.value) and '"x_in"' in str(info.value)
+    assert "no start value" in str(info.value)
+
+
+def _with_sensor_unconnected(fmu: Path) -> SystemSpec:
+    return SystemSpec("alone", [Component("Sensor", "resources/Sensor.fmu", [], fmu=fmu)],
+                      step_size=0.1, stop_time=1.0)
