@@ -310,3 +310,26 @@ def test_an_input_without_a_signal_or_start_value_is_refused(ssp, tmp_path):
 def _with_sensor_unconnected(fmu: Path) -> SystemSpec:
     return SystemSpec("alone", [Component("Sensor", "resources/Sensor.fmu", [], fmu=fmu)],
                       step_size=0.1, stop_time=1.0)
+
+
+@pytest.mark.integration
+def test_the_ssp_cli(built_fmus, tmp_path, builtin, capsys):
+    from quad_fmu.fmi.cli import main
+    out = tmp_path / "pkg.ssp"
+    assert main(["export-ssp", "--scenario", "hover", "--out", str(out),
+                 "--fmu-dir", str(Path(built_fmus["plant"]).parent)]) == 0
+    spec = read_ssp(out, tmp_path / "x")
+    assert spec.scenario == "hover" and spec.stop_time == 10.0
+    fig3 = write_quadrotor_ssp(built_fmus, tmp_path / "fig3.ssp")
+    assert main(["simulate", "--ssp", str(fig3), "--stop", "2", "--no-plots",
+                 "--out", str(tmp_path / "run")]) == 0
+    rows = np.genfromtxt(tmp_path / "run" / "results.csv", delimiter=",", names=True)
+    assert len(rows) == 201
+    assert np.array_equal(rows["x"], builtin["jacobi"]["x"][:201])
+    assert (tmp_path / "run" / "metrics.json").is_file()
+    assert main(["simulate", "--ssp", str(fig3), "--replace", "nosuch=x.fmu", "--no-plots",
+                 "--out", str(tmp_path / "run2")]) == 2
+    assert "--replace nosuch: no component or role named 'nosuch'" in capsys.readouterr().err
+    assert main(["build", "--out", str(tmp_path / "b")]) == 0
+    spec = read_ssp(tmp_path / "b" / "QuadrotorRHC.ssp", tmp_path / "y", validate=True)
+    assert spec.scenario == "vcca2015-fig3" and spec.step_size == 0.01

@@ -93,7 +93,8 @@ def test_installed_wheel_imports_bare_then_builds_and_simulates_from_an_empty_fo
     proc = run([cli, "build", "--out", tmp_path / "fmus"], cwd=empty)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert {p.name for p in (tmp_path / "fmus").iterdir()} == {"QuadrotorPlant.fmu",
-                                                                "RHCController.fmu"}
+                                                                "RHCController.fmu",
+                                                                "QuadrotorRHC.ssp"}
     out = tmp_path / "run"
     proc = run([cli, "simulate", "--scenario", "hover", "--out", out,
                 "--fmu-dir", tmp_path / "fmus"], cwd=empty)

@@ -63,9 +63,82 @@ def cmd_build(args) -> int:
     require("pythonfmu", "fmi", "quad-fmu build")
     require("fmpy", "fmi", "quad-fmu build")
     from .build import build_fmus
+    from .ssp import SSP_FILE, write_quadrotor_ssp
     paths = build_fmus(Path(args.out))
     for path in paths.values():
         print(path)
+    print(write_quadrotor_ssp(paths, Path(args.out) / SSP_FILE))
+    return 0
+
+
+def cmd_export_ssp(args) -> int:
+    require("fmpy", "fmi", "quad-fmu export-ssp")
+    from ..scenarios import scenario
+    from .ssp import write_quadrotor_ssp
+    sc = scenario(args.scenario)
+    plant_fmu, ctrl_fmu = _ensure_fmus(Path(args.fmu_dir))
+    out = Path(args.out) if args.out else Path(args.fmu_dir) / f"QuadrotorRHC-{sc.name}.ssp"
+    print(write_quadrotor_ssp({"plant": plant_fmu, "controller": ctrl_fmu}, out, sc,
+                              algorithm=args.algorithm))
+    return 0
+
+
+def _replacements(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, sep, path = item.partition("=")
+        if not sep or not key or not path:
+            raise QuadFmuError(f"--replace takes NAME=FILE.fmu (a component name or a role: "
+                               f"plant, controller), got {item!r}")
+        out[key] = Path(path)
+    return out
+
+
+def _simulate_ssp(args) -> int:
+    from ..scenarios import scenario, with_fault
+    from .errors import CosimError, CosimInterrupted
+    from .system import SystemSimulation
+    if args.model or args.fault:
+        raise QuadFmuError("--model and --fault change the FMUs' parameters or the master; "
+                           "with --ssp the parameters are the SSP's (export another SSP)")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path = out / "results.csv"
+    with SystemSimulation(Path(args.ssp), replace=_replacements(args.replace),
+                          validate=True) as sim:
+        for warning in sim.warnings:
+            print(f"quad-fmu: warning: {warning}", file=sys.stderr)
+        name = args.scenario or sim.spec.scenario
+        sc = None if name is None else scenario(name)
+        try:
+            run = sim.run(stop=args.stop, step_size=args.delta, algorithm=args.algorithm,
+                          scenario=sc, record_every=args.record_every, csv_path=csv_path)
+        except CosimInterrupted as exc:
+            print(f"quad-fmu: {exc}", file=sys.stderr)
+            return 130
+        except CosimError as exc:
+            kept = 0 if exc.result is None else len(exc.result)
+            print(f"quad-fmu: error: {exc} ({kept} rows kept in {csv_path})", file=sys.stderr)
+            return 1
+    print(f"{args.ssp}: {len(sim.order)} components ({', '.join(sim.order)}), "
+          f"{run.algorithm}, step {run.step_size:g} s, {run.steps} steps, "
+          f"wall time {run.wall_time:.3f} s, real-time factor {run.real_time_factor:.1f}")
+    files = ["results.csv"]
+    if run.quadrotor and sc is not None:
+        sc = sc.with_overrides(delta=run.step_size,
+                               stop=args.stop or sim.spec.stop_time, algorithm=run.algorithm)
+        summary = _summary(run.result, sc, run)
+        (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
+        files.append("metrics.json")
+        if not args.no_plots:
+            from ..plots import plot_inputs, plot_outputs, plot_path
+            title = f"{Path(args.ssp).name}: {sc.name}, {run.algorithm}"
+            plot_outputs(run.result, out / "outputs.png", title)
+            plot_inputs(run.result, out / "inputs.png", title)
+            plot_path(run.result, out / "path3d.png", title)
+            files += ["outputs.png", "inputs.png", "path3d.png"]
+        _print_summary(summary)
+    print(f"results in {out}/: {', '.join(files)}")
     return 0
 
 
@@ -159,7 +232,11 @@ def cmd_simulate(args) -> int:
     from ..plots import plot_inputs, plot_outputs, plot_path
     from .errors import CosimError, CosimInterrupted
     from .master import cosimulate
-    sc = scenario(args.scenario).with_overrides(model=args.model, delta=args.delta,
+    if args.ssp is not None:
+        return _simulate_ssp(args)
+    if args.replace:
+        raise QuadFmuError("--replace needs --ssp")
+    sc = scenario(args.scenario or "vcca2015-fig3").with_overrides(model=args.model, delta=args.delta,
                                                 stop=args.stop, algorithm=args.algorithm)
     for fault in args.fault:
         sc = with_fault(sc, fault)
@@ -223,7 +300,14 @@ def make_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_build)
 
     p = sub.add_parser("simulate", help="co-simulate a scenario through the two FMUs")
-    p.add_argument("--scenario", default="vcca2015-fig3", help="see `quad-fmu list`")
+    p.add_argument("--scenario", help="see `quad-fmu list` (default vcca2015-fig3; with "
+                   "--ssp: the SSP's annotated scenario, whose reference and force signals "
+                   "drive the system inputs of the same names)")
+    p.add_argument("--ssp", metavar="FILE", help="co-simulate the system of this SSP "
+                   "(any FMI 2.0 co-simulation FMUs) instead of the two built FMUs")
+    p.add_argument("--replace", action="append", default=[], metavar="NAME=FMU",
+                   help="with --ssp: use another FMU for a component (its name, or the "
+                        "role plant or controller); repeatable")
     p.add_argument("--model", choices=list(MODELS), help="linear model of the controller")
     p.add_argument("--delta", type=_positive, help="communication period [s]")
     p.add_argument("--algorithm", choices=list(ALGORITHMS), help="master algorithm")
@@ -237,6 +321,16 @@ def make_parser() -> argparse.ArgumentParser:
                    "or older than their sources)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("export-ssp", help="the closed loop with a scenario's parameters as "
+                       "an SSP package")
+    p.add_argument("--scenario", default="vcca2015-fig3", help="see `quad-fmu list`")
+    p.add_argument("--algorithm", choices=list(ALGORITHMS), help="master algorithm of the "
+                   "annotation (default: the scenario's)")
+    p.add_argument("--out", help="the .ssp to write (default: FMU_DIR/QuadrotorRHC-NAME.ssp)")
+    p.add_argument("--fmu-dir", default="build", help="where the FMUs are (built if missing "
+                   "or older than their sources)")
+    p.set_defaults(func=cmd_export_ssp)
 
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=cmd_list)
