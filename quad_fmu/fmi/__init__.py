@@ -14,5 +14,7 @@ the CLI's figures. Modules, by job:
 - :mod:`.build`: the .fmu archives, and whether they are stale;
 - :mod:`.instance`: one FMPy instance of an FMU (load, parameters, fast access);
 - :mod:`.master`: the co-simulation master over the library's closed loop;
+- :mod:`.ssp`: SSP 1.0 packages (reader, writer, the closed loop as a system);
+- :mod:`.system`: a fixed-step master for a system of N FMUs read from an SSP;
 - :mod:`.cli`: the ``quad-fmu`` command.
 """

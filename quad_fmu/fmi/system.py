@@ -101,7 +101,7 @@ class SystemCheckError(CosimError):
 
     def __init__(self, where: str, problems: list[str]) -> None:
         super().__init__(f"{where}: {len(problems)} problem{'s' if len(problems) > 1 else ''} "
-                         f"before the start: " + "; ".join(problems))
+                         f"before the start:\n  " + "\n  ".join(problems))
         self.problems = problems
 
 
