@@ -47,8 +47,9 @@ class PlantUnit(Protocol):
 class ControllerUnit(Protocol):
     """What the loop needs of a controller."""
 
-    def read(self) -> tuple[Sequence[float], tuple]:
-        """(u, outputs): the control being applied (4 values) and every recorded output."""
+    def read(self, record: bool) -> tuple[Sequence[float], tuple | None]:
+        """(u, outputs): the control being applied (4 values) and, if ``record``, every
+        recorded output (None otherwise, so a unit reads only what is needed)."""
 
     def step(self, t: float, h: float, x: Sequence[float], y_ref: Sequence[float]) -> None:
         """Take the measured state and the reference at t; compute the next control."""
@@ -112,8 +113,9 @@ def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
         y = x if measure is None or stop_now else measure(t, np.asarray(x, dtype=float))
         if gauss_seidel and k < n and not stop_now:
             controller.step(t, delta, y, r)
-        u, controller_outputs = controller.read()
-        if stop_now or k % record_every == 0 or k == n:
+        recorded = stop_now or k % record_every == 0 or k == n
+        u, controller_outputs = controller.read(recorded)
+        if recorded:
             record((t, *plant_outputs, *r, *f, *controller_outputs))
         if stop_now or k == n:
             break

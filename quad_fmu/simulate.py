@@ -53,8 +53,10 @@ class _ControllerUnit:
     def __init__(self, controller: Controller) -> None:
         self.controller = controller
 
-    def read(self):
+    def read(self, record: bool):
         c = self.controller.last
+        if not record:
+            return c.u, None
         return c.u, (*c.u.tolist(), *c.w.tolist(), int(c.status), held_steps(self.controller))
 
     def step(self, t: float, h: float, x, y_ref) -> None:

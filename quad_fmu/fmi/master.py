@@ -116,13 +116,17 @@ class _ControllerUnit:
         self._u = [real.index(n) for n in INPUT_NAMES]
         self._write = fmu.writer(STATE_NAMES + REFERENCE_NAMES)
 
-    def read(self):
+    def read(self, record: bool):
+        # All Real outputs in one call every step; the Integer ones (status,
+        # held_steps) only for a recorded row.
         mark = self.fmu.logged
         try:
-            values = (self._read_real(), self._read_integer())
+            real = self._read_real()
+            if not record:
+                return [real[i] for i in self._u], None
+            values = (real, self._read_integer())
         except Exception as exc:
             raise self.fmu.error(exc, mark) from None
-        real = values[0]
         return [real[i] for i in self._u], [values[kind][i] for kind, i in self._order]
 
     def step(self, t: float, h: float, x, y_ref) -> None:
