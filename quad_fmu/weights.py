@@ -1,0 +1,173 @@
+"""Weights Q, R chosen for closed-loop poles: the paper's open problem, part one.
+
+The paper uses Q = I, R = I. Its unit velocity weights over-damp every channel
+(a closed-loop pole near -1 rad/s is left in each translational chain), which is
+why the receding-horizon controller loses to a cascaded PID on tracking. This
+module derives weights from target closed-loop poles instead of picking numbers.
+
+The derivation (``docs/model-and-algorithm.md``, section 12):
+
+At hover (x = 0, u = (m g, 0, 0, 0)) the BL1 model splits into four chains once
+the inputs are normalized, a = G u with G = diag(1/m, 1/Ix, 1/Iy, 1/Iz):
+
+- z:   z_ddot = a1                         (double integrator)
+- psi: psi_ddot = a4                       (double integrator)
+- x:   x_ddot = g theta, theta_ddot = a3   (four integrators)
+- y:   y_ddot = -g phi,  phi_ddot = a2     (four integrators)
+
+In normalized inputs these chains are the same for every vehicle. For a chain
+of n integrators from the input a to the chain states s_0 (the output), s_1,
+..., s_(n-1) (s_k = d^k s_0/dt^k, up to the factor g in the x and y chains), a
+diagonal state weight q_k on s_k and an input weight r, the return-difference
+identity of LQR gives the closed-loop characteristic polynomial D(s):
+
+    D(s) D(-s) = (-s^2)^n + (1/r) sum_k q_k c_k^2 (-s^2)^k,
+
+with c_k the gain from the input a to s_k (g for x, x_dot and y, y_dot; 1
+otherwise). Writing D(s) D(-s) = sum_k gamma_k (-s^2)^k (gamma_n = 1),
+
+    q_k = r gamma_k / c_k^2.
+
+So any target polynomial whose gamma_k are positive is reached exactly by a
+diagonal Q. For a double integrator with D(s) = s^2 + 2 zeta w s + w^2:
+
+    q_p = r w^4,    q_v = 2 r w^2 (2 zeta^2 - 1)      (zeta > 1/sqrt(2)).
+
+For the four-integrator chains the target is two pairs,
+D(s) = (s^2 + 2 zeta w s + w^2)(s^2 + 2 zeta n w s + (n w)^2): an outer
+(position) pair at w and an attitude pair n times faster with the same damping.
+
+The weights found for normalized inputs are mapped back to the vehicle with
+R_phys = G R_norm G (Q is unchanged, the states are the same): the same poles
+on any vehicle. With r_norm = (m^2, Ix^2, Iy^2, Iz^2) (the default) R_phys = I,
+the paper's R, and only Q changes.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ParameterError
+from .names import N_INPUTS, N_STATES, State as S
+from .params import VehicleParams
+
+#: Target closed-loop poles of the tuned weight set (chosen on the vcca2015 bench,
+#: see docs section 12): frequencies [rad/s] and damping ratios per chain.
+TUNED_TARGETS = {"w_xy": 2.0, "zeta_xy": 0.75, "attitude_ratio": 3.0,
+                 "w_z": 5.3, "zeta_z": 0.75, "w_psi": 5.2, "zeta_psi": 0.75}
+
+
+def pair(w: float, zeta: float) -> np.ndarray:
+    """Coefficients (highest power first) of s^2 + 2 zeta w s + w^2."""
+    return np.array((1.0, 2.0 * zeta * w, w * w))
+
+
+def even_part(D: np.ndarray) -> np.ndarray:
+    """gamma_0 .. gamma_n with D(s) D(-s) = sum_k gamma_k (-s^2)^k.
+
+    Parameters
+    ----------
+    D : (n + 1,) array
+        A polynomial in s, highest power first (``numpy.polyval`` order).
+    """
+    D = np.asarray(D, dtype=float)
+    n = len(D) - 1
+    a = D[::-1]                                   # a[k]: coefficient of s^k
+    a_neg = a * (-1.0) ** np.arange(n + 1)        # D(-s)
+    prod = np.convolve(a, a_neg)                  # coefficient of s^j, odd ones vanish
+    # s^(2k) = (-1)^k (-s^2)^k
+    return np.array([prod[2 * k] * (-1.0) ** k for k in range(n + 1)])
+
+
+def chain_weights(D: np.ndarray, r: float, gains=None) -> np.ndarray:
+    """Diagonal weights q_0 .. q_(n-1) of an n-integrator chain for closed-loop polynomial D.
+
+    q_k = r gamma_k / c_k^2, gamma_k from :func:`even_part`, c_k = ``gains[k]``
+    (1 if None). Raises ParameterError if some gamma_k is not positive (that D
+    is not the LQR optimum of any positive diagonal Q).
+    """
+    gamma = even_part(D)
+    if abs(gamma[-1] - 1.0) > 1e-12:
+        raise ParameterError("D must be monic")
+    q = r * gamma[:-1]
+    if gains is not None:
+        q = q / np.square(np.asarray(gains, dtype=float))
+    if not np.all(q > 0.0):
+        raise ParameterError(f"these poles need a non-positive weight (gamma = {gamma}); "
+                             f"raise the damping")
+    return q
+
+
+@dataclass(frozen=True)
+class TunedWeights:
+    """Q (12,) and R (4,) diagonals, and the target poles of each hover chain."""
+
+    q: np.ndarray
+    r: np.ndarray
+    poles: dict
+
+
+def tuned_weights(params: VehicleParams, *, w_xy: float | None = None,
+                  zeta_xy: float | None = None,
+                  attitude_ratio: float | None = None,
+                  w_z: float | None = None, zeta_z: float | None = None,
+                  w_psi: float | None = None,
+                  zeta_psi: float | None = None,
+                  r_norm=None) -> TunedWeights:
+    """Diagonal Q and R that place the hover closed-loop poles of BL1 (module docstring).
+
+    Parameters
+    ----------
+    params : VehicleParams
+        The controller's vehicle (m, Ix, Iy, Iz, g are used).
+    w_xy, zeta_xy : float, optional
+        (Every target defaults to :data:`TUNED_TARGETS`.) Outer pair of the x and y chains: s^2 + 2 zeta w s + w^2 [rad/s].
+    attitude_ratio : float
+        The roll/pitch pair of those chains is at attitude_ratio * w_xy, same damping.
+    w_z, zeta_z, w_psi, zeta_psi : float
+        The altitude and yaw pairs.
+    r_norm : (4,) array, optional
+        Input weights in normalized inputs a = G u; (m^2, Ix^2, Iy^2, Iz^2) if None,
+        which makes R_phys = G R_norm G = I.
+
+    Returns
+    -------
+    TunedWeights
+        q (12,), r (4,) diagonals (R_phys = G R_norm G) and the target poles by chain.
+
+    Examples
+    --------
+    >>> from quad_fmu.params import VCCA2015
+    >>> w = tuned_weights(VCCA2015)
+    >>> round(float(w.q[4]), 3)                 # q_z = m^2 w_z^4
+    1.973
+    """
+    t = TUNED_TARGETS
+    w_xy = t["w_xy"] if w_xy is None else w_xy
+    zeta_xy = t["zeta_xy"] if zeta_xy is None else zeta_xy
+    attitude_ratio = t["attitude_ratio"] if attitude_ratio is None else attitude_ratio
+    w_z = t["w_z"] if w_z is None else w_z
+    zeta_z = t["zeta_z"] if zeta_z is None else zeta_z
+    w_psi = t["w_psi"] if w_psi is None else w_psi
+    zeta_psi = t["zeta_psi"] if zeta_psi is None else zeta_psi
+    for name, v in (("w_xy", w_xy), ("w_z", w_z), ("w_psi", w_psi),
+                    ("attitude_ratio", attitude_ratio)):
+        if not (math.isfinite(v) and v > 0):
+            raise ParameterError(f"{name} must be positive and finite, got {v!r}")
+    G = np.array((1.0 / params.m, 1.0 / params.Ix, 1.0 / params.Iy, 1.0 / params.Iz))
+    rn = np.square(1.0 / G) if r_norm is None else np.asarray(r_norm, dtype=float)
+    g = params.g
+    D_z, D_psi = pair(w_z, zeta_z), pair(w_psi, zeta_psi)
+    D_xy = np.convolve(pair(w_xy, zeta_xy), pair(attitude_ratio * w_xy, zeta_xy))
+    q = np.zeros(N_STATES)
+    # Chains: states from the output down; gains c_k from the last integrator.
+    q[[S.x, S.x_dot, S.theta, S.theta_dot]] = chain_weights(D_xy, rn[2], (g, g, 1.0, 1.0))
+    q[[S.y, S.y_dot, S.phi, S.phi_dot]] = chain_weights(D_xy, rn[1], (g, g, 1.0, 1.0))
+    q[[S.z, S.z_dot]] = chain_weights(D_z, rn[0])
+    q[[S.psi, S.psi_dot]] = chain_weights(D_psi, rn[3])
+    r = G * rn * G                                   # R_phys = G R_norm G
+    poles = {name: np.sort_complex(np.roots(D)) for name, D in
+             (("x", D_xy), ("y", D_xy), ("z", D_z), ("psi", D_psi))}
+    return TunedWeights(q, r, poles)
