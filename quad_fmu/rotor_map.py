@@ -82,3 +82,58 @@ def rotor_speeds_from_u(u: np.ndarray, p: VehicleParams,
     clipped = np.clip(w2, 0.0, top)
     saturated = bool(np.any(clipped != w2))
     return np.sqrt(clipped), saturated
+
+
+def desaturate(u: np.ndarray, params: VehicleParams,
+               w_max: float | np.ndarray | None = None) -> np.ndarray:
+    """The u closest to a command that rotors in [0, w_max] can produce, by priority.
+
+    Thrust first, then the roll and pitch torques, then the yaw torque (the
+    usual multicopter mixer priority): the yaw torque is scaled down until the
+    rotor squares fit, then, if that is not enough, the roll and pitch torques
+    too; a thrust the rotors cannot give at all is clipped. Exact (a ratio test
+    on the linear map of eq. 4), no iteration.
+
+    Parameters
+    ----------
+    u : (4,) array
+        Commanded thrust [N] and torques [N m].
+    params : VehicleParams
+    w_max : float or (4,) array, optional
+        Rotor-speed limits [rad/s]; ``params.max_rotor_speed`` if None.
+
+    Returns
+    -------
+    (4,) array, producible by rotor speeds in [0, w_max].
+
+    Notes
+    -----
+    Used by the cascaded PID and, with ``limiter=True``, by the receding-horizon
+    controller (instead of clipping each rotor, which changes thrust and torques
+    together).
+    """
+    w_max = params.max_rotor_speed if w_max is None else w_max
+    top = np.square(np.asarray(w_max, dtype=float)) * np.ones(N_INPUTS)
+    M_inv = np.linalg.inv(mixer(params))
+    u = np.asarray(u, dtype=float)
+    # Thrust alone, clipped to what the rotors give (all four equal).
+    u1 = min(max(u[0], 0.0), 4.0 * params.b * float(np.min(top)))
+    base = M_inv @ np.array((u1, 0.0, 0.0, 0.0))
+
+    def largest_scale(start: np.ndarray, direction: np.ndarray) -> float:
+        """Largest s in [0, 1] with 0 <= start + s direction <= top."""
+        s = 1.0
+        for w2, dw, hi in zip(start, direction, top):
+            if dw > 0.0:
+                s = min(s, (hi - w2) / dw)
+            elif dw < 0.0:
+                s = min(s, -w2 / dw)
+        return max(s, 0.0)
+
+    tilt = M_inv @ np.array((0.0, u[1], u[2], 0.0))
+    s = largest_scale(base, tilt)
+    start = base + s * tilt
+    yaw = M_inv @ np.array((0.0, 0.0, 0.0, u[3]))
+    t = largest_scale(start, yaw) if s == 1.0 else 0.0
+    w2 = np.clip(start + t * yaw, 0.0, top)
+    return mixer(params) @ w2
