@@ -15,6 +15,20 @@ Where the paper is silent or does not work as printed, the project's reading
 (``docs/model-and-algorithm.md``): the controller starts from the hover
 input, not u_v = 0 (with zero thrust F is singular); a singular F or a failed
 Riccati solve holds the last control instead of looping; e is kept.
+
+Additions beyond the paper (docs section 12), each off by default, and with all
+of them off the controller is the paper's, operation for operation:
+
+- ``feedforward``: the steady state follows the reference's velocity and
+  acceleration, F [x_v; u_v] = [x_dot_des - e - d_hat; y_ref];
+- ``observer_gain``: a disturbance observer d_hat that enters e;
+- ``integral_gain``: integral action on the output error (the alternative to
+  the observer);
+- ``thrust_floor``: the linearization thrust is at least this fraction of m g;
+- ``limiter``: with rotor limits, a priority limiter (thrust, roll/pitch, yaw)
+  instead of per-rotor clipping;
+- ``governor``: a reference governor that keeps the predicted rotor speeds in
+  [0, w_max] (:mod:`quad_fmu.governor`).
 """
 from __future__ import annotations
 
@@ -28,10 +42,14 @@ from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 
 from .checks import finite_vector, weight_matrix
 from .dynamics import hover_input
-from .rotor_map import rotor_speeds_from_u, u_from_rotor_speeds
+from .rotor_map import desaturate, rotor_speeds_from_u, u_from_rotor_speeds
 from .errors import ParameterError
+from .governor import closed_loop_transition, governor_fractions, predict_rotor_squares
 from .linear_models import MODELS, bl1, output_matrix
-from .names import N_INPUTS, N_OUTPUTS, N_STATES, REFERENCE_NAMES, STATE_NAMES
+from .names import N_INPUTS, N_OUTPUTS, N_STATES, OUTPUT_STATES, REFERENCE_NAMES, STATE_NAMES
+from .names import State as S
+from .reference_rates import DEFAULT_STEP_THRESHOLD, ReferenceDifferentiator
+from .rotor_map import _rotor_maps
 from .params import VCCA2015, VehicleParams
 from .riccati import RiccatiError, RiccatiSolver
 
@@ -76,13 +94,29 @@ def checked_measurement(x, y_ref) -> tuple[np.ndarray, np.ndarray]:
             finite_vector("y_ref", y_ref, N_OUTPUTS, REFERENCE_NAMES))
 
 
-def limited_step(u: np.ndarray, params: VehicleParams, w_max, rotor_limits: bool) -> ControlStep:
+def limited_step(u: np.ndarray, params: VehicleParams, w_max, rotor_limits: bool,
+                 limiter: bool = False) -> ControlStep:
     """The step for a computed u: its rotor speeds, and with rotor limits on, the u
-    those clipped speeds produce; SATURATED where the rotors cannot give u."""
+    those clipped speeds produce (``limiter``: the priority limiter
+    :func:`quad_fmu.rotor_map.desaturate` instead of clipping each rotor);
+    SATURATED where the rotors cannot give u."""
     w, saturated = rotor_speeds_from_u(u, params, w_max)
     if saturated and rotor_limits:
-        u = u_from_rotor_speeds(w, params)
+        if limiter:
+            u = desaturate(u, params, w_max)
+            w, _ = rotor_speeds_from_u(u, params, w_max)
+        else:
+            u = u_from_rotor_speeds(w, params)
     return ControlStep(u, w, Status.SATURATED if saturated else Status.OK)
+
+
+#: Rows of the rate states (x_dot, y_dot, z_dot, phi_dot, theta_dot, psi_dot): where
+#: the disturbance observer estimates d_hat.
+RATE_ROWS = np.array((S.x_dot, S.y_dot, S.z_dot, S.phi_dot, S.theta_dot, S.psi_dot))
+#: The rates of the outputs x, y, z, psi: where x_dot_des holds the reference's
+#: acceleration (its velocity goes in the output rows).
+OUTPUT_RATE_ROWS = np.array((S.x_dot, S.y_dot, S.z_dot, S.psi_dot))
+_OUTPUT_ROWS = np.array(OUTPUT_STATES)
 
 
 @dataclass
@@ -136,6 +170,48 @@ class RecedingHorizonController:
     warm_start : bool
         Warm-started Newton-Kleinman Riccati solves (False: Schur from scratch
         every step; same result to rounding, slower).
+    delta : float
+        Sampling period [s]; used by the additions below only.
+    feedforward : bool
+        Reference feedforward (default False, the paper): the steady state solves
+
+            F [x_v; u_v] = [x_dot_des - e - d_hat; y_ref],
+
+        x_dot_des holding the reference's velocity in the rows x, y, z, psi and
+        its acceleration in x_dot, y_dot, z_dot, psi_dot (zero elsewhere), so
+        the steady state moves with the reference. The derivatives are the ones
+        passed to :meth:`step`, else backward differences of the sampled
+        reference (:class:`~quad_fmu.reference_rates.ReferenceDifferentiator`).
+    step_threshold : float
+        Per-sample reference jump [m or rad] the differentiator takes as a step.
+    observer_gain : float
+        Disturbance-observer gain k in [0, 1] (default 0: off). Each step
+
+            d_hat <- d_hat + k (x_k - x_hat_k)[rate rows] / delta,
+
+        x_hat_k the previous step's linear model (with d_hat) integrated over
+        delta from x_(k-1) with the control applied over that period (second-order
+        Taylor); d_hat is added to e in the steady state and the prediction.
+    integral_gain : float
+        Integral action [1/s] (default 0: off), the alternative to the observer:
+        xi <- xi + integral_gain delta (y_ref - C x_k), and the steady state holds
+        C x_s = y_ref + xi.
+    computation_delay : bool
+        The control applied over [t_k, t_(k+1)) is the previous output (True, the
+        jacobi master: the paper's Fig. 2) or the one computed at t_k (False,
+        gauss-seidel). Used by the observer's prediction only.
+    thrust_floor : float
+        Fraction of m g (default 0): the model is linearized at
+        u_v = (max(u1_v, thrust_floor m g), u2_v, u3_v, u4_v). A clipped zero
+        thrust otherwise gives a singular F and the loop falls.
+    limiter : bool
+        With rotor limits: replace per-rotor clipping by the priority limiter
+        :func:`quad_fmu.rotor_map.desaturate` (thrust, then roll/pitch, then yaw).
+    governor : bool
+        Reference governor (:mod:`quad_fmu.governor`): the reference given to the
+        steady state moves toward y_ref by the largest fraction kappa in [0, 1]
+        for which the predicted linear closed loop keeps every w_i^2 in
+        [0, w_max^2] over ``governor_horizon`` [s] (``governor_points`` samples).
     """
 
     params: VehicleParams = VCCA2015
@@ -147,6 +223,17 @@ class RecedingHorizonController:
     literal: bool = False
     cond_max: float = 1e12
     warm_start: bool = True
+    delta: float = 0.01
+    feedforward: bool = False
+    step_threshold: float = DEFAULT_STEP_THRESHOLD
+    observer_gain: float = 0.0
+    integral_gain: float = 0.0
+    computation_delay: bool = True
+    thrust_floor: float = 0.0
+    limiter: bool = False
+    governor: bool = False
+    governor_horizon: float = 1.0
+    governor_points: int = 20
     diagnostics: Diagnostics = field(init=False)
 
     def __post_init__(self) -> None:
@@ -171,6 +258,21 @@ class RecedingHorizonController:
         self._F[N_STATES:, :N_STATES] = self._C
         self._rhs = np.zeros(N_STATES + N_OUTPUTS)
         self._riccati = RiccatiSolver(self.Q, self.R, warm_start=self.warm_start)
+        for name in ("delta", "governor_horizon"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise ParameterError(f"{name} must be positive and finite, got {v!r}")
+        if not 0.0 <= self.observer_gain <= 1.0:
+            raise ParameterError(f"observer_gain must be in [0, 1], got {self.observer_gain!r}")
+        if not (np.isfinite(self.integral_gain) and self.integral_gain >= 0.0):
+            raise ParameterError(f"integral_gain must be >= 0, got {self.integral_gain!r}")
+        if not 0.0 <= self.thrust_floor <= 1.0:
+            raise ParameterError(f"thrust_floor must be in [0, 1], got {self.thrust_floor!r}")
+        if int(self.governor_points) < 1:
+            raise ParameterError("governor_points must be >= 1")
+        self._differentiator = ReferenceDifferentiator(self.delta, self.step_threshold)
+        self._M_inv = _rotor_maps(self.params)[1]
+        self._top = np.square(self._w_max) * np.ones(N_INPUTS)
         self.reset()
 
     def reset(self) -> None:
@@ -178,6 +280,18 @@ class RecedingHorizonController:
         self._last = hover_step(self.params, self._w_max)
         self._riccati.reset()
         self.diagnostics = Diagnostics()
+        self._differentiator.reset()
+        self.d_hat = np.zeros(N_STATES)          # disturbance estimate (rate rows)
+        self._prediction = None                  # x_hat_(k+1) from this step's model
+        self.xi = np.zeros(N_OUTPUTS)            # integral-action state
+        self.r_c = None                          # the governor's reference
+        self.kappa = 1.0                         # the governor's last fraction
+
+    @property
+    def additions(self) -> bool:
+        """True if some addition beyond the paper is on."""
+        return bool(self.feedforward or self.observer_gain > 0 or self.integral_gain > 0
+                    or self.thrust_floor > 0 or self.governor)
 
     @property
     def last(self) -> ControlStep:
@@ -197,15 +311,28 @@ class RecedingHorizonController:
     def get_state(self) -> dict:
         """A deep copy of the complete internal state (for FMU get/set state)."""
         return {"last": self._last, "diagnostics": copy.copy(self.diagnostics),
-                "riccati": self._riccati.get_state()}
+                "riccati": self._riccati.get_state(),
+                "additions": (self._differentiator.get_state(), self.d_hat.copy(),
+                              None if self._prediction is None else self._prediction.copy(),
+                              self.xi.copy(), None if self.r_c is None else self.r_c.copy(),
+                              self.kappa)}
 
     def set_state(self, state: dict) -> None:
         """Restore a state returned by :meth:`get_state`."""
         self._last = state["last"]
         self.diagnostics = copy.copy(state["diagnostics"])
         self._riccati.set_state(state["riccati"])
+        if "additions" in state:
+            diff, d_hat, pred, xi, r_c, kappa = state["additions"]
+            self._differentiator.set_state(diff)
+            self.d_hat = d_hat.copy()
+            self._prediction = None if pred is None else pred.copy()
+            self.xi = xi.copy()
+            self.r_c = None if r_c is None else r_c.copy()
+            self.kappa = kappa
 
-    def step(self, x: np.ndarray, y_ref: np.ndarray) -> ControlStep:
+    def step(self, x: np.ndarray, y_ref: np.ndarray, y_ref_rate: np.ndarray | None = None,
+             y_ref_accel: np.ndarray | None = None) -> ControlStep:
         """One control step from the measured state and the output reference.
 
         Parameters
@@ -214,6 +341,9 @@ class RecedingHorizonController:
             Measured state x_k.
         y_ref : (4,) array
             Reference (x, y, z, psi) [m, m, m, rad].
+        y_ref_rate, y_ref_accel : (4,) arrays, optional
+            The reference's velocity and acceleration, where the host has them
+            (feedforward only); backward differences of y_ref if None.
 
         Returns
         -------
@@ -228,6 +358,8 @@ class RecedingHorizonController:
             If x or y_ref is not finite or has the wrong shape.
         """
         x, y_ref = checked_measurement(x, y_ref)
+        if self.additions:
+            return self._step_extended(x, y_ref, y_ref_rate, y_ref_accel)
         d = self.diagnostics
         d.steps += 1
         u_v = self._last.u
@@ -261,13 +393,109 @@ class RecedingHorizonController:
         d.riccati_residual = sol.residual
         d.worst_riccati_residual = max(d.worst_riccati_residual, sol.residual)
         u = u_s - sol.K @ (x - x_s)
-        step = limited_step(u, self.params, self._w_max, self.rotor_limits) \
+        step = limited_step(u, self.params, self._w_max, self.rotor_limits, self.limiter) \
             if np.isfinite(u).all() else None
         if step is None or not np.isfinite(step.w).all():   # overflowed far from hover
             d.riccati_failed += 1
             return self._hold(Status.RICCATI_FAILED_HELD)
         if step.status is Status.SATURATED:
             d.saturated += 1
+        self._last = step
+        return step
+
+    def _step_extended(self, x, y_ref, y_ref_rate, y_ref_accel) -> ControlStep:
+        """:meth:`step` with the additions (class docstring); the same steps 1-6."""
+        p = self.params
+        d = self.diagnostics
+        d.steps += 1
+        # Reference derivatives (feedforward).
+        if self.feedforward:
+            rate, accel = self._differentiator.update(y_ref)
+            if y_ref_rate is not None:
+                rate = finite_vector("y_ref_rate", y_ref_rate, N_OUTPUTS)
+                accel = (np.zeros(N_OUTPUTS) if y_ref_accel is None
+                         else finite_vector("y_ref_accel", y_ref_accel, N_OUTPUTS))
+        # Disturbance observer: innovation of the last step's prediction.
+        if self.observer_gain > 0.0 and self._prediction is not None:
+            self.d_hat[RATE_ROWS] += (self.observer_gain / self.delta) * (
+                x[RATE_ROWS] - self._prediction[RATE_ROWS])
+        self._prediction = None
+        if self.integral_gain > 0.0:
+            self.xi += self.integral_gain * self.delta * (y_ref - x[_OUTPUT_ROWS])
+        u_prev = self._last.u
+        u_v = u_prev
+        if self.thrust_floor > 0.0 and u_v[0] < self.thrust_floor * p.m * p.g:
+            u_v = u_v.copy()
+            u_v[0] = self.thrust_floor * p.m * p.g
+        A, B, e = self._linearize(x, u_v, p)
+        e = e + self.d_hat
+        F = self._F
+        F[:N_STATES, :N_STATES] = A
+        F[:N_STATES, N_STATES:] = B
+        lu, piv, info = dgetrf(F)
+        if info == 0:
+            rcond, _ = dgecon(lu, np.abs(F).sum(axis=0).max(), norm="1")
+            d.cond_F = 1.0 / rcond if rcond > 0.0 else float("inf")
+        else:
+            d.cond_F = float("inf")
+        if not d.cond_F <= self.cond_max:
+            d.singular_F += 1
+            return self._hold(Status.SINGULAR_F_HELD)
+        top = -e
+        if self.feedforward:
+            top[_OUTPUT_ROWS] += rate
+            top[OUTPUT_RATE_ROWS] += accel
+        target = y_ref + self.xi
+        if self.governor:
+            r_c = x[_OUTPUT_ROWS] + self.xi if self.r_c is None else self.r_c
+            rhs = np.zeros((N_STATES + N_OUTPUTS, 2))
+            rhs[:N_STATES, 0] = top
+            rhs[N_STATES:, 0] = r_c
+            gap = target - r_c
+            rhs[N_STATES:, 1] = gap
+            sol2, _ = dgetrs(lu, piv, rhs)
+            steady, change = sol2[:, 0], sol2[:, 1:]
+        else:
+            rhs = self._rhs
+            rhs[:N_STATES] = top
+            rhs[N_STATES:] = target
+            steady, _ = dgetrs(lu, piv, rhs)
+        if not np.isfinite(steady).all():
+            d.singular_F += 1
+            return self._hold(Status.SINGULAR_F_HELD)
+        try:
+            sol = self._riccati.solve(A, B)
+        except RiccatiError:
+            d.riccati_failed += 1
+            d.riccati_residual = float("nan")
+            return self._hold(Status.RICCATI_FAILED_HELD)
+        d.riccati_residual = sol.residual
+        d.worst_riccati_residual = max(d.worst_riccati_residual, sol.residual)
+        K = sol.K
+        if self.governor:
+            n = int(self.governor_points)
+            Phi = closed_loop_transition(A, B, K, self.governor_horizon / n)
+            x_s0, u_s0 = steady[:N_STATES], steady[N_STATES:]
+            X, U = change[:N_STATES], change[N_STATES:]
+            a, b = predict_rotor_squares(Phi, K, self._M_inv, x - x_s0, u_s0, X, U, n)
+            kappa = float(governor_fractions(a, b, self._top)[0])   # one common kappa
+            self.kappa = kappa
+            self.r_c = r_c + kappa * gap
+            steady = steady + kappa * change[:, 0]
+        x_s, u_s = steady[:N_STATES], steady[N_STATES:]
+        u = u_s - K @ (x - x_s)
+        step = limited_step(u, p, self._w_max, self.rotor_limits, self.limiter) \
+            if np.isfinite(u).all() else None
+        if step is None or not np.isfinite(step.w).all():
+            d.riccati_failed += 1
+            return self._hold(Status.RICCATI_FAILED_HELD)
+        if step.status is Status.SATURATED:
+            d.saturated += 1
+        if self.observer_gain > 0.0:
+            # x_hat_(k+1): this model over delta with the control the plant gets.
+            u_applied = u_prev if self.computation_delay else step.u
+            fx = A @ x + B @ u_applied + e
+            self._prediction = x + self.delta * fx + (0.5 * self.delta ** 2) * (A @ fx)
         self._last = step
         return step
 

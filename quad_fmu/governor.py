@@ -1,0 +1,109 @@
+"""A reference governor that keeps the predicted rotor speeds inside their envelope.
+
+The paper's open problem is to respect the input constraints u in U. Instead of
+changing Q and R step by step, the governor changes the reference the controller
+is given. Each step, with the linear model (A, B, e) and the gain K of this step,
+the controller's reference r_c moves toward the true reference r by the largest
+fraction kappa in [0, 1],
+
+    r_c <- r_c + kappa (r - r_c),
+
+for which the predicted linear closed loop keeps every squared rotor speed in
+[0, w_max^2] over a horizon T. The steady state is linear in the reference, so
+with [x_s0; u_s0] the steady state for r_c and [X; U] the change of the steady
+state per unit of (r - r_c) (F [X; U] = [0; r - r_c]), the prediction is
+
+    z(t)   = exp((A - B K) t) (x_k - x_s0 - kappa X)
+    u(t)   = u_s0 + kappa U - K z(t)
+    w^2(t) = M^-1 u(t) = a(t) + kappa b(t),
+
+affine in kappa. :func:`largest_fraction` finds the largest kappa with
+0 <= a_j + kappa b_j <= w_max^2 at every sampled time t_j = j T / N,
+j = 0 .. N (j = 0 is the command sent now), by a ratio test: no QP. A
+constraint that kappa = 0 already violates does not forbid kappa > 0 when
+kappa moves it toward the envelope; when it moves it away, kappa = 0.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import expm
+
+
+def largest_fraction(a: np.ndarray, b: np.ndarray, top) -> float:
+    """Largest kappa in [0, 1] with 0 <= a + kappa b <= top (elementwise; module docstring).
+
+    Parameters
+    ----------
+    a, b : arrays of the same shape
+        The prediction at kappa = 0 and its change per unit kappa.
+    top : float or array broadcasting to a
+        Upper bound (w_max^2); the lower bound is 0.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    top = np.broadcast_to(np.asarray(top, dtype=float), a.shape)
+    kappa = 1.0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # upper bound, b > 0
+        up = b > 0.0
+        if np.any(up & (a > top)):
+            return 0.0
+        m = up & (a <= top)
+        if m.any():
+            kappa = min(kappa, float(np.min((top[m] - a[m]) / b[m])))
+        down = b < 0.0
+        if np.any(down & (a < 0.0)):
+            return 0.0
+        m = down & (a >= 0.0)
+        if m.any():
+            kappa = min(kappa, float(np.min(a[m] / -b[m])))
+    return max(kappa, 0.0)
+
+
+def closed_loop_transition(A: np.ndarray, B: np.ndarray, K: np.ndarray, h: float) -> np.ndarray:
+    """exp((A - B K) h): the closed loop's transition over one prediction interval."""
+    return expm((A - B @ K) * h)
+
+
+def predict_rotor_squares(Phi: np.ndarray, K: np.ndarray, M_inv: np.ndarray,
+                          z0: np.ndarray, u_s0: np.ndarray, X: np.ndarray, U: np.ndarray,
+                          n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b): w^2(t_j) = a_j + sum_i kappa_i b_j,i for j = 0 .. n.
+
+    z0 = x_k - x_s0; Phi = exp((A - B K) T / n); X (12, m), U (4, m): the steady
+    state's change per reference component moved (m columns, one per output;
+    a single column for one common kappa). Returns a (n + 1, 4) and
+    b (m, n + 1, 4).
+    """
+    X = X.reshape(X.shape[0], -1)
+    U = U.reshape(U.shape[0], -1)
+    m = X.shape[1]
+    V = np.empty((n + 1, z0.shape[0], 1 + m))
+    v = np.column_stack((z0, -X))             # z(t) = Phi^j (z0 - X kappa)
+    for j in range(n + 1):
+        V[j] = v
+        v = Phi @ v
+    KZ = np.einsum("ik,jkl->jil", K, V)       # (n+1, 4, 1+m)
+    a = (u_s0[None, :] - KZ[:, :, 0]) @ M_inv.T
+    b = np.einsum("jil,ki->ljk", U[None, :, :] - KZ[:, :, 1:], M_inv)
+    return a, b
+
+
+def governor_fractions(a: np.ndarray, b: np.ndarray, top) -> np.ndarray:
+    """One fraction per column of b, greedily in order (the controller uses one column:
+    a common kappa for the whole reference move; one per output was measured
+    worse on the bench, docs section 12).
+
+    kappa_i = :func:`largest_fraction` (a + sum_(l<i) kappa_l b_l, b_i, top): a
+    ratio test per component, so that a component whose move is blocked does not
+    hold the others back. Each kappa_i in [0, 1], and the prediction with all of
+    them, a + sum_i kappa_i b_i, stays inside [0, top] wherever a did.
+    """
+    kappa = np.zeros(b.shape[0])
+    base = np.array(a, dtype=float)
+    for i in range(b.shape[0]):
+        if not np.isfinite(b[i]).all():
+            continue
+        kappa[i] = largest_fraction(base, b[i], top)
+        base = base + kappa[i] * b[i]
+    return kappa
