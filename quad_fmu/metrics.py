@@ -8,11 +8,14 @@ import numpy as np
 
 from .names import OUTPUT_NAMES, REFERENCE_NAMES
 from .references import Step
+from .rotor_map import rotor_squares
 
 #: A run counts as diverged when the position error ends above this [m] ...
 DIVERGED_POSITION_ERROR = 10.0
 #: ... or roll or pitch ever leaves (-pi/2, pi/2) (the vehicle flipped).
 DIVERGED_TILT = math.pi / 2
+#: The steady-tracking RMSE leaves out the first STEADY_AFTER seconds [s].
+STEADY_AFTER = 3.0
 
 
 @dataclass(frozen=True)
@@ -34,6 +37,12 @@ class Metrics:
     diverged : bool
         Non-finite state, the run stopped early, final position error above
         DIVERGED_POSITION_ERROR, or a roll/pitch beyond +-90 degrees.
+    rmse_steady : dict
+        RMSE of each output after the first STEADY_AFTER seconds (steady
+        tracking); nan where the run is shorter.
+    held : int
+        Steps whose control was held (singular F, failed Riccati), where the
+        result has the ``held_steps`` column (0 otherwise).
     """
 
     rmse: dict
@@ -41,6 +50,8 @@ class Metrics:
     max_position_error: float
     settling_time: dict
     diverged: bool
+    rmse_steady: dict = None
+    held: int = 0
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -106,4 +117,27 @@ def tracking_metrics(result: np.ndarray, steps: tuple[Step, ...] = (), *,
             continue
         settle[f"{name}@{ts:g}"] = settling_time(t, result[name], ts, target, size,
                                                  min(until, end + 1e-9), band)
-    return Metrics(rmse, max_error, float(np.max(pos)), settle, bool(diverged))
+    late = t >= first + STEADY_AFTER - 1e-9
+    rmse_steady = {n: float(np.sqrt(np.mean(e[late] ** 2))) if late.any() else float("nan")
+                   for n, e in err.items()}
+    names = result.dtype.names or ()
+    held = int(result["held_steps"][-1]) if "held_steps" in names and len(result) else 0
+    return Metrics(rmse, max_error, float(np.max(pos)), settle, bool(diverged),
+                   rmse_steady, held)
+
+
+def envelope_violations(result: np.ndarray, params, w_max=None, *, after: float = 0.0) -> int:
+    """Steps whose commanded u (columns u1..u4) needs some w_i^2 outside [0, w_max^2].
+
+    Counted from the command the controller sent, whatever rotor_limits is (with
+    rotor limits on, a clipped command is inside by construction; its status
+    SATURATED counts the raw command instead). ``after``: count only from that
+    time [s]. A relative tolerance of 1e-9 absorbs rounding at the limit.
+    """
+    w_max = params.max_rotor_speed if w_max is None else w_max
+    top = np.square(np.asarray(w_max, dtype=float)) * np.ones(4)
+    u = np.stack([result[n] for n in ("u1", "u2", "u3", "u4")], axis=1)
+    w2 = u @ rotor_squares(np.eye(4), params).T
+    tol = 1e-9 * top
+    outside = np.any((w2 < -tol) | (w2 > top + tol), axis=1) & (result["time"] >= after)
+    return int(np.count_nonzero(outside))
