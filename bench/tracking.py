@@ -5,6 +5,8 @@ Controllers (:data:`CONTROLLERS`):
 - ``RHC BL1``, ``RHC BL2``, ``RHC SDC``: the receding-horizon controller with
   each model; ``RHC BL1 literal``: BL1 without the affine term e (the paper as
   printed);
+- ``RHC tuned``: BL1 with every addition beyond the paper on and the tuned
+  weights (the scenario variant ``"tuned"``, :data:`quad_fmu.scenarios.VARIANTS`);
 - ``HoverLQR``: a fixed-gain LQR designed once at hover with the scenario's Q, R;
 - ``CascadedPID``: position PID -> attitude P -> rate P, tuned once on hover and
   circle (:class:`quad_fmu.baselines.CascadedPID`, ``bench/pid_tuning.py``).
@@ -16,7 +18,9 @@ in-process run of :meth:`quad_fmu.scenarios.Scenario.simulate`.
 Per cell: RMSE of x, y, z, psi, the largest position error, the settling time
 of each step of a piecewise-constant reference (2 % band), the number of held
 steps (singular F / failed Riccati), the number of steps whose command needed
-rotor speeds outside [0, w_max] (status SATURATED), and diverged or not
+rotor speeds outside [0, w_max] (status SATURATED), the number of steps whose
+sent command leaves the rotor envelope (:func:`quad_fmu.metrics.envelope_violations`,
+whatever rotor_limits is), the RMSE after the first 3 s, and diverged or not
 (:func:`quad_fmu.metrics.tracking_metrics`).
 """
 from __future__ import annotations
@@ -29,14 +33,20 @@ import numpy as np
 
 from quad_fmu.baselines import CascadedPID, HoverLQR
 from quad_fmu.controller import Status
-from quad_fmu.metrics import tracking_metrics
+from quad_fmu.metrics import envelope_violations, tracking_metrics
 from quad_fmu.names import OUTPUT_NAMES, REFERENCE_NAMES
-from quad_fmu.scenarios import SCENARIOS, Scenario
+from quad_fmu.scenarios import SCENARIOS, Scenario, with_variant
 
 
 def _rhc(model: str, literal: bool = False) -> Callable[[Scenario], object]:
     def make(sc: Scenario):
         return sc.with_overrides(model=model, literal=literal).make_controller()
+    return make
+
+
+def _variant(name: str) -> Callable[[Scenario], object]:
+    def make(sc: Scenario):
+        return with_variant(sc, name).make_controller()
     return make
 
 
@@ -55,6 +65,7 @@ CONTROLLERS: dict[str, Callable[[Scenario], object]] = {
     "RHC BL2": _rhc("BL2"),
     "RHC SDC": _rhc("SDC"),
     "RHC BL1 literal": _rhc("BL1", literal=True),
+    "RHC tuned": _variant("tuned"),
     "HoverLQR": _lqr,
     "CascadedPID": _pid,
 }
@@ -72,6 +83,8 @@ def run_cell(sc: Scenario, controller_name: str) -> tuple[dict, np.ndarray]:
     m = tracking_metrics(result, sc.ref.steps, stop=sc.stop)
     cell = {
         "rmse": m.rmse,
+        "rmse_steady": m.rmse_steady,
+        "outside_envelope": envelope_violations(result, sc.controller_params),
         "max_position_error": m.max_position_error,
         "settling_time": m.settling_time,
         "held": int(result["held_steps"][-1]),

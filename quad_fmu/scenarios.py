@@ -23,6 +23,7 @@ from .plant import DEFAULT_MAX_STEP, Actuator, Plant
 from .references import Reference, reference
 from .closed_loop import check_algorithm, check_timing
 from .simulate import simulate
+from .weights import tuned_weights
 
 
 @dataclass(frozen=True)
@@ -64,6 +65,14 @@ class Scenario:
     rotor_fraction : tuple of 4 floats
         Fraction of w_max each of the plant's rotors reaches (a weak rotor);
         the controller is not told.
+    weights : {"paper", "tuned"}
+        "paper": Q and R are ``q`` and ``r``; "tuned": both come from
+        :func:`quad_fmu.weights.tuned_weights` for the controller's vehicle.
+    feedforward, observer_gain, integral_gain, thrust_floor, limiter, governor
+        The controller's additions beyond the paper (all off by default;
+        :class:`~quad_fmu.controller.RecedingHorizonController`). The
+        variants of :data:`VARIANTS` switch them on together
+        (:func:`with_variant`).
     """
 
     name: str
@@ -85,8 +94,17 @@ class Scenario:
     sensor: SensorModel | None = None
     w_max: float | None = None
     rotor_fraction: tuple = (1.0,) * N_INPUTS
+    weights: str = "paper"
+    feedforward: bool = False
+    observer_gain: float = 0.0
+    integral_gain: float = 0.0
+    thrust_floor: float = 0.0
+    limiter: bool = False
+    governor: bool = False
 
     def __post_init__(self) -> None:
+        if self.weights not in ("paper", "tuned"):
+            raise ParameterError(f"weights must be 'paper' or 'tuned', got {self.weights!r}")
         if self.model not in MODELS:
             raise ParameterError(f"model must be one of {', '.join(MODELS)}, got {self.model!r}")
         check_algorithm(self.algorithm)
@@ -131,10 +149,23 @@ class Scenario:
                 raise ParameterError(f"unknown scenario field {k!r}")
         return replace(self, **{k: v for k, v in changes.items() if v is not None})
 
+    @property
+    def weight_diagonals(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, r): the diagonals of Q and R the controller uses."""
+        if self.weights == "tuned":
+            w = tuned_weights(self.controller_params)
+            return w.q, w.r
+        return np.asarray(self.q, dtype=float), np.asarray(self.r, dtype=float)
+
     def make_controller(self) -> RecedingHorizonController:
+        q, r = self.weight_diagonals
         return RecedingHorizonController(
-            self.controller_params, self.model, np.diag(self.q), np.diag(self.r),
-            rotor_limits=self.rotor_limits, literal=self.literal)
+            self.controller_params, self.model, np.diag(q), np.diag(r),
+            rotor_limits=self.rotor_limits, literal=self.literal, delta=self.delta,
+            feedforward=self.feedforward, observer_gain=self.observer_gain,
+            integral_gain=self.integral_gain,
+            computation_delay=self.algorithm == "jacobi", thrust_floor=self.thrust_floor,
+            limiter=self.limiter, governor=self.governor)
 
     def make_plant(self, max_step: float = DEFAULT_MAX_STEP) -> Plant:
         p = self.plant_params
@@ -170,6 +201,31 @@ _SCENARIOS = (
              "the rotors)", rotor_limits=True, r=(1.0, 1000.0, 1000.0, 1000.0)),
 )
 SCENARIOS: dict[str, Scenario] = {s.name: s for s in _SCENARIOS}
+
+
+#: The controller's additions at the settings of the bench (docs section 12).
+ADDITIONS = {"feedforward": True, "observer_gain": 0.1, "thrust_floor": 0.2,
+             "limiter": True, "governor": True}
+
+#: Named controller variants: scenario changes that switch the additions on.
+#: ``"additions"`` keeps the scenario's weights (e.g. the paper's Q = I, R = I);
+#: ``"tuned"`` adds the tuned weights (:func:`quad_fmu.weights.tuned_weights`);
+#: ``"tuned-integral"`` is ``"tuned"`` with integral action instead of the observer.
+VARIANTS: dict[str, dict] = {
+    "additions": dict(ADDITIONS),
+    "tuned": {**ADDITIONS, "weights": "tuned"},
+    "tuned-integral": {**ADDITIONS, "weights": "tuned", "observer_gain": 0.0,
+                       "integral_gain": 1.0},
+}
+
+
+def with_variant(sc: Scenario, name: str) -> Scenario:
+    """The scenario with the named controller variant of :data:`VARIANTS`."""
+    try:
+        changes = VARIANTS[name]
+    except KeyError:
+        raise ScenarioError(f"unknown variant {name!r}; known: {', '.join(VARIANTS)}") from None
+    return replace(sc, **changes)
 
 
 def scenario(name: str) -> Scenario:
