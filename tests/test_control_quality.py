@@ -1,0 +1,281 @@
+"""The controller's additions beyond the paper (docs section 12), each on its own, and
+the bench numbers they reach. Each test fails when its addition is removed or broken."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.linalg import solve_continuous_are
+
+from quad_fmu.controller import RecedingHorizonController, Status
+from quad_fmu.disturbances import ConstantWind
+from quad_fmu.dynamics import hover_input, hover_state
+from quad_fmu.governor import largest_fraction, predict_rotor_squares
+from quad_fmu.linear_models import bl1
+from quad_fmu.metrics import envelope_violations, tracking_metrics
+from quad_fmu.params import LUUKKONEN2011, VCCA2015
+from quad_fmu.reference_rates import ReferenceDifferentiator
+from quad_fmu.rotor_map import desaturate, mixer, rotor_squares
+from quad_fmu.scenarios import SCENARIOS, with_variant
+from quad_fmu.weights import chain_weights, even_part, pair, tuned_weights
+
+
+def position_rmse(rmse: dict) -> float:
+    return math.sqrt(rmse["x"] ** 2 + rmse["y"] ** 2 + rmse["z"] ** 2)
+
+
+# --- 1. weights ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("params", [VCCA2015, LUUKKONEN2011], ids=["vcca2015", "luukkonen2011"])
+def test_tuned_weights_place_the_hover_poles_on_both_vehicles(params):
+    w = tuned_weights(params)
+    A, B, _ = bl1(hover_state(), hover_input(params), params)
+    L = solve_continuous_are(A, B, np.diag(w.q), np.diag(w.r))
+    K = np.linalg.solve(np.diag(w.r), B.T @ L)
+    got = np.linalg.eigvals(A - B @ K)
+    want = np.concatenate(list(w.poles.values()))
+    for pole in want:                              # each target pole is a closed-loop pole
+        assert np.min(np.abs(got - pole)) < 1e-6 * abs(pole)
+    for pole in got:
+        assert np.min(np.abs(want - pole)) < 1e-6 * abs(pole)
+    # The chosen frequencies and damping ratios.
+    for chain, wn, zeta in (("z", 5.3, 0.75), ("psi", 5.2, 0.75)):
+        p = w.poles[chain][0]
+        assert abs(p) == pytest.approx(wn, rel=1e-9)
+        assert -p.real / abs(p) == pytest.approx(zeta, rel=1e-9)
+
+
+def test_double_integrator_closed_form():
+    w, zeta, r = 3.0, 0.8, 0.5
+    q = chain_weights(pair(w, zeta), r)
+    assert q[0] == pytest.approx(r * w ** 4)
+    assert q[1] == pytest.approx(2 * r * w ** 2 * (2 * zeta ** 2 - 1))
+    # D(s) D(-s) of a Butterworth pair has no middle term: q_v would be 0.
+    assert even_part(pair(1.0, 1 / math.sqrt(2)))[1] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_tuned_weights_differ_per_vehicle_but_r_is_the_papers():
+    a, b = tuned_weights(VCCA2015), tuned_weights(LUUKKONEN2011)
+    np.testing.assert_allclose(a.r, 1.0)
+    assert not np.allclose(a.q, b.q)
+
+
+# --- 2. reference feedforward ----------------------------------------------------------
+
+def test_differentiator_ramp_exact_and_step_is_a_step():
+    d = ReferenceDifferentiator(0.01)
+    rates = [d.update(np.array((0.3 * k * 0.01, 0.0, 1.0, -0.2 * k * 0.01)))
+             for k in range(5)]
+    np.testing.assert_allclose(rates[-1][0], (0.3, 0.0, 0.0, -0.2), rtol=1e-9)
+    np.testing.assert_allclose(rates[-1][1], 0.0, atol=1e-9)
+    rate, accel = d.update(np.array((1.0, 0.0, 1.0, -0.01)))     # x jumps: a step
+    assert rate[0] == 0.0 and accel[0] == 0.0
+    assert rate[3] == pytest.approx(-0.2)
+    rate, accel = d.update(np.array((1.0, 0.0, 1.0, -0.012)))
+    assert rate[0] == 0.0 and accel[0] == 0.0                    # no kick after the step
+
+
+def test_differentiator_quadratic_acceleration():
+    d = ReferenceDifferentiator(0.01)
+    for k in range(4):
+        rate, accel = d.update(np.array((0.5 * 2.0 * (k * 0.01) ** 2, 0, 0, 0)))
+    assert accel[0] == pytest.approx(2.0, rel=1e-6)
+
+
+def _circle(**changes):
+    sc = dataclasses.replace(SCENARIOS["circle"], weights="tuned", **changes)
+    res = sc.simulate()
+    return sc, res, tracking_metrics(res, stop=sc.stop)
+
+
+def test_feedforward_removes_the_circle_lag():
+    _, _, without = _circle()
+    _, _, with_ff = _circle(feedforward=True)
+    lag_without = position_rmse(without.rmse_steady)
+    lag_with = position_rmse(with_ff.rmse_steady)
+    assert lag_with < lag_without / 10, (lag_without, lag_with)
+
+
+def test_explicit_reference_derivatives_are_used():
+    c = RecedingHorizonController(VCCA2015, feedforward=True)
+    x = np.zeros(12)
+    y = np.array((0.0, 0.0, 0.0, 0.0))
+    u_rest = c.step(x, y).u.copy()
+    c.reset()
+    u_moving = c.step(x, y, y_ref_rate=np.array((1.0, 0, 0, 0)),
+                      y_ref_accel=np.array((0, 0, 0.5, 0))).u
+    assert u_moving[0] > u_rest[0]                # thrust for the upward acceleration
+    assert not np.allclose(u_moving, u_rest)
+
+
+# --- 3. disturbance observer and integral action --------------------------------------
+
+def _wind(**changes):
+    sc = dataclasses.replace(SCENARIOS["hover"], weights="tuned", stop=12.0,
+                             force=ConstantWind((0.05, -0.03, 0.0), start=2.0), **changes)
+    c = sc.make_controller()
+    res = sc.simulate(controller=c)
+    return c, res
+
+
+def test_observer_estimates_a_constant_wind_and_the_offset_vanishes():
+    c, res = _wind(observer_gain=0.1)
+    m = VCCA2015.m
+    np.testing.assert_allclose(c.d_hat[[1, 3]] * m, (0.05, -0.03), rtol=0.03)
+    last = res[-100:]
+    assert np.max(np.abs(last["x"] - last["x_ref"])) < 1e-3
+    assert np.max(np.abs(last["y"] - last["y_ref"])) < 1e-3
+    _, off = _wind()                                       # without the observer
+    assert np.max(np.abs(off[-100:]["x"])) > 0.01          # the wind's offset
+
+
+def test_integral_action_removes_the_offset_more_slowly_than_the_observer():
+    _, off = _wind()
+    _, integ = _wind(integral_gain=1.0)
+    _, obs = _wind(observer_gain=0.1)
+    offset = np.max(np.abs(off[-100:]["x"]))
+    e_int = np.max(np.abs(integ[-100:]["x"]))
+    e_obs = np.max(np.abs(obs[-100:]["x"]))
+    assert e_int < 0.7 * offset               # the integrator is pulling the offset in
+    assert e_obs < 0.1 * e_int                # the observer has already removed it
+
+
+# --- 4. rotor limits ------------------------------------------------------------------
+
+def test_thrust_floor_bounds_the_linearization_thrust(monkeypatch):
+    seen = []
+    import quad_fmu.controller as ctrl_mod
+
+    c = RecedingHorizonController(VCCA2015, thrust_floor=0.3, rotor_limits=True)
+
+    def spy(x, u, p):
+        seen.append(u[0])
+        return bl1(x, u, p)
+
+    c._linearize = spy
+    c._last = ctrl_mod.ControlStep(np.zeros(4), np.zeros(4), Status.OK)   # a zero thrust
+    step = c.step(np.zeros(12), np.array((0, 0, 1.0, 0)))
+    assert seen[0] == pytest.approx(0.3 * VCCA2015.m * VCCA2015.g)
+    assert step.status is not Status.SINGULAR_F_HELD
+
+
+def test_priority_limiter_keeps_thrust_first_inside_the_envelope():
+    p = VCCA2015
+    top = p.max_rotor_speed ** 2
+    u = np.array((p.m * p.g, 0.5, -0.4, 0.3))                  # far outside
+    v = desaturate(u, p)
+    w2 = rotor_squares(v, p)
+    assert np.all(w2 >= -1e-9 * top) and np.all(w2 <= top * (1 + 1e-9))
+    assert v[0] == pytest.approx(u[0])                         # thrust kept
+    c = RecedingHorizonController(p, rotor_limits=True, limiter=True, thrust_floor=0.2)
+    step = c.step(np.zeros(12), np.array((3.0, 0, 0, 0)))
+    assert step.u[0] == pytest.approx(p.m * p.g, rel=0.2)
+
+
+def test_governor_ratio_test_by_hand():
+    top = 4.0
+    a = np.array([[1.0, 2.0], [3.0, 1.0]])
+    b = np.array([[1.0, 4.0], [-2.0, 0.0]])
+    # limits: 1 + k <= 4 (k<=3), 2 + 4k <= 4 (k <= 0.5), 3 - 2k >= 0 (k <= 1.5)
+    assert largest_fraction(a, b, top) == pytest.approx(0.5)
+    assert largest_fraction(a, 0.1 * b, top) == 1.0           # fits: kappa = 1
+    k = largest_fraction(a, b, top)
+    assert np.all(a + k * b <= top + 1e-12) and np.all(a + k * b >= -1e-12)
+
+
+def test_governor_prediction_is_the_linear_closed_loop():
+    p = VCCA2015
+    A, B, _ = bl1(hover_state(), hover_input(p), p)
+    L = solve_continuous_are(A, B, np.eye(12), np.eye(4))
+    K = B.T @ L
+    from scipy.linalg import expm
+    z0 = np.zeros(12); z0[0] = 0.3
+    X = np.zeros(12); X[2] = 1.0
+    U = np.zeros(4)
+    M_inv = rotor_squares(np.eye(4), p)
+    Phi = expm((A - B @ K) * 0.1)
+    a, b = predict_rotor_squares(Phi, K, M_inv, z0, hover_input(p), X, U, 5)
+    for j in range(6):
+        z = expm((A - B @ K) * 0.1 * j) @ (z0 - 0.7 * X)
+        u = hover_input(p) + 0.7 * U - K @ z
+        np.testing.assert_allclose(a[j] + 0.7 * b[0, j], M_inv @ u, rtol=1e-8, atol=1e-6)
+
+
+def test_governor_keeps_the_first_command_inside_the_envelope():
+    p = VCCA2015
+    c = RecedingHorizonController(p, governor=True)
+    step = c.step(np.zeros(12), np.array((5.0, 0, 0, 0)))     # a far step
+    assert c.kappa < 1.0
+    w2 = rotor_squares(step.u, p)
+    top = p.max_rotor_speed ** 2
+    assert np.all(w2 >= -1e-6 * top) and np.all(w2 <= top * (1 + 1e-6))
+    c2 = RecedingHorizonController(p, governor=True)
+    c2.step(np.zeros(12), np.array((1e-4, 0, 0, 0)))            # a tiny one fits
+    assert c2.kappa == 1.0
+
+
+def test_additions_off_is_the_paper_bit_for_bit():
+    sc = SCENARIOS["vcca2015-fig3"].with_overrides(stop=2.0)
+    a = sc.simulate()
+    b = sc.simulate(controller=RecedingHorizonController(sc.controller_params, delta=0.02,
+                                                         computation_delay=False,
+                                                         limiter=False))
+    assert np.array_equal(a["u1"], b["u1"]) and np.array_equal(a["x"], b["x"])
+
+
+# --- 5. metrics -----------------------------------------------------------------------
+
+def test_envelope_count_and_steady_rmse():
+    sc = SCENARIOS["vcca2015-fig3"].with_overrides(stop=6.0)
+    res = sc.simulate()
+    m = tracking_metrics(res, sc.ref.steps, stop=sc.stop)
+    assert envelope_violations(res, sc.controller_params) == \
+        int(np.count_nonzero(res["status"] == Status.SATURATED))
+    assert set(m.rmse_steady) == set(m.rmse) and m.held == 0
+    late = res[res["time"] >= 3.0]
+    assert m.rmse_steady["x"] == pytest.approx(
+        float(np.sqrt(np.mean((late["x"] - late["x_ref"]) ** 2))))
+
+
+# --- targets --------------------------------------------------------------------------
+
+def _tuned(name):
+    sc = with_variant(SCENARIOS[name], "tuned")
+    res = sc.simulate()
+    return sc, res, tracking_metrics(res, sc.ref.steps, stop=sc.stop)
+
+
+def test_tuned_variant_targets_on_smooth_references():
+    """Measured (docs section 12): helix 0.028, yaw180 0.014, circle 0.111 (steady
+    3.3 mm), figure8 0.118, hover 0.144; the PID: 0.241, 0.231, 0.278, 0.333, 0.195."""
+    limits = {"helix": 0.03, "yaw180": 0.02, "circle": 0.12, "figure8": 0.12, "hover": 0.15,
+              "gust": 0.15}
+    pid = {"helix": 0.241, "yaw180": 0.231, "circle": 0.278, "figure8": 0.333,
+           "hover": 0.195, "gust": 0.258}
+    for name, limit in limits.items():
+        sc, res, m = _tuned(name)
+        assert not m.diverged and m.held == 0
+        assert position_rmse(m.rmse) <= limit, name
+        assert position_rmse(m.rmse) < pid[name], name
+    sc, res, m = _tuned("circle")
+    assert position_rmse(m.rmse_steady) <= 0.005
+    for name in ("hover", "circle"):
+        sc, res, _ = _tuned(name)
+        assert envelope_violations(res, sc.controller_params, after=3.0) == 0, name
+
+
+def test_rotor_limits_with_the_papers_weights_and_the_additions():
+    sc = with_variant(SCENARIOS["rotor-limits"], "additions")
+    res = sc.simulate()
+    m = tracking_metrics(res, sc.ref.steps, stop=sc.stop)
+    assert not m.diverged and m.held == 0
+    assert position_rmse(m.rmse) <= 0.42          # measured 0.404
+    assert envelope_violations(res, sc.controller_params) == 0
+
+
+def test_mass_mismatch_is_within_five_percent_of_the_nominal_steps():
+    _, _, nominal = _tuned("vcca2015-fig3")
+    _, _, mismatch = _tuned("mass-mismatch")
+    assert position_rmse(mismatch.rmse) <= 1.05 * position_rmse(nominal.rmse)
