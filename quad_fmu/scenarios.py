@@ -210,12 +210,15 @@ ADDITIONS = {"feedforward": True, "observer_gain": 0.1, "thrust_floor": 0.2,
 #: Named controller variants: scenario changes that switch the additions on.
 #: ``"additions"`` keeps the scenario's weights (e.g. the paper's Q = I, R = I);
 #: ``"tuned"`` adds the tuned weights (:func:`quad_fmu.weights.tuned_weights`);
-#: ``"tuned-integral"`` is ``"tuned"`` with integral action instead of the observer.
+#: ``"tuned-integral"`` is ``"tuned"`` with integral action instead of the observer;
+#: ``"tuned-no-governor"`` is ``"tuned"`` without the governor (commands may leave
+#: the rotor envelope: faster steps where the plant has no rotor limits).
 VARIANTS: dict[str, dict] = {
     "additions": dict(ADDITIONS),
     "tuned": {**ADDITIONS, "weights": "tuned"},
     "tuned-integral": {**ADDITIONS, "weights": "tuned", "observer_gain": 0.0,
                        "integral_gain": 1.0},
+    "tuned-no-governor": {**ADDITIONS, "weights": "tuned", "governor": False},
 }
 
 
