@@ -134,6 +134,42 @@ PLANT_VARIABLES: tuple[Var, ...] = (
                     "integrated in ceil(h / max_step) equal steps"),
 )
 
+#: The controller's additions beyond the paper (docs section 12); every start is the
+#: paper's behaviour (all off).
+ADDITION_VARIABLES: tuple[Var, ...] = (
+    Var("delta", "parameter", unit="s", start=0.01, min=0.0,
+        description="sampling period the additions below assume (the communication step)"),
+    Var("feedforward", "parameter", type="Boolean", start=False,
+        description="reference feedforward: the steady state follows the reference's "
+                    "velocity and acceleration (backward differences of the sampled "
+                    "reference); false: the paper's constant-reference steady state"),
+    Var("step_threshold", "parameter", unit="1", start=0.05, min=0.0,
+        description="per-sample reference jump [m or rad] the feedforward takes as a step, "
+                    "not a velocity (must be > 0)"),
+    Var("observer_gain", "parameter", unit="1", start=0.0, min=0.0, max=1.0,
+        description="disturbance-observer gain k: d_hat += k (x - x_hat)[rates] / delta "
+                    "(0: off, the paper)"),
+    Var("integral_gain", "parameter", unit="1", start=0.0, min=0.0,
+        description="integral action on the output error, in 1/s (0: off, the paper; "
+                    "the FMI unit table has no 1/s)"),
+    Var("computation_delay", "parameter", type="Boolean", start=True,
+        description="the observer's prediction applies the previous control over the step "
+                    "(true: jacobi master) or the new one (false: gauss-seidel)"),
+    Var("thrust_floor", "parameter", unit="1", start=0.0, min=0.0, max=1.0,
+        description="the linearization thrust is at least this fraction of m g (0: the paper)"),
+    Var("limiter", "parameter", type="Boolean", start=False,
+        description="with rotor limits: priority limiter (thrust, roll/pitch, yaw) instead "
+                    "of clipping each rotor"),
+    Var("governor", "parameter", type="Boolean", start=False,
+        description="reference governor keeping the predicted rotor speeds in [0, w_max]"),
+    Var("governor_horizon", "parameter", unit="s", start=1.0, min=0.0,
+        description="prediction horizon of the reference governor (must be > 0)"),
+    Var("governor_points", "parameter", type="Integer", start=20, min=1,
+        description="sampled times of the governor's prediction over its horizon"),
+)
+ADDITION_NAMES = tuple(v.name for v in ADDITION_VARIABLES)
+_ADDITION_DEFAULTS = {v.name: v.start for v in ADDITION_VARIABLES}
+
 CONTROLLER_VARIABLES: tuple[Var, ...] = (
     *(Var(name, "input", unit=unit, start=0.0, description=f"measured {text}")
       for name, unit, text in zip(STATE_NAMES, STATE_UNITS, STATE_DESCRIPTIONS)),
@@ -167,6 +203,7 @@ CONTROLLER_VARIABLES: tuple[Var, ...] = (
         + " (also sets status SATURATED); must exceed the hover rotor speed"),
     Var("literal", "parameter", type="Boolean", start=False,
         description="BL1 only: drop the affine term e, as the paper prints BL1"),
+    *ADDITION_VARIABLES,
     *_vehicle("controller's model: "),
 )
 
@@ -225,8 +262,17 @@ def plant_outputs(plant: Plant) -> dict:
 
 def controller_parameters(params: VehicleParams = VCCA2015, *, model: str = "BL1",
                           q=(1.0,) * len(STATE_NAMES), r=(1.0,) * len(INPUT_NAMES),
-                          rotor_limits: bool = False, literal: bool = False) -> dict:
-    """The controller FMU's parameter values, by variable name, for these settings."""
+                          rotor_limits: bool = False, literal: bool = False,
+                          **additions) -> dict:
+    """The controller FMU's parameter values, by variable name, for these settings.
+
+    ``additions``: values of :data:`ADDITION_VARIABLES` by name (``feedforward=True``,
+    ``observer_gain=0.1``, ...), the paper's behaviour where not given.
+    """
+    unknown = set(additions) - set(ADDITION_NAMES)
+    if unknown:
+        raise ParameterError(f"unknown controller parameters {sorted(unknown)}; "
+                             f"known: {', '.join(ADDITION_NAMES)}")
     if model not in _MODEL_BY_NAME:
         raise ParameterError(f"model must be one of {', '.join(_MODEL_BY_NAME)}, "
                              f"got {model!r}")
@@ -235,6 +281,10 @@ def controller_parameters(params: VehicleParams = VCCA2015, *, model: str = "BL1
                   literal=bool(literal))
     values.update({n: float(v) for n, v in zip(Q_NAMES, q)})
     values.update({n: float(v) for n, v in zip(R_NAMES, r)})
+    for name, default in _ADDITION_DEFAULTS.items():
+        value = additions.get(name, default)
+        values[name] = (bool(value) if isinstance(default, bool)
+                        else int(value) if isinstance(default, int) else float(value))
     return values
 
 
@@ -251,7 +301,8 @@ def build_controller(values: dict) -> RecedingHorizonController:
     return RecedingHorizonController(
         params, MODEL_CODES[code], np.array([values[n] for n in Q_NAMES]),
         np.array([values[n] for n in R_NAMES]), rotor_limits=values["rotor_limits"],
-        literal=values["literal"])
+        literal=values["literal"],
+        **{n: values.get(n, default) for n, default in _ADDITION_DEFAULTS.items()})
 
 
 def controller_outputs(controller: RecedingHorizonController) -> dict:

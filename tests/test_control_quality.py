@@ -279,3 +279,43 @@ def test_mass_mismatch_is_within_five_percent_of_the_nominal_steps():
     _, _, nominal = _tuned("vcca2015-fig3")
     _, _, mismatch = _tuned("mass-mismatch")
     assert position_rmse(mismatch.rmse) <= 1.05 * position_rmse(nominal.rmse)
+
+
+def test_fmu_parameters_build_the_tuned_controller():
+    """The controller FMU's parameters carry the additions: the controller it builds
+    steps as the in-process one, differentiator and observer state included."""
+    from fmu_src import variables as V
+    sc = with_variant(SCENARIOS["circle"], "tuned")
+    q, r = sc.weight_diagonals
+    values = V.controller_parameters(
+        sc.controller_params, model=sc.model, q=q, r=r, rotor_limits=sc.rotor_limits,
+        delta=sc.delta, feedforward=sc.feedforward, observer_gain=sc.observer_gain,
+        thrust_floor=sc.thrust_floor, limiter=sc.limiter, governor=sc.governor)
+    a, b = V.build_controller(values), sc.make_controller()
+    x = np.zeros(12)
+    for k in range(5):
+        y_ref = sc.ref(k * sc.delta)
+        np.testing.assert_array_equal(a.step(x, y_ref).u, b.step(x, y_ref).u)
+    with pytest.raises(Exception, match="unknown controller parameters"):
+        V.controller_parameters(feedforwrd=True)
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("name", ["circle", "rotor-limits"])
+def test_tuned_controller_through_the_fmu_is_the_in_process_one(built_fmus, name):
+    """The differentiator, the observer and the governor live in the library, so the
+    controller FMU given the additions' parameters flies the in-process trajectory."""
+    from fmu_src import variables as V
+    from quad_fmu.fmi.master import CoSimulation
+    sc = with_variant(SCENARIOS[name], "tuned").with_overrides(stop=4.0)
+    q, r = sc.weight_diagonals
+    extra = V.controller_parameters(
+        sc.controller_params, model=sc.model, q=q, r=r, rotor_limits=sc.rotor_limits,
+        delta=sc.delta, feedforward=sc.feedforward, observer_gain=sc.observer_gain,
+        thrust_floor=sc.thrust_floor, limiter=sc.limiter, governor=sc.governor)
+    with CoSimulation(built_fmus["plant"], built_fmus["controller"]) as cs:
+        run = cs.run(sc, controller_parameters_extra=extra)
+    ref = sc.simulate()
+    assert len(run.result) == len(ref)
+    for col in ("x", "y", "z", "psi", "u1", "u2", "u3", "u4"):
+        np.testing.assert_allclose(run.result[col], ref[col], rtol=0, atol=1e-9, err_msg=col)
