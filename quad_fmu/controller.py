@@ -44,7 +44,7 @@ from .checks import finite_vector, weight_matrix
 from .dynamics import hover_input
 from .rotor_map import desaturate, rotor_speeds_from_u, u_from_rotor_speeds
 from .errors import ParameterError
-from .governor import closed_loop_transition, governor_fractions, predict_rotor_squares
+from .governor import closed_loop_transition, largest_fraction, predict_rotor_squares
 from .linear_models import MODELS, bl1, output_matrix
 from .names import N_INPUTS, N_OUTPUTS, N_STATES, OUTPUT_STATES, REFERENCE_NAMES, STATE_NAMES
 from .names import State as S
@@ -478,7 +478,7 @@ class RecedingHorizonController:
             x_s0, u_s0 = steady[:N_STATES], steady[N_STATES:]
             X, U = change[:N_STATES], change[N_STATES:]
             a, b = predict_rotor_squares(Phi, K, self._M_inv, x - x_s0, u_s0, X, U, n)
-            kappa = float(governor_fractions(a, b, self._top)[0])   # one common kappa
+            kappa = largest_fraction(a, b[0], self._top)      # one common kappa
             self.kappa = kappa
             self.r_c = r_c + kappa * gap
             steady = steady + kappa * change[:, 0]

@@ -84,14 +84,19 @@ def predict_rotor_squares(Phi: np.ndarray, K: np.ndarray, M_inv: np.ndarray,
     """
     X = X.reshape(X.shape[0], -1)
     U = U.reshape(U.shape[0], -1)
-    m = X.shape[1]
-    V = np.empty((n + 1, z0.shape[0], 1 + m))
-    v = np.column_stack((z0, -X))             # z(t) = Phi^j (z0 - X kappa)
-    for j in range(n + 1):
-        V[j] = v
-        v = Phi @ v
-    W = M_inv @ (np.column_stack((u_s0, U)) - K @ V)     # (n+1, 4, 1+m): rotor squares
-    return W[:, :, 0], np.moveaxis(W[:, :, 1:], 2, 0)
+    # Rows M^-1 K Phi^j for j = 0 .. n, by doubling: [S; S Phi^m] with Phi^m squared.
+    S = M_inv @ K
+    P = Phi
+    count = 1
+    while count < n + 1:
+        S = np.vstack((S, S @ P))
+        P = P @ P
+        count *= 2
+    S = S[:4 * (n + 1)]
+    W = S @ np.column_stack((z0, X))               # (4 (n+1), 1+m)
+    a = (M_inv @ u_s0)[None, :] - W[:, 0].reshape(n + 1, 4)
+    b = (M_inv @ U).T[:, None, :] + W[:, 1:].T.reshape(-1, n + 1, 4)
+    return a, b
 
 
 def governor_fractions(a: np.ndarray, b: np.ndarray, top) -> np.ndarray:
