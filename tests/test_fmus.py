@@ -162,8 +162,15 @@ def test_controller_variables_names_units_and_defaults(fmus):
     assert by_causality(md, "output") == list(CONTROLLER_OUTPUTS)
     q = [f"q{i}" for i in range(1, 13)]
     r = [f"r{i}" for i in range(1, 5)]
+    additions = ["delta", "feedforward", "step_threshold", "observer_gain", "integral_gain",
+                 "computation_delay", "thrust_floor", "limiter", "governor",
+                 "governor_horizon", "governor_points"]
     assert set(by_causality(md, "parameter")) == {"model", *q, *r, "rotor_limits", "w_max",
-                                                  "literal", *VEHICLE}
+                                                  "literal", *VEHICLE, *additions}
+    # The additions beyond the paper start off (docs section 12).
+    assert [v[n].start for n in ("feedforward", "limiter", "governor")] == ["false"] * 3
+    assert [float(v[n].start) for n in ("observer_gain", "integral_gain", "thrust_floor")] \
+        == [0.0] * 3
     assert [v[n].unit for n in STATE_NAMES] == list(STATE_UNITS)
     assert [v[n].unit for n in REFERENCE_NAMES] == list(OUTPUT_UNITS) == ["m", "m", "m", "rad"]
     assert [v[n].unit for n in INPUT_NAMES] == list(INPUT_UNITS)
