@@ -1,0 +1,119 @@
+"""A reference governor that keeps the predicted rotor speeds inside their envelope.
+
+The paper's open problem is to respect the input constraints u in U. Instead of
+changing Q and R step by step, the governor changes the reference the controller
+is given. Each step, with the linear model (A, B, e) and the gain K of this step,
+the controller's reference r_c moves toward the true reference r by the largest
+fraction kappa in [0, 1],
+
+    r_c <- r_c + kappa (r - r_c),
+
+for which the predicted linear closed loop keeps every squared rotor speed in
+[0, w_max^2] over a horizon T. The steady state is linear in the reference, so
+with [x_s0; u_s0] the steady state for r_c and [X; U] the change of the steady
+state per unit of (r - r_c) (F [X; U] = [0; r - r_c]), the prediction is
+
+    z(t)   = exp((A - B K) t) (x_k - x_s0 - kappa X)
+    u(t)   = u_s0 + kappa U - K z(t)
+    w^2(t) = M^-1 u(t) = a(t) + kappa b(t),
+
+affine in kappa. :func:`largest_fraction` finds the largest kappa with
+0 <= a_j + kappa b_j <= w_max^2 at every sampled time t_j = j T / N,
+j = 0 .. N (j = 0 is the command sent now), by a ratio test: no QP. A
+constraint that kappa = 0 already violates does not forbid kappa > 0 when
+kappa moves it toward the envelope; when it moves it away, kappa = 0.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def largest_fraction(a: np.ndarray, b: np.ndarray, top) -> float:
+    """Largest kappa in [0, 1] with 0 <= a + kappa b <= top (elementwise; module docstring).
+
+    Parameters
+    ----------
+    a, b : arrays of the same shape
+        The prediction at kappa = 0 and its change per unit kappa.
+    top : float or array broadcasting to a
+        Upper bound (w_max^2); the lower bound is 0.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    room = np.where(b > 0.0, top - a, a)          # distance to the bound b moves toward
+    speed = np.abs(b)
+    moving = speed > 0.0
+    if np.any(moving & (room < 0.0)):             # already outside, and moving further out
+        return 0.0
+    if not moving.any():
+        return 1.0
+    kappa = float(np.min(room[moving] / speed[moving]))
+    return min(max(kappa, 0.0), 1.0)
+
+
+def closed_loop_transition(A: np.ndarray, B: np.ndarray, K: np.ndarray, h: float) -> np.ndarray:
+    """exp((A - B K) h): the closed loop's transition over one prediction interval.
+
+    Scaling and squaring with a degree-8 Taylor polynomial (relative error below
+    1e-9 after scaling the 1-norm to 1/2), a tenth of the cost of
+    ``scipy.linalg.expm`` at 12 x 12, which matters at one call per control step.
+    """
+    M = (A - B @ K) * h
+    norm = float(np.abs(M).sum(axis=0).max())
+    s = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
+    M = M / (2.0 ** s)
+    n = M.shape[0]
+    eye = np.eye(n)
+    T = eye + M / 8.0
+    for k in (7, 6, 5, 4, 3, 2, 1):
+        T = eye + (M @ T) / k
+    for _ in range(s):
+        T = T @ T
+    return T
+
+
+def predict_rotor_squares(Phi: np.ndarray, K: np.ndarray, M_inv: np.ndarray,
+                          z0: np.ndarray, u_s0: np.ndarray, X: np.ndarray, U: np.ndarray,
+                          n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b): w^2(t_j) = a_j + sum_i kappa_i b_j,i for j = 0 .. n.
+
+    z0 = x_k - x_s0; Phi = exp((A - B K) T / n); X (12, m), U (4, m): the steady
+    state's change per reference component moved (m columns, one per output;
+    a single column for one common kappa). Returns a (n + 1, 4) and
+    b (m, n + 1, 4).
+    """
+    X = X.reshape(X.shape[0], -1)
+    U = U.reshape(U.shape[0], -1)
+    # Rows M^-1 K Phi^j for j = 0 .. n, by doubling: [S; S Phi^m] with Phi^m squared.
+    S = M_inv @ K
+    P = Phi
+    count = 1
+    while count < n + 1:
+        S = np.vstack((S, S @ P))
+        P = P @ P
+        count *= 2
+    S = S[:4 * (n + 1)]
+    W = S @ np.column_stack((z0, X))               # (4 (n+1), 1+m)
+    a = (M_inv @ u_s0)[None, :] - W[:, 0].reshape(n + 1, 4)
+    b = (M_inv @ U).T[:, None, :] + W[:, 1:].T.reshape(-1, n + 1, 4)
+    return a, b
+
+
+def governor_fractions(a: np.ndarray, b: np.ndarray, top) -> np.ndarray:
+    """One fraction per column of b, greedily in order (the controller uses one column:
+    a common kappa for the whole reference move; one per output was measured
+    worse on the bench, docs section 12).
+
+    kappa_i = :func:`largest_fraction` (a + sum_(l<i) kappa_l b_l, b_i, top): a
+    ratio test per component, so that a component whose move is blocked does not
+    hold the others back. Each kappa_i in [0, 1], and the prediction with all of
+    them, a + sum_i kappa_i b_i, stays inside [0, top] wherever a did.
+    """
+    kappa = np.zeros(b.shape[0])
+    base = np.array(a, dtype=float)
+    for i in range(b.shape[0]):
+        if not np.isfinite(b[i]).all():
+            continue
+        kappa[i] = largest_fraction(base, b[i], top)
+        base = base + kappa[i] * b[i]
+    return kappa
