@@ -149,9 +149,8 @@ ADDITION_VARIABLES: tuple[Var, ...] = (
     Var("observer_gain", "parameter", unit="1", start=0.0, min=0.0, max=1.0,
         description="disturbance-observer gain k: d_hat += k (x - x_hat)[rates] / delta "
                     "(0: off, the paper)"),
-    Var("integral_gain", "parameter", unit="1", start=0.0, min=0.0,
-        description="integral action on the output error, in 1/s (0: off, the paper; "
-                    "the FMI unit table has no 1/s)"),
+    Var("integral_gain", "parameter", unit="1/s", start=0.0, min=0.0,
+        description="integral action on the output error (0: off, the paper)"),
     Var("computation_delay", "parameter", type="Boolean", start=True,
         description="the observer's prediction applies the previous control over the step "
                     "(true: jacobi master) or the new one (false: gauss-seidel)"),

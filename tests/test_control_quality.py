@@ -293,7 +293,7 @@ def test_mass_mismatch_is_within_five_percent_of_the_nominal_steps():
 def test_fmu_parameters_build_the_tuned_controller():
     """The controller FMU's parameters carry the additions: the controller it builds
     steps as the in-process one, differentiator and observer state included."""
-    from fmu_src import variables as V
+    from quad_fmu.fmi.slaves import variables as V
     sc = with_variant(SCENARIOS["circle"], "tuned")
     q, r = sc.weight_diagonals
     values = V.controller_parameters(
@@ -314,16 +314,10 @@ def test_fmu_parameters_build_the_tuned_controller():
 def test_tuned_controller_through_the_fmu_is_the_in_process_one(built_fmus, name):
     """The differentiator, the observer and the governor live in the library, so the
     controller FMU given the additions' parameters flies the in-process trajectory."""
-    from fmu_src import variables as V
     from quad_fmu.fmi.master import CoSimulation
     sc = with_variant(SCENARIOS[name], "tuned").with_overrides(stop=4.0)
-    q, r = sc.weight_diagonals
-    extra = V.controller_parameters(
-        sc.controller_params, model=sc.model, q=q, r=r, rotor_limits=sc.rotor_limits,
-        delta=sc.delta, feedforward=sc.feedforward, observer_gain=sc.observer_gain,
-        thrust_floor=sc.thrust_floor, limiter=sc.limiter, governor=sc.governor)
     with CoSimulation(built_fmus["plant"], built_fmus["controller"]) as cs:
-        run = cs.run(sc, controller_parameters_extra=extra)
+        run = cs.run(sc)           # the master maps the scenario's additions and weights
     ref = sc.simulate()
     assert len(run.result) == len(ref)
     for col in ("x", "y", "z", "psi", "u1", "u2", "u3", "u4"):

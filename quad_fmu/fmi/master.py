@@ -63,10 +63,17 @@ def scenario_plant_parameters(sc: Scenario) -> dict:
                             x0=sc.x0)
 
 
-def scenario_controller_parameters(sc: Scenario) -> dict:
-    """The controller FMU's parameters for a scenario, by variable name."""
-    return controller_parameters(sc.controller_params, model=sc.model, q=sc.q, r=sc.r,
-                                 rotor_limits=sc.rotor_limits, literal=sc.literal)
+def scenario_controller_parameters(sc: Scenario, algorithm: str | None = None) -> dict:
+    """The controller FMU's parameters for a scenario (run with ``algorithm``, the
+    scenario's if None), by variable name: what :meth:`Scenario.make_controller` builds."""
+    q, r = sc.weight_diagonals
+    algorithm = sc.algorithm if algorithm is None else algorithm
+    return controller_parameters(
+        sc.controller_params, model=sc.model, q=q, r=r, rotor_limits=sc.rotor_limits,
+        literal=sc.literal, delta=sc.delta, feedforward=sc.feedforward,
+        observer_gain=sc.observer_gain, integral_gain=sc.integral_gain,
+        computation_delay=algorithm == "jacobi", thrust_floor=sc.thrust_floor,
+        limiter=sc.limiter, governor=sc.governor)
 
 
 class _PlantUnit:
@@ -316,7 +323,7 @@ class CoSimulation:
                              f"has no inputs {', '.join(FORCE_NAMES)}")
         for fmu, parameters, extra in (
                 (p, scenario_plant_parameters(sc), plant_parameters_extra),
-                (c, scenario_controller_parameters(sc), controller_parameters_extra)):
+                (c, scenario_controller_parameters(sc, algorithm), controller_parameters_extra)):
             mark = fmu.logged
             try:
                 fmu.initialize(t0, {**parameters, **(extra or {})})
