@@ -37,6 +37,10 @@ class Scenario:
         :data:`quad_fmu.references.REFERENCES`.
     preset : str
         Vehicle of the plant (``vcca2015`` or ``luukkonen2011``).
+    plant_changes : dict
+        Vehicle parameters of the plant changed from its preset, e.g.
+        ``{"m": 0.06}`` (the controller believes them too unless
+        ``controller_changes`` says otherwise).
     controller_changes : dict
         Vehicle parameters the controller believes differently (model mismatch),
         e.g. ``{"m": 0.06}``.
@@ -70,6 +74,7 @@ class Scenario:
     description: str
     reference: str | Reference = "steps"
     preset: str = "vcca2015"
+    plant_changes: dict = field(default_factory=dict)
     controller_changes: dict = field(default_factory=dict)
     model: str = "BL1"
     q: tuple = (1.0,) * N_STATES
@@ -109,6 +114,8 @@ class Scenario:
     @property
     def plant_params(self) -> VehicleParams:
         p = preset(self.preset)
+        if self.plant_changes:
+            p = p.replace(**self.plant_changes)
         return p if self.w_max is None else p.replace(w_max=self.w_max)
 
     @property
