@@ -15,3 +15,191 @@ def test_plant_changes_reach_the_plant_and_its_fmu_parameters():
     sc = sc.with_overrides(controller_changes={"m": 0.05})
     assert scenario_controller_parameters(sc)["m"] == 0.05
     assert scenario_plant_parameters(sc)["m"] == 0.06
+
+
+# --- specs -------------------------------------------------------------------------------
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from quad_fmu.sweep import SweepSpecError, load_spec, parse_spec, read_results, run_sweep
+
+TIMING = ("wall_time_s", "load_time_s", "real_time_factor", "run_time_s", "worker")
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def _spec(parameters, **sweep):
+    return parse_spec({"sweep": {"scenario": "hover", "stop": 0.5, **sweep},
+                       "parameters": parameters})
+
+
+def _rows(table):
+    return [{k: v for k, v in r.items() if k not in TIMING} for r in table.to_pylist()]
+
+
+def test_a_spec_is_parsed_into_grid_and_random_dimensions_with_stable_run_ids():
+    params = {"plant": {"m": {"values": [0.9, 1.1], "scale": True}},
+              "q": {"start": 0.1, "stop": 10.0, "count": 3, "spacing": "log"},
+              "r1": {"distribution": "uniform", "low": 0.5, "high": 2.0}}
+    spec = _spec(params, samples=2, seed=4)
+    assert [(d.name, d.kind) for d in spec.dimensions] == [
+        ("plant.m", "grid"), ("q", "grid"), ("r1", "random")]
+    assert spec.dimensions[1].values == pytest.approx((0.1, 1.0, 10.0))
+    runs = spec.runs()
+    assert len(runs) == 2 * 3 * 2 and len({r.run_id for r in runs}) == len(runs)
+    assert [r.run_id for r in _spec(params, samples=2, seed=4).runs()] == \
+        [r.run_id for r in runs]
+    # common random numbers: the same draws at every grid point
+    assert {r.values["r1"] for r in runs} == set(spec.dimensions[2].values)
+    sc, kind = spec.scenario_for(runs[-1].values)
+    assert kind == "RHC" and sc.plant_params.m == pytest.approx(1.1 * 0.05)
+    assert sc.controller_params.m == pytest.approx(0.05)         # belief kept
+    assert sc.q[0] == 10.0 and sc.r[0] == runs[-1].values["r1"]
+
+
+@pytest.mark.parametrize("parameters, sweep, culprit", [
+    ({"plant.mass": {"values": [1.0]}}, {}, "plant.mass"),
+    ({"plant.m": {"values": []}}, {}, "empty values"),
+    ({"q": {"start": 1.0, "stop": 2.0, "count": 0}}, {}, "empty range"),
+    ({"q": {"start": 1.0, "stop": 1.0, "count": 3}}, {}, "empty range"),
+    ({"q": {"distribution": "cauchy", "low": 0, "high": 1}}, {"samples": 2}, "cauchy"),
+    ({"q": {"distribution": "normal", "mean": 1.0, "std": -1.0}}, {"samples": 2}, "std > 0"),
+    ({"q": {"distribution": "uniform", "low": 1.0}}, {"samples": 2}, "high"),
+    ({"q": {"distribution": "uniform", "low": 0.0, "high": 1.0}}, {}, "samples"),
+    ({"q": {"values": [1.0]}}, {"scenario": "hoover"}, "hoover"),
+    ({"q": {"values": [1.0]}}, {"faults": ["wind-storm"]}, "wind-storm"),
+    ({"fault": {"values": ["none", "icing"]}}, {}, "icing"),
+    ({"q": {"values": [1.0]}}, {"metrics": ["rmse.w"]}, "rmse.w"),
+    ({"controller": {"values": ["RHC", "HoverLQR"]}}, {}, "in process only"),
+    ({"model": {"values": ["BL3"]}}, {}, "BL3"),
+    ({"q": {"values": [1.0], "scale": True}}, {}, "scale"),
+])
+def test_a_bad_spec_is_refused_naming_the_culprit(parameters, sweep, culprit):
+    with pytest.raises(SweepSpecError, match=culprit.replace(">", ".")):
+        _spec(parameters, **sweep)
+
+
+def test_a_refused_spec_starts_no_run(tmp_path, capsys):
+    from quad_fmu.fmi.cli import main
+    spec = tmp_path / "bad.toml"
+    spec.write_text('[sweep]\nscenario = "hover"\n[parameters]\n"plant.m" = '
+                    '{ values = [1.0] }\n"plant.zz" = { values = [1.0] }\n')
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "0"]) == 2
+    assert "plant.zz" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_the_example_specs_parse():
+    mass = load_spec(EXAMPLES / "sweep-mass-inertia.toml")
+    assert mass.in_process and len(mass.runs()) == 7 * 7 * 3
+    qr = load_spec(EXAMPLES / "sweep-qr-tuning.toml")
+    assert not qr.in_process and len(qr.runs()) == qr.samples
+
+
+# --- runs --------------------------------------------------------------------------------
+
+SMALL = {"plant.m": {"values": [0.9, 1.2], "scale": True},
+         "controller": {"values": ["RHC", "HoverLQR"]},
+         "r1": {"distribution": "lognormal", "mean": 0.0, "sigma": 0.3}}
+
+
+def _small(**sweep):
+    return _spec(SMALL, samples=2, seed=1, in_process=True,
+                 metrics=["rmse", "max_position_error", "diverged"], **sweep)
+
+
+def test_a_sweep_in_process_and_on_a_two_worker_local_cluster_give_the_same_table(tmp_path):
+    spec = _small()
+    serial = run_sweep(spec, tmp_path / "serial", workers=0)
+    assert (serial.ran, serial.errors) == (8, 0)
+    dask = run_sweep(spec, tmp_path / "dask", workers=2)
+    assert dask.workers == 2 and dask.ran == 8
+    a, b = read_results(tmp_path / "serial"), read_results(tmp_path / "dask")
+    assert a.column_names == b.column_names
+    assert _rows(a) == _rows(b)
+    assert len({r["worker"] for r in b.to_pylist()}) >= 1
+    assert [r["index"] for r in a.to_pylist()] == list(range(8))
+    csv_rows = (tmp_path / "dask" / "results.csv").read_text().splitlines()
+    assert len(csv_rows) == 9
+
+
+def test_resume_runs_only_the_missing_runs_and_gives_the_uninterrupted_table(tmp_path):
+    spec = _small(batch_size=2)
+    part = run_sweep(spec, tmp_path / "r", workers=0, limit=3)
+    assert part.interrupted and part.ran == 3
+    first = {r["run_id"]: r["run_time_s"] for r in read_results(tmp_path / "r").to_pylist()}
+    with pytest.raises(SweepSpecError, match="--resume"):
+        run_sweep(spec, tmp_path / "r", workers=0)
+    rest = run_sweep(spec, tmp_path / "r", workers=0, resume=True)
+    assert (rest.skipped, rest.ran, rest.interrupted) == (3, 5, False)
+    final = read_results(tmp_path / "r")
+    for r in final.to_pylist():          # the first three were not run again
+        if r["run_id"] in first:
+            assert r["run_time_s"] == first[r["run_id"]]
+    run_sweep(spec, tmp_path / "whole", workers=0)
+    assert _rows(final) == _rows(read_results(tmp_path / "whole"))
+
+
+def test_resume_after_the_sweep_process_is_killed(tmp_path):
+    spec_path = tmp_path / "s.toml"
+    spec_path.write_text('[sweep]\nscenario = "hover"\nstop = 0.5\nin_process = true\n'
+                         'batch_size = 1\nmetrics = ["rmse"]\n[parameters]\n'
+                         'q = { start = 0.5, stop = 2.0, count = 10 }\n')
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "quad_fmu.fmi.cli", "sweep", str(spec_path),
+                             "--workers", "0", "--out", str(out), "--no-plots"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while len(list((out / "parts").glob("part-*.parquet"))) < 3 \
+            and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    kept = len(list((out / "parts").glob("part-*.parquet")))
+    assert 3 <= kept
+    spec = load_spec(spec_path)
+    rest = run_sweep(spec, out, workers=0, resume=True)
+    assert rest.skipped == kept and rest.ran == 10 - kept
+    run_sweep(spec, tmp_path / "whole", workers=0)
+    assert _rows(read_results(out)) == _rows(read_results(tmp_path / "whole"))
+
+
+def test_a_failing_run_becomes_a_row_and_the_sweep_goes_on(tmp_path):
+    spec = _spec({"plant.m": {"values": [1.0, -1.0, 1.1], "scale": True}}, in_process=True,
+                 metrics=["rmse.z"])
+    out = run_sweep(spec, tmp_path / "f", workers=0)
+    assert (out.ran, out.errors) == (3, 1)
+    rows = read_results(tmp_path / "f").to_pylist()
+    assert [r["status"] for r in rows] == ["ok", "error", "ok"]
+    assert "m must be positive" in rows[1]["error"] and rows[1]["rmse.z"] is None
+    assert rows[0]["rmse.z"] is not None and rows[0]["lost"] is False
+
+
+def test_plots_of_a_grid_and_of_random_parameters(tmp_path):
+    from quad_fmu.sweep import plot_sweep
+    spec = _small()
+    run_sweep(spec, tmp_path / "p", workers=0)
+    paths = plot_sweep(read_results(tmp_path / "p"), spec, tmp_path / "p")
+    assert {p.name for p in paths} == {"heatmap.png", "boxplots.png"}
+    assert all(p.stat().st_size > 0 for p in paths)
+
+
+@pytest.mark.integration
+def test_an_fmu_sweep_on_two_workers_matches_the_in_process_one(tmp_path, built_fmus):
+    params = {"plant.m": {"values": [0.9, 1.2], "scale": True}, "q": {"values": [1.0, 5.0]}}
+    fmu = _spec(params, metrics=["rmse", "max_position_error", "diverged"])
+    out = run_sweep(fmu, tmp_path / "fmu", workers=2, fmu_dir=built_fmus["plant"].parent)
+    assert (out.ran, out.errors) == (4, 0)
+    ip = _spec(params, metrics=["rmse", "max_position_error", "diverged"], in_process=True)
+    run_sweep(ip, tmp_path / "ip", workers=0)
+    a, b = read_results(tmp_path / "fmu").to_pylist(), read_results(tmp_path / "ip").to_pylist()
+    for ra, rb in zip(a, b):
+        assert ra["status"] == "ok" and ra["index"] == rb["index"]
+        for k in ("rmse.x", "rmse.z", "max_position_error"):
+            assert ra[k] == pytest.approx(rb[k], abs=1e-9)
+        assert ra["diverged"] == rb["diverged"]

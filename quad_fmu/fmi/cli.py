@@ -190,6 +190,38 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from ..sweep import load_spec, plot_sweep, run_sweep
+    from ..sweep.results import read_results
+    spec = load_spec(args.spec, in_process=True if args.in_process else None, fmus=args.fmus)
+    if not args.no_plots:
+        require("matplotlib", "plot", "quad-fmu sweep's figures (or pass --no-plots)")
+    require("pyarrow", "sweep", "quad-fmu sweep")
+    if not spec.in_process:
+        require("fmpy", "fmi", "quad-fmu sweep through the FMUs (or pass --in-process)")
+    out = Path(args.out) if args.out else Path("out") / "sweep" / spec.name
+    runs = spec.runs()
+    where = (f"the cluster at {args.scheduler}" if args.scheduler else "this process"
+             if args.workers == 0 else f"{args.workers or 'one worker a core'} local workers")
+    print(f"sweep {spec.name}: {len(runs)} runs of {spec.scenario} ({spec.runner}) on {where}"
+          f" -> {out}/", file=sys.stderr)
+    outcome = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
+                        resume=args.resume, fmu_dir=args.fmu_dir, limit=args.limit)
+    figures = [] if args.no_plots else plot_sweep(read_results(out), spec, out)
+    print(f"{outcome.ran} runs in {outcome.elapsed_s:.1f} s ({outcome.runs_per_s:.2f} runs/s, "
+          f"{outcome.workers} workers, {outcome.tasks} tasks of {outcome.batch_size}); "
+          f"{outcome.skipped} already done; {outcome.errors} failed, {outcome.lost} lost"
+          + (f"; scheduling overhead {100 * outcome.overhead_fraction:.1f} %"
+             if outcome.ran else ""))
+    print(f"results in {out}/: results.parquet, results.csv, sweep.json"
+          + "".join(f", {p.name}" for p in figures))
+    if outcome.interrupted:
+        print(f"quad-fmu: sweep not finished: {outcome.skipped + outcome.ran} of "
+              f"{outcome.planned} runs done; finish it with --resume", file=sys.stderr)
+        return 130
+    return 0
+
+
 def _bench_package():
     """The bench of the source checkout this package runs from (it is not installed)."""
     import importlib
@@ -237,6 +269,25 @@ def make_parser() -> argparse.ArgumentParser:
                    "or older than their sources)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("sweep", help="parameter sweep / Monte Carlo study on dask "
+                       "(a TOML spec, docs/sweeps.md)")
+    p.add_argument("spec", help="the sweep spec (TOML)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N", help="local dask worker processes "
+                       "(default: one a core; 0: serially in this process, no dask)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing dask scheduler, "
+                       "tcp://host:port")
+    p.add_argument("--out", help="results folder (default: out/sweep/NAME)")
+    p.add_argument("--in-process", action="store_true", help="run Scenario.simulate, no FMUs")
+    p.add_argument("--fmus", choices=["python", "native"], help="FMU kind (default: the "
+                   "spec's, else python; native: build/native/, not built yet)")
+    p.add_argument("--fmu-dir", help="where the FMUs are (default build/, build/native/)")
+    p.add_argument("--resume", action="store_true", help="run only the runs missing in --out")
+    p.add_argument("--limit", type=_count, metavar="N", help="run at most N of the missing "
+                   "runs (finish later with --resume)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=cmd_list)

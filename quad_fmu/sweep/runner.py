@@ -1,0 +1,321 @@
+"""Running a sweep: batches of runs on dask.distributed workers (or in this process),
+each worker loading the FMUs once, rows written as batches finish.
+
+- :func:`fmu_paths`: the two FMUs of a kind ("python": pythonfmu, built into
+  ``build/`` if missing or stale; "native": the C FMUs expected in
+  ``build/native/``, the same variables, nothing else changes).
+- :func:`run_batch`: what a worker executes: several runs, one row each; the
+  worker's :class:`~quad_fmu.fmi.master.CoSimulation` is cached per FMU pair for
+  the life of the worker process (:func:`cached_cosimulation`) and reset by
+  every ``run``; a failing run is a row with its error text.
+- :func:`run_sweep`: plan, skip what is done (``resume``), batch, submit to a
+  ``LocalCluster`` (one worker process a core, one thread each), or to the
+  cluster at ``scheduler``, or run serially here (``workers=0``), append rows
+  per finished batch (:class:`quad_fmu.sweep.results.ResultStore`), and time it.
+"""
+from __future__ import annotations
+
+import atexit
+import math
+import os
+import socket
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .results import ResultStore, flatten
+from .spec import ALWAYS, METRIC_TYPES, Run, SweepSpec, SweepSpecError
+
+PLANT_FILE = "QuadrotorPlant.fmu"
+CONTROLLER_FILE = "RHCController.fmu"
+#: Where each FMU kind lives by default (relative to the working folder).
+FMU_DIRS = {"python": Path("build"), "native": Path("build/native")}
+#: Aimed-for work per task [s]: dask's few milliseconds per task stay far below 5 %.
+TASK_SECONDS = 1.0
+#: Estimated cost of one communication step [s] (in process, through the FMUs).
+STEP_COST = {"in-process": 0.002, "fmu": 0.004}
+#: Tasks a worker should get at least (load balance, checkpoint granularity).
+TASKS_PER_WORKER = 4
+
+
+def fmu_paths(kind: str = "python", fmu_dir=None) -> tuple[Path, Path]:
+    """The plant and controller FMUs of a kind, absolute (workers load them by path:
+    on a remote cluster the same path must exist there)."""
+    folder = Path(fmu_dir) if fmu_dir is not None else FMU_DIRS[kind]
+    if kind == "python":
+        from ..fmi.cli import _ensure_fmus
+        plant, ctrl = _ensure_fmus(folder)
+    else:
+        plant, ctrl = folder / PLANT_FILE, folder / CONTROLLER_FILE
+        missing = [str(p) for p in (plant, ctrl) if not p.is_file()]
+        if missing:
+            raise SweepSpecError(f"{kind} FMUs not found: {', '.join(missing)} (build them, "
+                                 f"or use --fmus python)")
+    return plant.resolve(), ctrl.resolve()
+
+
+# --- on the worker -------------------------------------------------------------------
+
+_COSIMS: dict = {}
+
+
+def cached_cosimulation(plant_fmu, controller_fmu):
+    """This process's CoSimulation of the FMU pair, loaded on first use."""
+    key = (str(plant_fmu), str(controller_fmu))
+    cs = _COSIMS.get(key)
+    if cs is None:
+        from ..fmi.master import CoSimulation
+        cs = _COSIMS[key] = CoSimulation(*key)
+    return cs
+
+
+def drop_cosimulation(plant_fmu, controller_fmu) -> None:
+    """Close and forget the cached pair (after an FMU error: the next run reloads)."""
+    cs = _COSIMS.pop((str(plant_fmu), str(controller_fmu)), None)
+    if cs is not None:
+        try:
+            cs.close()
+        except Exception:
+            pass
+
+
+@atexit.register
+def close_cosimulations() -> None:
+    for key in list(_COSIMS):
+        drop_cosimulation(*key)
+
+
+@dataclass
+class _InProcessRun:
+    """What quad-fmu simulate's summary reads from a run, for an in-process one."""
+
+    algorithm: str
+    steps: int
+    wall_time: float
+    delta: float
+    load_time: float = 0.0
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.steps * self.delta / self.wall_time if self.wall_time > 0 else math.inf
+
+
+def _controller(kind: str, sc):
+    if kind == "RHC":
+        return None
+    from ..baselines import CascadedPID, HoverLQR
+    if kind == "HoverLQR":
+        return HoverLQR(sc.controller_params, np.diag(sc.q), np.diag(sc.r),
+                        rotor_limits=sc.rotor_limits)
+    return CascadedPID(sc.controller_params, sc.delta, rotor_limits=sc.rotor_limits)
+
+
+def run_one(spec: SweepSpec, run: Run, fmus: tuple | None) -> dict:
+    """One run as a row: parameters, the kept metrics, lost, times, error text."""
+    from ..fmi.cli import _summary
+    row = {"index": run.index, "run_id": run.run_id}
+    if spec.random:
+        row["sample"] = run.sample
+    row.update(run.values)
+    start = time.perf_counter()
+    try:
+        sc, kind = spec.scenario_for(run.values)
+        if fmus is None:
+            t = time.perf_counter()
+            result = sc.simulate(_controller(kind, sc))
+            wall = time.perf_counter() - t
+            info = _InProcessRun(sc.algorithm, len(result) - 1, wall, sc.delta)
+        else:
+            try:
+                cr = cached_cosimulation(*fmus).run(sc, progress=False)
+            except Exception:
+                drop_cosimulation(*fmus)
+                raise
+            result, info = cr.result, cr
+        flat = flatten(_summary(result, sc, info))
+        n = round(sc.stop / sc.delta)
+        row.update({k: flat.get(k) for k in spec.metrics})
+        row.update(status="ok", error="", lost=bool(flat["diverged"]),
+                   stopped_early=bool(info.steps < n))
+    except Exception as exc:
+        row.update({k: None for k in spec.metrics})
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}", lost=None,
+                   stopped_early=None)
+    row["run_time_s"] = time.perf_counter() - start
+    row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
+    return row
+
+
+def _rss_mb() -> float:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return math.nan
+
+
+def run_batch(spec: SweepSpec, runs: list[Run], fmus: tuple | None) -> tuple[list, dict]:
+    """A task: the rows of several runs, and how long the worker was busy."""
+    start = time.perf_counter()
+    rows = [run_one(spec, r, fmus) for r in runs]
+    return rows, {"worker": f"{socket.gethostname()}:{os.getpid()}",
+                  "busy_s": time.perf_counter() - start, "rss_mb": _rss_mb(),
+                  "runs": len(runs)}
+
+
+# --- on the client -------------------------------------------------------------------
+
+def batch_size(spec: SweepSpec, n_runs: int, workers: int) -> int:
+    """Runs per task: about TASK_SECONDS of work, yet TASKS_PER_WORKER tasks a worker."""
+    if spec.batch_size is not None:
+        return spec.batch_size
+    sc = spec.base
+    est = round(sc.stop / sc.delta) * STEP_COST["in-process" if spec.in_process else "fmu"]
+    by_time = max(1, math.ceil(TASK_SECONDS / est))
+    by_balance = max(1, math.ceil(n_runs / (TASKS_PER_WORKER * max(workers, 1))))
+    return min(by_time, by_balance)
+
+
+@dataclass
+class SweepOutcome:
+    """What :func:`run_sweep` did."""
+
+    out_dir: Path
+    planned: int
+    skipped: int
+    ran: int
+    errors: int
+    lost: int
+    elapsed_s: float
+    busy_s: float
+    workers: int
+    batch_size: int
+    tasks: int
+    rss_mb: dict
+    interrupted: bool = False
+
+    @property
+    def runs_per_s(self) -> float:
+        return self.ran / self.elapsed_s if self.elapsed_s > 0 else math.nan
+
+    @property
+    def overhead_fraction(self) -> float:
+        """Share of the workers' time not spent in runs (scheduling, transfer, idle tail)."""
+        cap = self.elapsed_s * self.workers
+        return 1.0 - self.busy_s / cap if cap > 0 and self.ran else math.nan
+
+    @property
+    def overhead_per_run_ms(self) -> float:
+        return 1e3 * (self.elapsed_s * self.workers - self.busy_s) / self.ran \
+            if self.ran else math.nan
+
+    def as_dict(self) -> dict:
+        d = {k: (str(v) if isinstance(v, Path) else v) for k, v in self.__dict__.items()}
+        d.update(runs_per_s=self.runs_per_s, overhead_fraction=self.overhead_fraction,
+                 overhead_per_run_ms=self.overhead_per_run_ms)
+        return d
+
+
+def _progress(total: int, show: bool | None):
+    from tqdm import tqdm
+    disable = (not sys.stderr.isatty()) if show is None else not show
+    return tqdm(total=total, unit="run", disable=disable, file=sys.stderr, smoothing=0.1)
+
+
+def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
+              scheduler: str | None = None, resume: bool = False, fmu_dir=None,
+              limit: int | None = None, progress: bool | None = None,
+              client=None) -> SweepOutcome:
+    """Run a checked spec; rows go to ``out_dir`` (results.parquet, results.csv).
+
+    Parameters
+    ----------
+    workers : int, optional
+        LocalCluster worker processes (one thread each); default: the cores of this
+        machine; 0: serially in this process, no dask.
+    scheduler : str, optional
+        ``tcp://host:port`` of a running dask scheduler (its workers need quad_fmu
+        and, through the FMUs, the same FMU paths).
+    resume : bool
+        Keep the rows in ``out_dir`` and run only the missing runs.
+    limit : int, optional
+        Run at most this many of the missing runs (then stop, as if interrupted).
+    client : distributed.Client, optional
+        Use this client (tests, benches) instead of making one.
+    """
+    runs = spec.runs()
+    store = ResultStore(out_dir, spec, resume=resume)
+    done = store.done_ids()
+    todo = [r for r in runs if r.run_id not in done]
+    skipped = len(runs) - len(todo)
+    if limit is not None:
+        todo = todo[:limit]
+    fmus = None if spec.in_process else fmu_paths(spec.fmus, fmu_dir)
+    own = None
+    n_workers = 1
+    interrupted = False
+    busy = 0.0
+    rss: dict = {}
+    ran = errors = lost = 0
+    tasks = 0
+    size = 1
+    start = time.perf_counter()
+    try:
+        if todo and (client is not None or scheduler is not None or workers != 0):
+            from ..fmi.errors import require
+            require("distributed", "sweep", "quad-fmu sweep on dask")
+            from distributed import Client, LocalCluster
+            if client is None:
+                if scheduler is not None:
+                    own = client = Client(scheduler)
+                else:
+                    n = workers or os.cpu_count() or 1
+                    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=40)
+                    own = client = Client(cluster)
+            n_workers = max(1, len(client.scheduler_info()["workers"]))
+        size = batch_size(spec, len(todo), n_workers)
+        batches = [todo[i:i + size] for i in range(0, len(todo), size)]
+        tasks = len(batches)
+        bar = _progress(len(todo), progress)
+        start = time.perf_counter()
+        try:
+            if client is None:
+                results = (run_batch(spec, b, fmus) for b in batches)
+            else:
+                from distributed import as_completed
+                futures = [client.submit(run_batch, spec, b, fmus, pure=False)
+                           for b in batches]
+                results = (f.result() for f in as_completed(futures))
+            for rows, info in results:
+                store.append(rows)
+                busy += info["busy_s"]
+                rss.setdefault(info["worker"], []).append(info["rss_mb"])
+                ran += len(rows)
+                errors += sum(r["status"] == "error" for r in rows)
+                lost += sum(bool(r["lost"]) for r in rows)
+                bar.update(len(rows))
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            bar.close()
+        elapsed = time.perf_counter() - start
+    finally:
+        if own is not None:
+            cluster = getattr(own, "cluster", None)
+            own.close()
+            if cluster is not None:
+                cluster.close()
+        if client is None:
+            close_cosimulations()
+    outcome = SweepOutcome(Path(out_dir), len(runs), skipped, ran, errors, lost, elapsed,
+                           busy, n_workers, size, tasks, rss,
+                           interrupted or (limit is not None and skipped + ran < len(runs)))
+    store.finish(runs, outcome.as_dict())
+    return outcome
