@@ -203,3 +203,12 @@ def test_an_fmu_sweep_on_two_workers_matches_the_in_process_one(tmp_path, built_
         for k in ("rmse.x", "rmse.z", "max_position_error"):
             assert ra[k] == pytest.approx(rb[k], abs=1e-9)
         assert ra["diverged"] == rb["diverged"]
+
+
+def test_the_sweep_bench_runs_headless():
+    from bench.sweep import markdown, sweep_bench
+    data = sweep_bench(runs=4, stop=0.5, repeats=1, in_process=True, plot=False)
+    assert set(data["by_workers"]) == {1, 2} and data["speedup_2_over_1"] > 0
+    for d in data["by_workers"].values():
+        assert d["runs_per_s"]["median"] > 0 and d["rss_mb"]
+    assert "speed-up" in markdown(data)

@@ -222,6 +222,15 @@ class SweepOutcome:
         return d
 
 
+def local_cluster(n_workers: int):
+    """A LocalCluster of n worker processes, one thread each, no dashboard; its HTTP
+    endpoints (health, metrics) on a free port, not 8787 (the machine may be shared)."""
+    from distributed import LocalCluster
+    return LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
+                        dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                        silence_logs=40)
+
+
 def _progress(total: int, show: bool | None):
     from tqdm import tqdm
     disable = (not sys.stderr.isatty()) if show is None else not show
@@ -270,15 +279,13 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
         if todo and (client is not None or scheduler is not None or workers != 0):
             from ..fmi.errors import require
             require("distributed", "sweep", "quad-fmu sweep on dask")
-            from distributed import Client, LocalCluster
+            from distributed import Client
             if client is None:
                 if scheduler is not None:
                     own = client = Client(scheduler)
                 else:
                     n = workers or os.cpu_count() or 1
-                    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=40)
-                    own = client = Client(cluster)
+                    own = client = Client(local_cluster(n))
             n_workers = max(1, len(client.scheduler_info()["workers"]))
         size = batch_size(spec, len(todo), n_workers)
         batches = [todo[i:i + size] for i in range(0, len(todo), size)]

@@ -258,13 +258,14 @@ class SweepSpec:
                 values = {d.name: v for d, v in zip(grid, point)}
                 if s is not None:
                     values.update({d.name: d.values[s] for d in self.random})
-                out.append(Run(len(out), run_id(definition, values), values, s))
+                out.append(Run(len(out), run_id(definition, values, s), values, s))
         return out
 
 
-def run_id(definition: dict, values: dict) -> str:
-    """A stable id of a run: the spec's definition and the parameter values."""
-    text = json.dumps({"definition": definition, "values": values}, sort_keys=True)
+def run_id(definition: dict, values: dict, sample: int | None = None) -> str:
+    """A stable id of a run: the spec's definition, the parameter values and the sample."""
+    text = json.dumps({"definition": definition, "values": values, "sample": sample},
+                      sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
