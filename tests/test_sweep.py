@@ -212,3 +212,53 @@ def test_the_sweep_bench_runs_headless():
     for d in data["by_workers"].values():
         assert d["runs_per_s"]["median"] > 0 and d["rss_mb"]
     assert "speed-up" in markdown(data)
+
+
+def test_the_cli_runs_on_an_existing_scheduler_and_refuses_missing_native_fmus(tmp_path,
+                                                                               capsys):
+    from quad_fmu.fmi.cli import main
+    from quad_fmu.sweep.runner import local_cluster
+    spec = tmp_path / "s.toml"
+    spec.write_text('[sweep]\nscenario = "hover"\nstop = 0.5\nmetrics = ["rmse.z"]\n'
+                    '[parameters]\nq = { values = [1.0, 2.0] }\n')
+    with local_cluster(1) as cluster:
+        assert main(["sweep", str(spec), "--scheduler", cluster.scheduler_address,
+                     "--in-process", "--out", str(tmp_path / "o"), "--no-plots"]) == 0
+    assert "2 runs" in capsys.readouterr().out
+    assert read_results(tmp_path / "o").num_rows == 2
+    assert main(["sweep", str(spec), "--fmus", "native", "--fmu-dir", str(tmp_path / "none"),
+                 "--out", str(tmp_path / "n"), "--no-plots"]) == 2
+    assert "native FMUs not found" in capsys.readouterr().err
+    assert not (tmp_path / "n").exists()
+
+
+def test_a_task_whose_worker_dies_becomes_error_rows(tmp_path, monkeypatch):
+    """A crash that takes the worker down (a native FMU's segfault) ends no sweep."""
+    from distributed import Client
+
+    from quad_fmu.sweep import runner
+    from quad_fmu.sweep.runner import local_cluster
+    spec = _spec({"q": {"values": [1.0, 2.0]}}, in_process=True, metrics=["rmse.z"],
+                 batch_size=1)
+    with local_cluster(1) as cluster, Client(cluster) as client:
+        def crash_on_q2(spec, runs, fmus):
+            if runs[0].values["q"] == 2.0:
+                os._exit(1)
+            return runner.run_batch(spec, runs, fmus)
+        monkeypatch.setattr(runner, "run_batch", crash_on_q2)
+        out = run_sweep(spec, tmp_path / "c", client=client)
+    rows = read_results(tmp_path / "c").to_pylist()
+    # the sweep ends with both rows; the crashing run is an error row (a run queued on
+    # the dying worker may be one too: dask counts it against that worker)
+    assert out.ran == 2 and len(rows) == 2 and rows[1]["status"] == "error"
+    assert "KilledWorker" in rows[1]["error"]
+
+
+def test_a_run_whose_state_overflows_is_an_error_row_counted_lost(tmp_path):
+    spec = _spec({"plant.inertia": {"values": [1.0, 0.05]}}, in_process=True,
+                 metrics=["rmse.z"], stop=3.0, scenario="vcca2015-fig3")
+    run_sweep(spec, tmp_path / "o", workers=0)
+    ok, blown = read_results(tmp_path / "o").to_pylist()
+    assert ok["status"] == "ok" and ok["lost"] is False
+    assert blown["status"] == "error" and "overflowed" in blown["error"]
+    assert blown["lost"] is True

@@ -27,8 +27,10 @@ def plot_sweep(table, spec: SweepSpec, out_dir, metric: str | None = None) -> li
     grid, rnd = spec.grid, spec.random
 
     def value(r):
+        """The metric of a run that flew to the end (lost runs are marked, not coloured:
+        their errors would set the colour scale)."""
         v = r.get(metric)
-        return np.nan if v is None or r["status"] != "ok" else float(v)
+        return np.nan if v is None or r["status"] != "ok" or r["lost"] else float(v)
 
     if len(grid) >= 2:
         gx, gy, rest = grid[0], grid[1], grid[2:]
@@ -64,11 +66,13 @@ def plot_sweep(table, spec: SweepSpec, out_dir, metric: str | None = None) -> li
                           rotation=45, fontsize=7)
             ax.set_yticks(range(len(gy.values)), [_label(v) for v in gy.values], fontsize=7)
             ax.set_xlabel(gx.name + (" (scale)" if gx.scale else ""))
-            ax.set_ylabel(gy.name + (" (scale)" if gy.scale else ""))
+            if ax is axes[0][0]:
+                ax.set_ylabel(gy.name + (" (scale)" if gy.scale else ""))
             ax.set_title(", ".join(f"{d.name} = {_label(p)}" for d, p in zip(rest, panel))
                          or spec.name, fontsize=9)
         fig.colorbar(im, ax=axes[0].tolist(), label=metric)
-        fig.suptitle(f"{spec.name}: {metric} (mean over samples; red hatch: lost)",
+        fig.suptitle(f"{spec.name}: {metric} (mean over the runs not lost; red hatch: "
+                     f"lost, with the fraction)",
                      fontsize=10)
         paths.append(out / "heatmap.png")
         fig.savefig(paths[-1], dpi=110, bbox_inches="tight")
@@ -105,7 +109,7 @@ def plot_sweep(table, spec: SweepSpec, out_dir, metric: str | None = None) -> li
                                         for k in range(5)])
             lost = np.array([bool(r["lost"]) or r["status"] != "ok" for r in rows])
             if lost.any():
-                top = np.nanmax(ys) if np.isfinite(ys).any() else 1.0
+                top = np.nanmax(ys) * 1.05 if np.isfinite(ys).any() else 1.0
                 ax.plot(idx[lost] + 1 + 0.1 * np.random.default_rng(0).standard_normal(
                     lost.sum()), np.full(lost.sum(), top), "rx", label="lost or error")
                 ax.legend(fontsize=7)

@@ -35,8 +35,12 @@ CONTROLLER_FILE = "RHCController.fmu"
 FMU_DIRS = {"python": Path("build"), "native": Path("build/native")}
 #: Aimed-for work per task [s]: dask's few milliseconds per task stay far below 5 %.
 TASK_SECONDS = 1.0
-#: Estimated cost of one communication step [s] (in process, through the FMUs).
-STEP_COST = {"in-process": 0.002, "fmu": 0.004}
+#: Estimated cost of one communication step [s] (in process, through the pythonfmu FMUs;
+#: measured on a 2-core machine: about 0.35 ms and 1 ms).
+STEP_COST = {"in-process": 0.0004, "fmu": 0.001}
+#: The plant's refusal of a step whose state overflowed (quad_fmu.plant, in process and
+#: in the plant FMU's log): such an error row counts as lost.
+OVERFLOW = "overflowed over the step"
 #: Tasks a worker should get at least (load balance, checkpoint granularity).
 TASKS_PER_WORKER = 4
 
@@ -141,9 +145,12 @@ def run_one(spec: SweepSpec, run: Run, fmus: tuple | None) -> dict:
         row.update(status="ok", error="", lost=bool(flat["diverged"]),
                    stopped_early=bool(info.steps < n))
     except Exception as exc:
+        text = f"{type(exc).__name__}: {exc}"
         row.update({k: None for k in spec.metrics})
-        row.update(status="error", error=f"{type(exc).__name__}: {exc}", lost=None,
-                   stopped_early=None)
+        # the plant refusing a step because the state overflowed: the vehicle is lost
+        overflow = OVERFLOW in text
+        row.update(status="error", error=text, lost=True if overflow else None,
+                   stopped_early=True if overflow else None)
     row["run_time_s"] = time.perf_counter() - start
     row["worker"] = f"{socket.gethostname()}:{os.getpid()}"
     return row
@@ -222,6 +229,24 @@ class SweepOutcome:
         return d
 
 
+def _outcome(future, batch: list[Run], spec: SweepSpec) -> tuple[list, dict]:
+    """A finished task's rows; a task that failed as a whole (its worker died, e.g. in a
+    crashing FMU, more often than dask retries) gives a row with the error per run."""
+    try:
+        return future.result()
+    except Exception as exc:
+        rows = []
+        for r in batch:
+            row = {"index": r.index, "run_id": r.run_id, **r.values,
+                   **{k: None for k in spec.metrics}, "status": "error",
+                   "error": f"{type(exc).__name__}: {exc}", "lost": None,
+                   "stopped_early": None, "run_time_s": None, "worker": ""}
+            if spec.random:
+                row["sample"] = r.sample
+            rows.append(row)
+        return rows, {"worker": "", "busy_s": 0.0, "rss_mb": math.nan, "runs": len(batch)}
+
+
 def local_cluster(n_workers: int):
     """A LocalCluster of n worker processes, one thread each, no dashboard; its HTTP
     endpoints (health, metrics) on a free port, not 8787 (the machine may be shared)."""
@@ -259,13 +284,13 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
         Use this client (tests, benches) instead of making one.
     """
     runs = spec.runs()
+    fmus = None if spec.in_process else fmu_paths(spec.fmus, fmu_dir)
     store = ResultStore(out_dir, spec, resume=resume)
     done = store.done_ids()
     todo = [r for r in runs if r.run_id not in done]
     skipped = len(runs) - len(todo)
     if limit is not None:
         todo = todo[:limit]
-    fmus = None if spec.in_process else fmu_paths(spec.fmus, fmu_dir)
     own = None
     n_workers = 1
     interrupted = False
@@ -297,13 +322,14 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
                 results = (run_batch(spec, b, fmus) for b in batches)
             else:
                 from distributed import as_completed
-                futures = [client.submit(run_batch, spec, b, fmus, pure=False)
-                           for b in batches]
-                results = (f.result() for f in as_completed(futures))
+                futures = {client.submit(run_batch, spec, b, fmus, pure=False): b
+                           for b in batches}
+                results = (_outcome(f, futures[f], spec) for f in as_completed(futures))
             for rows, info in results:
                 store.append(rows)
                 busy += info["busy_s"]
-                rss.setdefault(info["worker"], []).append(info["rss_mb"])
+                if info["worker"]:
+                    rss.setdefault(info["worker"], []).append(info["rss_mb"])
                 ran += len(rows)
                 errors += sum(r["status"] == "error" for r in rows)
                 lost += sum(bool(r["lost"]) for r in rows)
