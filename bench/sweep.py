@@ -7,7 +7,8 @@ runs the same sweep ``repeats`` times on each, interleaved (1, 2, 1, 2, ...: a l
 that drifts on a shared machine hits both) (``runs`` runs of ``stop`` seconds of the
 ``hover`` scenario, a grid over ``q``), each into a fresh folder, and reports
 the median and the spread (min, max) of the rate, the speed-up of 2 workers over
-1 (target >= 1.7), the overhead (1 - worker busy time / (elapsed x workers):
+1 (target >= 1.7), the worker time a run takes (longer with 2 workers when they do
+not each get a core: the machine's other load, not dask), the overhead (1 - worker busy time / (elapsed x workers):
 scheduling, transfer, the idle tail) and each worker's resident memory after
 each of its tasks (flat: the growth from the first to the last task).
 
@@ -71,7 +72,8 @@ def sweep_bench(runs: int = 40, stop: float = 0.5, repeats: int = 3, workers=(1,
             clients[n] = stack.enter_context(Client(cluster))
             run_sweep(spec, Path(tmp) / f"warm{n}", client=clients[n], fmu_dir=fmu_dir,
                       progress=False)
-        got = {n: {"rates": [], "overhead": [], "per_run": [], "rss": {}} for n in workers}
+        got = {n: {"rates": [], "overhead": [], "per_run": [], "run_ms": [], "rss": {}}
+               for n in workers}
         for k in range(repeats):                 # interleaved: drifting load hits both
             for n in workers:
                 o = run_sweep(spec, Path(tmp) / f"w{n}-{k}", client=clients[n],
@@ -80,6 +82,7 @@ def sweep_bench(runs: int = 40, stop: float = 0.5, repeats: int = 3, workers=(1,
                 g["rates"].append(o.runs_per_s)
                 g["overhead"].append(o.overhead_fraction)
                 g["per_run"].append(o.overhead_per_run_ms)
+                g["run_ms"].append(1e3 * o.busy_s / o.ran)
                 g["batch"], g["tasks"] = o.batch_size, o.tasks
                 for w, series in o.rss_mb.items():
                     g["rss"].setdefault(w, []).extend(series)
@@ -87,7 +90,8 @@ def sweep_bench(runs: int = 40, stop: float = 0.5, repeats: int = 3, workers=(1,
         for n, g in got.items():
             out["by_workers"][n] = {
                 "runs_per_s": _spread(g["rates"]), "overhead_fraction": _spread(g["overhead"]),
-                "overhead_per_run_ms": _spread(g["per_run"]), "batch_size": g["batch"],
+                "overhead_per_run_ms": _spread(g["per_run"]),
+                "worker_ms_per_run": _spread(g["run_ms"]), "batch_size": g["batch"],
                 "tasks": g["tasks"],
                 "rss_mb": {w: _memory(s, runs * repeats) for w, s in g["rss"].items()}}
     if 1 in out["by_workers"] and 2 in out["by_workers"]:
@@ -122,15 +126,18 @@ def _plot(data: dict, out_dir: Path) -> Path:
 def markdown(data: dict) -> str:
     lines = [f"Sweep throughput ({data['runner']}, {data['runs']} runs of {data['stop']:g} s, "
              f"{data['repeats']} repeats; median [min, max]; shared machine)", "",
-             "| workers | runs/s | overhead | overhead/run | batch | worker RSS first -> last |",
-             "|---|---|---|---|---|---|"]
+             "| workers | runs/s | overhead | overhead/run | worker ms/run | batch | "
+             "worker RSS first -> last |",
+             "|---|---|---|---|---|---|---|"]
     for n, d in sorted(data["by_workers"].items()):
         r, o, p = d["runs_per_s"], d["overhead_fraction"], d["overhead_per_run_ms"]
+        w = d["worker_ms_per_run"]
         mem = "; ".join(f"{m['first']:.0f} -> {m['last']:.0f} MB ({m['slope_kb_per_run']:+.1f} "
                         f"kB/run)" for m in d["rss_mb"].values())
         lines.append(f"| {n} | {r['median']:.2f} [{r['min']:.2f}, {r['max']:.2f}] | "
                      f"{100 * o['median']:.1f} % [{100 * o['min']:.1f}, {100 * o['max']:.1f}] | "
                      f"{p['median']:.1f} ms [{p['min']:.1f}, {p['max']:.1f}] | "
+                     f"{w['median']:.1f} [{w['min']:.1f}, {w['max']:.1f}] | "
                      f"{d['batch_size']} x {d['tasks']} | {mem} |")
     lines.append("\nload average (1, 5, 15 min) before and after each repeat: "
                  + "; ".join("/".join(f"{v:.1f}" for v in la) for la in data["load_average"]))
