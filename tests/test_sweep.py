@@ -192,9 +192,17 @@ def test_plots_of_a_grid_and_of_random_parameters(tmp_path):
 @pytest.mark.integration
 def test_an_fmu_sweep_on_two_workers_matches_the_in_process_one(tmp_path, built_fmus):
     params = {"plant.m": {"values": [0.9, 1.2], "scale": True}, "q": {"values": [1.0, 5.0]}}
-    fmu = _spec(params, metrics=["rmse", "max_position_error", "diverged"])
+    fmu = _spec(params, metrics=["rmse", "max_position_error", "diverged", "load_time_s"],
+                batch_size=1)
     out = run_sweep(fmu, tmp_path / "fmu", workers=2, fmu_dir=built_fmus["plant"].parent)
     assert (out.ran, out.errors) == (4, 0)
+    # each worker loaded the FMUs once: one load time a worker, whatever its runs
+    rows = read_results(tmp_path / "fmu").to_pylist()
+    by_worker = {}
+    for r in rows:
+        by_worker.setdefault(r["worker"], set()).add(r["load_time_s"])
+    assert all(len(v) == 1 for v in by_worker.values())
+    assert len({r["worker"] for r in rows}) <= 2
     ip = _spec(params, metrics=["rmse", "max_position_error", "diverged"], in_process=True)
     run_sweep(ip, tmp_path / "ip", workers=0)
     a, b = read_results(tmp_path / "fmu").to_pylist(), read_results(tmp_path / "ip").to_pylist()
