@@ -38,6 +38,30 @@ def _spec(runs: int, stop: float, in_process: bool, fmus: str):
                        "parameters": {"q": {"start": 0.5, "stop": 2.0, "count": runs}}})
 
 
+def _spin(n: int) -> float:
+    import time
+    t = time.perf_counter()
+    x = 0
+    for i in range(n):
+        x += i * i
+    return time.perf_counter() - t
+
+
+def cpu_ceiling(n: int = 3_000_000) -> float:
+    """The speed-up two processes of plain Python get on this machine right now (the
+    ceiling of the 2-worker speed-up while others share it): work of 2 x n in two
+    processes against n in one, as a rate ratio."""
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+    with ProcessPoolExecutor(2) as pool:
+        list(pool.map(_spin, [10_000, 10_000]))          # start both
+        one = min(_spin(n) for _ in range(2))
+        t = time.perf_counter()
+        list(pool.map(_spin, [n, n]))
+        two = time.perf_counter() - t
+    return 2 * one / two
+
+
 def _spread(xs: list[float]) -> dict:
     return {"median": statistics.median(xs), "min": min(xs), "max": max(xs), "n": len(xs)}
 
@@ -94,6 +118,7 @@ def sweep_bench(runs: int = 40, stop: float = 0.5, repeats: int = 3, workers=(1,
                 "worker_ms_per_run": _spread(g["run_ms"]), "batch_size": g["batch"],
                 "tasks": g["tasks"],
                 "rss_mb": {w: _memory(s, runs * repeats) for w, s in g["rss"].items()}}
+    out["cpu_ceiling_2_processes"] = cpu_ceiling()
     if 1 in out["by_workers"] and 2 in out["by_workers"]:
         one = out["by_workers"][1]["runs_per_s"]["median"]
         two = out["by_workers"][2]["runs_per_s"]["median"]
@@ -143,7 +168,9 @@ def markdown(data: dict) -> str:
                  + "; ".join("/".join(f"{v:.1f}" for v in la) for la in data["load_average"]))
     if "speedup_2_over_1" in data:
         lines.append(f"\nspeed-up 2 over 1 worker: {data['speedup_2_over_1']:.2f} "
-                     f"(target 1.7: {'met' if data['speedup_target_met'] else 'not met'})")
+                     f"(target 1.7: {'met' if data['speedup_target_met'] else 'not met'}); "
+                     f"two plain Python processes got {data['cpu_ceiling_2_processes']:.2f} "
+                     f"on this machine just after")
     return "\n".join(lines) + "\n"
 
 
