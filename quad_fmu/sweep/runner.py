@@ -34,7 +34,7 @@ CONTROLLER_FILE = "RHCController.fmu"
 #: Where each FMU kind lives by default (relative to the working folder).
 FMU_DIRS = {"python": Path("build"), "native": Path("build/native")}
 #: Aimed-for work per task [s]: dask's few milliseconds per task stay far below 5 %.
-TASK_SECONDS = 1.0
+TASK_SECONDS = 0.5
 #: Estimated cost of one communication step [s] (in process, through the pythonfmu FMUs;
 #: measured on a 2-core machine: about 0.35 ms and 1 ms).
 STEP_COST = {"in-process": 0.0004, "fmu": 0.001}
@@ -42,7 +42,7 @@ STEP_COST = {"in-process": 0.0004, "fmu": 0.001}
 #: in the plant FMU's log): such an error row counts as lost.
 OVERFLOW = "overflowed over the step"
 #: Tasks a worker should get at least (load balance, checkpoint granularity).
-TASKS_PER_WORKER = 4
+TASKS_PER_WORKER = 8
 
 
 def fmu_paths(kind: str = "python", fmu_dir=None) -> tuple[Path, Path]:
