@@ -3,11 +3,25 @@ import pytest
 
 
 @pytest.fixture(scope="session")
-def built_fmus(tmp_path_factory):
-    """Both FMUs, built once per session into a temporary folder.
+def build_dir(tmp_path_factory):
+    """A build folder for the session's FMUs (``quad-fmu build --out`` layout)."""
+    return tmp_path_factory.mktemp("build")
+
+
+@pytest.fixture(scope="session")
+def built_fmus(build_dir):
+    """The pythonfmu FMUs, built once per session into ``build_dir``.
 
     Returns ``{"plant": Path(.../QuadrotorPlant.fmu), "controller": Path(.../RHCController.fmu)}``.
     """
     from quad_fmu.fmi.build import build_fmus
 
-    return build_fmus(tmp_path_factory.mktemp("fmus"))
+    return build_fmus(build_dir)
+
+
+@pytest.fixture(scope="session")
+def native_fmus(build_dir):
+    """The native (C) FMUs, built once per session into ``build_dir/native``."""
+    from quad_fmu.fmi.native import build_native_fmus
+
+    return build_native_fmus(build_dir)

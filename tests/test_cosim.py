@@ -146,10 +146,13 @@ def fmu_dir(built_fmus) -> str:
     return str(Path(built_fmus["plant"]).parent)
 
 
-def test_cli_simulate_writes_results_metrics_and_figures(built_fmus, tmp_path, capsys):
+@pytest.mark.parametrize("kind", [None, "native", "python"])
+def test_cli_simulate_writes_results_metrics_and_figures(built_fmus, native_fmus, tmp_path,
+                                                         capsys, kind):
+    """The default (kind None) is the native FMUs; both kinds fly the in-process run."""
     out = tmp_path / "run"
     rc = main(["simulate", "--scenario", "vcca2015-fig3", "--stop", "2", "--out", str(out),
-               "--fmu-dir", fmu_dir(built_fmus)])
+               "--fmu-dir", fmu_dir(built_fmus)] + ([] if kind is None else ["--fmus", kind]))
     assert rc == 0
     for name in ("outputs.png", "inputs.png", "path3d.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
@@ -172,6 +175,7 @@ def test_cli_simulate_writes_results_metrics_and_figures(built_fmus, tmp_path, c
             assert metrics[key][name] == pytest.approx(value, rel=1e-9, abs=1e-12), (key, name)
     assert (f"real-time factor {metrics['real_time_factor']:.1f}"
             in capsys.readouterr().out)
+    assert metrics["fmus"] == (kind or "native")
 
 
 def test_cli_user_errors_are_one_line(built_fmus, tmp_path, capsys):
@@ -228,7 +232,8 @@ def test_ctrl_c_keeps_a_readable_csv_and_says_where(built_fmus, tmp_path):
     out = tmp_path / "long"
     proc = subprocess.Popen(
         [sys.executable, "-m", "quad_fmu.fmi.cli", "simulate", "--scenario", "hover", "--stop",
-         "3600", "--no-plots", "--out", str(out), "--fmu-dir", fmu_dir(built_fmus)],
+         "3600", "--no-plots", "--out", str(out), "--fmu-dir", fmu_dir(built_fmus),
+         "--fmus", "python"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     csv_path = out / "results.csv"
     deadline = time.time() + 60

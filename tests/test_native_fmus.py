@@ -31,11 +31,6 @@ pytestmark = pytest.mark.integration
 HOST = Path(__file__).resolve().parent / "native" / "host.c"
 
 
-@pytest.fixture(scope="session")
-def native_fmus(tmp_path_factory):
-    return build_native_fmus(tmp_path_factory.mktemp("native_fmus"))
-
-
 def _variables(fmu):
     root = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
     out = []

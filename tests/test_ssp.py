@@ -317,7 +317,7 @@ def test_the_ssp_cli(built_fmus, tmp_path, builtin, capsys):
     from quad_fmu.fmi.cli import main
     out = tmp_path / "pkg.ssp"
     assert main(["export-ssp", "--scenario", "hover", "--out", str(out),
-                 "--fmu-dir", str(Path(built_fmus["plant"]).parent)]) == 0
+                 "--fmu-dir", str(Path(built_fmus["plant"]).parent), "--fmus", "python"]) == 0
     spec = read_ssp(out, tmp_path / "x")
     assert spec.scenario == "hover" and spec.stop_time == 10.0
     fig3 = write_quadrotor_ssp(built_fmus, tmp_path / "fig3.ssp")
@@ -331,5 +331,6 @@ def test_the_ssp_cli(built_fmus, tmp_path, builtin, capsys):
                  "--out", str(tmp_path / "run2")]) == 2
     assert "--replace nosuch: no component or role named 'nosuch'" in capsys.readouterr().err
     assert main(["build", "--out", str(tmp_path / "b")]) == 0
-    spec = read_ssp(tmp_path / "b" / "QuadrotorRHC.ssp", tmp_path / "y", validate=True)
-    assert spec.scenario == "vcca2015-fig3" and spec.step_size == 0.01
+    for folder in ("b", "b/native"):
+        spec = read_ssp(tmp_path / folder / "QuadrotorRHC.ssp", tmp_path / "y", validate=True)
+        assert spec.scenario == "vcca2015-fig3" and spec.step_size == 0.01

@@ -190,11 +190,13 @@ def test_plots_of_a_grid_and_of_random_parameters(tmp_path):
 
 
 @pytest.mark.integration
-def test_an_fmu_sweep_on_two_workers_matches_the_in_process_one(tmp_path, built_fmus):
+@pytest.mark.parametrize("kind", ["native", "python"])
+def test_an_fmu_sweep_on_two_workers_matches_the_in_process_one(tmp_path, build_dir, built_fmus,
+                                                                native_fmus, kind):
     params = {"plant.m": {"values": [0.9, 1.2], "scale": True}, "q": {"values": [1.0, 5.0]}}
     fmu = _spec(params, metrics=["rmse", "max_position_error", "diverged", "load_time_s"],
-                batch_size=1)
-    out = run_sweep(fmu, tmp_path / "fmu", workers=2, fmu_dir=built_fmus["plant"].parent)
+                batch_size=1, fmus=kind)
+    out = run_sweep(fmu, tmp_path / "fmu", workers=2, fmu_dir=build_dir)
     assert (out.ran, out.errors) == (4, 0)
     # each worker loaded the FMUs once: one load time a worker, whatever its runs
     rows = read_results(tmp_path / "fmu").to_pylist()
@@ -222,8 +224,7 @@ def test_the_sweep_bench_runs_headless():
     assert "speed-up" in markdown(data)
 
 
-def test_the_cli_runs_on_an_existing_scheduler_and_refuses_missing_native_fmus(tmp_path,
-                                                                               capsys):
+def test_the_cli_runs_on_an_existing_scheduler(tmp_path, capsys):
     from quad_fmu.fmi.cli import main
     from quad_fmu.sweep.runner import local_cluster
     spec = tmp_path / "s.toml"
@@ -234,10 +235,6 @@ def test_the_cli_runs_on_an_existing_scheduler_and_refuses_missing_native_fmus(t
                      "--in-process", "--out", str(tmp_path / "o"), "--no-plots"]) == 0
     assert "2 runs" in capsys.readouterr().out
     assert read_results(tmp_path / "o").num_rows == 2
-    assert main(["sweep", str(spec), "--fmus", "native", "--fmu-dir", str(tmp_path / "none"),
-                 "--out", str(tmp_path / "n"), "--no-plots"]) == 2
-    assert "native FMUs not found" in capsys.readouterr().err
-    assert not (tmp_path / "n").exists()
 
 
 def test_a_task_whose_worker_dies_becomes_error_rows(tmp_path, monkeypatch):

@@ -53,6 +53,9 @@ def test_wheel_holds_the_packages_and_the_slave_sources_only(wheel):
     for slave in ("quadrotor_plant.py", "rhc_controller.py", "slave_base.py", "variables.py",
                   "pythonfmu_workarounds.py"):
         assert f"quad_fmu/fmi/slaves/{slave}" in names, slave
+    for source in ("model.c", "linalg.c", "fmi2Functions.c", "model.h", "linalg.h",
+                   "fmi2/fmi2Functions.h"):
+        assert f"quad_fmu/fmi/slaves/native/{source}" in names, source
 
 
 def test_installed_wheel_imports_bare_then_builds_and_simulates_from_an_empty_folder(
@@ -92,15 +95,16 @@ def test_installed_wheel_imports_bare_then_builds_and_simulates_from_an_empty_fo
     assert proc.returncode == 0, proc.stderr[-3000:]
     proc = run([cli, "build", "--out", tmp_path / "fmus"], cwd=empty)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert {p.name for p in (tmp_path / "fmus").iterdir()} == {"QuadrotorPlant.fmu",
-                                                                "RHCController.fmu",
-                                                                "QuadrotorRHC.ssp"}
+    built = {"QuadrotorPlant.fmu", "RHCController.fmu", "QuadrotorRHC.ssp"}
+    assert {p.name for p in (tmp_path / "fmus").iterdir()} == built | {"native"}
+    assert {p.name for p in (tmp_path / "fmus" / "native").iterdir()} == built
     out = tmp_path / "run"
     proc = run([cli, "simulate", "--scenario", "hover", "--out", out,
                 "--fmu-dir", tmp_path / "fmus"], cwd=empty)
     assert proc.returncode == 0, proc.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["scenario"] == "hover" and metrics["steps"] == 1000
+    assert metrics["fmus"] == "native"
     assert not metrics["diverged"]
     for name in ("results.csv", "outputs.png", "inputs.png", "path3d.png"):
         assert (out / name).stat().st_size > 0, name

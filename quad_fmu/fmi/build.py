@@ -1,5 +1,10 @@
 """Build QuadrotorPlant.fmu and RHCController.fmu, and tell whether built ones are stale.
 
+Two kinds of each FMU, with the same variables: ``"native"`` (self-contained C99,
+:mod:`quad_fmu.fmi.native`, in ``DIR/native/``; the default everywhere, since a
+host needs nothing installed) and ``"python"`` (pythonfmu, in ``DIR/``).
+:func:`ensure_fmus` builds a kind where it is missing or stale and returns its paths.
+
 :func:`build_fmus` makes both FMI 2.0 co-simulation FMUs with pythonfmu's
 runtime: for each, :func:`quad_fmu.fmi.bundle.plan` decides what code goes in,
 :func:`~quad_fmu.fmi.bundle.stage` writes it, :func:`quad_fmu.fmi.describe.describe`
@@ -23,6 +28,9 @@ from .model_description import model_description
 
 PLANT_FILE = "QuadrotorPlant.fmu"
 CONTROLLER_FILE = "RHCController.fmu"
+#: The kinds of FMU, the default first.
+FMU_KINDS = ("native", "python")
+DEFAULT_FMU_KIND = "native"
 #: The FMI layer's own code, part of every FMU's GUID.
 _FMI_LAYER = Path(__file__).resolve().parent
 
@@ -102,3 +110,53 @@ def fmus_stale(out_dir: str | os.PathLike = "build") -> bool:
         return True
     newest = max(p.stat().st_mtime for p in source_files())
     return min(t.stat().st_mtime for t in targets) < newest
+
+
+def fmu_folder(build_dir: str | os.PathLike = "build", kind: str = DEFAULT_FMU_KIND) -> Path:
+    """Where ``quad-fmu build --out build_dir`` puts the FMUs of a kind."""
+    if kind not in FMU_KINDS:
+        from .errors import BuildError
+        raise BuildError(f"FMU kind must be one of {', '.join(FMU_KINDS)}, got {kind!r}")
+    return Path(build_dir) / "native" if kind == "native" else Path(build_dir)
+
+
+def native_source_files() -> list[Path]:
+    """The files the native FMUs are built from: the C sources, the variable table and
+    the Python modules that generate their header and model description."""
+    from .native import NATIVE_SOURCES
+    return (sorted(p for p in NATIVE_SOURCES.rglob("*") if p.is_file())
+            + [SLAVES / "variables.py"] + sorted(_FMI_LAYER.glob("*.py"))
+            + sorted(LIBRARY.glob("*.py")))
+
+
+def stale(build_dir: str | os.PathLike = "build", kind: str = DEFAULT_FMU_KIND) -> bool:
+    """True if an FMU of the kind is missing or older than a file it is built from."""
+    if kind == "python":
+        return fmus_stale(build_dir)
+    folder = fmu_folder(build_dir, kind)
+    targets = [folder / PLANT_FILE, folder / CONTROLLER_FILE]
+    if not all(t.is_file() for t in targets):
+        return True
+    newest = max(p.stat().st_mtime for p in native_source_files())
+    return min(t.stat().st_mtime for t in targets) < newest
+
+
+def build_kind(build_dir: str | os.PathLike = "build",
+               kind: str = DEFAULT_FMU_KIND) -> dict[str, Path]:
+    """Build the FMUs of one kind under ``build_dir`` (see :func:`fmu_folder`)."""
+    fmu_folder(build_dir, kind)                     # checks the kind
+    if kind == "native":
+        from .native import build_native_fmus
+        return build_native_fmus(build_dir)
+    return build_fmus(build_dir)
+
+
+def ensure_fmus(build_dir: str | os.PathLike = "build", kind: str = DEFAULT_FMU_KIND,
+                log=None) -> tuple[Path, Path]:
+    """(plant, controller) FMU paths of a kind, built first if missing or stale."""
+    if stale(build_dir, kind):
+        if log is not None:
+            log(f"building the {kind} FMUs into {fmu_folder(build_dir, kind)}/ ...")
+        build_kind(build_dir, kind)
+    folder = fmu_folder(build_dir, kind)
+    return folder / PLANT_FILE, folder / CONTROLLER_FILE

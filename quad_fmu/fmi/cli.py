@@ -49,25 +49,26 @@ def _count(text: str) -> int:
     return value
 
 
-def _ensure_fmus(fmu_dir: Path, quiet: bool = False) -> tuple[Path, Path]:
-    require("pythonfmu", "fmi", "building the FMUs")
-    from .build import build_fmus, fmus_stale
-    if fmus_stale(fmu_dir):
-        if not quiet:
-            print(f"building the FMUs into {fmu_dir}/ ...", file=sys.stderr)
-        build_fmus(fmu_dir)
-    return fmu_dir / PLANT_FILE, fmu_dir / CONTROLLER_FILE
+def _ensure_fmus(fmu_dir: Path, kind: str = "native",
+                 quiet: bool = False) -> tuple[Path, Path]:
+    """The FMUs of a kind under the build folder fmu_dir, built if missing or stale."""
+    require("pythonfmu" if kind == "python" else "ziglang", "fmi", f"building the {kind} FMUs")
+    from .build import ensure_fmus
+    log = None if quiet else (lambda msg: print(msg, file=sys.stderr))
+    return ensure_fmus(fmu_dir, kind, log)
 
 
 def cmd_build(args) -> int:
     require("pythonfmu", "fmi", "quad-fmu build")
     require("fmpy", "fmi", "quad-fmu build")
-    from .build import build_fmus
+    require("ziglang", "fmi", "quad-fmu build (the native FMUs)")
+    from .build import FMU_KINDS, build_kind, fmu_folder
     from .ssp import SSP_FILE, write_quadrotor_ssp
-    paths = build_fmus(Path(args.out))
-    for path in paths.values():
-        print(path)
-    print(write_quadrotor_ssp(paths, Path(args.out) / SSP_FILE))
+    for kind in FMU_KINDS:
+        paths = build_kind(Path(args.out), kind)
+        for path in paths.values():
+            print(path)
+        print(write_quadrotor_ssp(paths, fmu_folder(args.out, kind) / SSP_FILE))
     return 0
 
 
@@ -76,8 +77,10 @@ def cmd_export_ssp(args) -> int:
     from ..scenarios import scenario
     from .ssp import write_quadrotor_ssp
     sc = scenario(args.scenario)
-    plant_fmu, ctrl_fmu = _ensure_fmus(Path(args.fmu_dir))
-    out = Path(args.out) if args.out else Path(args.fmu_dir) / f"QuadrotorRHC-{sc.name}.ssp"
+    from .build import fmu_folder
+    plant_fmu, ctrl_fmu = _ensure_fmus(Path(args.fmu_dir), args.fmus)
+    out = Path(args.out) if args.out else \
+        fmu_folder(args.fmu_dir, args.fmus) / f"QuadrotorRHC-{sc.name}.ssp"
     print(write_quadrotor_ssp({"plant": plant_fmu, "controller": ctrl_fmu}, out, sc,
                               algorithm=args.algorithm))
     return 0
@@ -187,9 +190,9 @@ def cmd_variables(args) -> int:
     return 0
 
 
-def _summary(result: np.ndarray, sc, run) -> dict:
+def _summary(result: np.ndarray, sc, run, fmus: str | None = None) -> dict:
     from ..controller import Status
-    from ..metrics import tracking_metrics
+    from ..metrics import envelope_violations, tracking_metrics
     m = tracking_metrics(result, sc.ref.steps, stop=sc.stop)
     status = result["status"]
     return {
@@ -204,9 +207,11 @@ def _summary(result: np.ndarray, sc, run) -> dict:
         "saturated_steps": int(np.count_nonzero(status == Status.SATURATED)),
         "singular_F_rows": int(np.count_nonzero(status == Status.SINGULAR_F_HELD)),
         "riccati_failed_rows": int(np.count_nonzero(status == Status.RICCATI_FAILED_HELD)),
+        "commands_outside_envelope": envelope_violations(result, sc.plant_params),
         "wall_time_s": run.wall_time,
         "load_time_s": run.load_time,
         "real_time_factor": run.real_time_factor,
+        **({} if fmus is None else {"fmus": fmus}),
     }
 
 
@@ -242,7 +247,7 @@ def cmd_simulate(args) -> int:
         sc = with_fault(sc, fault)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    plant_fmu, ctrl_fmu = _ensure_fmus(Path(args.fmu_dir))
+    plant_fmu, ctrl_fmu = _ensure_fmus(Path(args.fmu_dir), args.fmus)
     csv_path = out / "results.csv"
     try:
         run = cosimulate(sc, plant_fmu, ctrl_fmu, csv_path=csv_path,
@@ -254,7 +259,7 @@ def cmd_simulate(args) -> int:
         kept = 0 if exc.result is None else len(exc.result)
         print(f"quad-fmu: error: {exc} ({kept} rows kept in {csv_path})", file=sys.stderr)
         return 1
-    summary = _summary(run.result, sc, run)
+    summary = _summary(run.result, sc, run, args.fmus)
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
     title = f"{sc.name}: {sc.model}, delta = {sc.delta:g} s, {run.algorithm}"
     if not args.no_plots:
@@ -349,8 +354,11 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--record-every", type=_count, default=1, metavar="N",
                    help="record every N-th communication point")
     p.add_argument("--out", default="out", help="folder for results (default: out)")
-    p.add_argument("--fmu-dir", default="build", help="where the FMUs are (built if missing "
-                   "or older than their sources)")
+    p.add_argument("--fmu-dir", default="build", help="the build folder of the FMUs (built "
+                   "if missing or older than their sources)")
+    p.add_argument("--fmus", choices=["native", "python"], default="native",
+                   help="which FMUs: native (C, the default; in FMU_DIR/native) or python "
+                   "(pythonfmu; in FMU_DIR)")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
     p.set_defaults(func=cmd_simulate)
 
@@ -359,9 +367,13 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="vcca2015-fig3", help="see `quad-fmu list`")
     p.add_argument("--algorithm", choices=list(ALGORITHMS), help="master algorithm of the "
                    "annotation (default: the scenario's)")
-    p.add_argument("--out", help="the .ssp to write (default: FMU_DIR/QuadrotorRHC-NAME.ssp)")
-    p.add_argument("--fmu-dir", default="build", help="where the FMUs are (built if missing "
-                   "or older than their sources)")
+    p.add_argument("--out", help="the .ssp to write (default: QuadrotorRHC-NAME.ssp beside "
+                   "the FMUs)")
+    p.add_argument("--fmu-dir", default="build", help="the build folder of the FMUs (built "
+                   "if missing or older than their sources)")
+    p.add_argument("--fmus", choices=["native", "python"], default="native",
+                   help="which FMUs: native (C, the default; in FMU_DIR/native) or python "
+                   "(pythonfmu; in FMU_DIR)")
     p.set_defaults(func=cmd_export_ssp)
 
     p = sub.add_parser("sweep", help="parameter sweep / Monte Carlo study on dask "
@@ -374,9 +386,10 @@ def make_parser() -> argparse.ArgumentParser:
                        "tcp://host:port")
     p.add_argument("--out", help="results folder (default: out/sweep/NAME)")
     p.add_argument("--in-process", action="store_true", help="run Scenario.simulate, no FMUs")
-    p.add_argument("--fmus", choices=["python", "native"], help="FMU kind (default: the "
-                   "spec's, else python; native: build/native/, not built yet)")
-    p.add_argument("--fmu-dir", help="where the FMUs are (default build/, build/native/)")
+    p.add_argument("--fmus", choices=["native", "python"], help="FMU kind (default: the "
+                   "spec's, else native)")
+    p.add_argument("--fmu-dir", help="the build folder of the FMUs (default build; the "
+                   "native ones in its native/)")
     p.add_argument("--resume", action="store_true", help="run only the runs missing in --out")
     p.add_argument("--limit", type=_count, metavar="N", help="run at most N of the missing "
                    "runs (finish later with --resume)")

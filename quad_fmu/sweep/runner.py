@@ -1,9 +1,9 @@
 """Running a sweep: batches of runs on dask.distributed workers (or in this process),
 each worker loading the FMUs once, rows written as batches finish.
 
-- :func:`fmu_paths`: the two FMUs of a kind ("python": pythonfmu, built into
-  ``build/`` if missing or stale; "native": the C FMUs expected in
-  ``build/native/``, the same variables, nothing else changes).
+- :func:`fmu_paths`: the two FMUs of a kind ("native": the C FMUs in
+  ``build/native/``, the default; "python": the pythonfmu ones in ``build/``; the
+  same variables, nothing else changes), built if missing or stale.
 - :func:`run_batch`: what a worker executes: several runs, one row each; the
   worker's :class:`~quad_fmu.fmi.master.CoSimulation` is cached per FMU pair for
   the life of the worker process (:func:`cached_cosimulation`) and reset by
@@ -29,10 +29,6 @@ import numpy as np
 from .results import ResultStore, flatten
 from .spec import ALWAYS, METRIC_TYPES, Run, SweepSpec, SweepSpecError
 
-PLANT_FILE = "QuadrotorPlant.fmu"
-CONTROLLER_FILE = "RHCController.fmu"
-#: Where each FMU kind lives by default (relative to the working folder).
-FMU_DIRS = {"python": Path("build"), "native": Path("build/native")}
 #: Aimed-for work per task [s]: dask's few milliseconds per task stay far below 5 %.
 TASK_SECONDS = 0.5
 #: Estimated cost of one communication step [s] (in process, through the pythonfmu FMUs;
@@ -45,19 +41,12 @@ OVERFLOW = "overflowed over the step"
 TASKS_PER_WORKER = 8
 
 
-def fmu_paths(kind: str = "python", fmu_dir=None) -> tuple[Path, Path]:
-    """The plant and controller FMUs of a kind, absolute (workers load them by path:
-    on a remote cluster the same path must exist there)."""
-    folder = Path(fmu_dir) if fmu_dir is not None else FMU_DIRS[kind]
-    if kind == "python":
-        from ..fmi.cli import _ensure_fmus
-        plant, ctrl = _ensure_fmus(folder)
-    else:
-        plant, ctrl = folder / PLANT_FILE, folder / CONTROLLER_FILE
-        missing = [str(p) for p in (plant, ctrl) if not p.is_file()]
-        if missing:
-            raise SweepSpecError(f"{kind} FMUs not found: {', '.join(missing)} (build them, "
-                                 f"or use --fmus python)")
+def fmu_paths(kind: str = "native", fmu_dir=None) -> tuple[Path, Path]:
+    """The plant and controller FMUs of a kind under the build folder ``fmu_dir``
+    (``build`` if None), built if missing or stale; absolute (workers load them by
+    path: on a remote cluster the same path must exist there)."""
+    from ..fmi.cli import _ensure_fmus
+    plant, ctrl = _ensure_fmus(Path("build" if fmu_dir is None else fmu_dir), kind)
     return plant.resolve(), ctrl.resolve()
 
 

@@ -52,8 +52,8 @@ VEHICLE = ("b", "l", "d", "m", "g", "Ix", "Iy", "Iz", "w_max")
 INERTIAS = ("Ix", "Iy", "Iz")
 #: The controller a run flies (the ``controller`` parameter): in process only.
 CONTROLLER_KINDS = ("RHC", "HoverLQR", "CascadedPID")
-#: FMU kinds: "python" (pythonfmu, built by quad-fmu build) and "native" (C, later).
-FMU_KINDS = ("python", "native")
+#: FMU kinds (quad_fmu.fmi.build.FMU_KINDS): "native" (C, the default) and "python".
+FMU_KINDS = ("native", "python")
 Q_NAMES = tuple(f"q{i}" for i in range(1, len(STATE_NAMES) + 1))
 R_NAMES = tuple(f"r{i}" for i in range(1, len(INPUT_NAMES) + 1))
 
@@ -169,7 +169,7 @@ class SweepSpec:
     samples: int | None = None
     seed: int = 0
     in_process: bool = False
-    fmus: str = "python"
+    fmus: str = "native"
     batch_size: int | None = None
     plot_metric: str = "max_position_error"
     source: str = ""
@@ -443,7 +443,7 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
     ip = sw.get("in_process", False) if in_process is None else in_process
     if not isinstance(ip, bool):
         raise SweepSpecError(f"[sweep] in_process must be true or false, got {ip!r}")
-    kind = sw.get("fmus", "python") if fmus is None else fmus
+    kind = sw.get("fmus", "native") if fmus is None else fmus
     if kind not in FMU_KINDS:
         raise SweepSpecError(f"unknown FMU kind {kind!r}; known: {', '.join(FMU_KINDS)}")
     if not ip:
