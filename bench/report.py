@@ -67,6 +67,33 @@ def speed_summary(speed: dict) -> list[str]:
     elif fmu:
         rows.append(["2, 3", "through the FMUs", "not done", fmu.get("not_done") or
                      fmu.get("error", ""), "", "—"])
+    nat = speed.get("native")
+    if nat and "error" not in nat:
+        rt, step = nat["real_time_factor"], nat["controller_step_us"]
+        med, spr = _spread(step["native"], " us")
+        rows.append(["6", "controller step of the native FMU (setReal + doStep)", med, spr,
+                     f"<= {nat['targets']['native_step_us']:g} us",
+                     _met(nat["met"]["native_step_us"])])
+        med, spr = _spread(step["python"], " us")
+        rows.append(["6", "controller step of the pythonfmu FMU (setReal + doStep)", med, spr,
+                     "report", "—"])
+        med, spr = _spread(rt["native"], "x")
+        rows.append(["6", "closed loop through the native FMUs (FMPy master): real-time "
+                     "factor", med, spr, f">= {nat['targets']['native_real_time_factor']:g}x",
+                     _met(nat["met"]["native_real_time_factor"])])
+        med, spr = _spread(rt["python"], "x")
+        rows.append(["6", "closed loop through the pythonfmu FMUs, same master and run",
+                     med, spr, f">= {nat['targets']['python_real_time_factor']:g}x",
+                     _met(nat["met"]["python_real_time_factor"])])
+        med, spr = _spread(rt["in-process"], "x")
+        rows.append(["6", "closed loop in process (the library), same run", med, spr,
+                     "report", "—"])
+        d = nat["vs_in_process"]
+        rows.append(["6", "native / pythonfmu runs vs in process: largest state difference",
+                     f"{_num(d['native']['state'])} / {_num(d['python']['state'])}", "one run",
+                     "report", "—"])
+    elif nat:
+        rows.append(["6", "native FMUs", "not done", nat.get("error", ""), "", "—"])
     cl = speed.get("closed_loop")
     if cl:
         med, spr = _spread(cl["speedup"], "x")

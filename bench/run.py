@@ -69,7 +69,8 @@ def _fmus(plant_fmu, controller_fmu, out_dir: Path):
 
 
 def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controller_fmu=None,
-              *, plot: bool = True, progress: bool = True, command: str | None = None) -> dict:
+              *, native_fmus: tuple | None = None, plot: bool = True, progress: bool = True,
+              command: str | None = None) -> dict:
     """Run the bench; write ``out_dir/bench.json``, ``out_dir/bench.md`` and the plots.
 
     Parameters
@@ -82,6 +83,9 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
         The built FMUs for the parts through FMPy; built into out_dir/fmus if
         None and ``quad_fmu.fmi.build`` exists, else those parts are reported as
         not done.
+    native_fmus : (plant, controller), optional
+        The native FMUs, for part 6 (native vs pythonfmu vs in process); built
+        into out_dir/fmus/native if None and the FMI layer is there.
     plot : bool
         Write the comparison plots of the step and the large-yaw scenarios.
     progress : bool
@@ -148,6 +152,18 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
             log(f"  real-time factor {sp['fmu']['real_time_factor']['median']:.0f}x")
         except Exception as exc:          # report, never fake a number
             sp["fmu"] = {"error": f"{type(exc).__name__}: {exc}"}
+        log("speed 6: native FMUs vs pythonfmu FMUs vs in process, side by side")
+        try:
+            if native_fmus is None:
+                from quad_fmu.fmi.build import ensure_fmus
+                native_fmus = ensure_fmus(out_dir / "fmus", "native", log)
+            sp["native"] = speed.fmu_kinds_speed(tuple(native_fmus), (plant, ctrl),
+                                                 size["fmu_repeats"])
+            rt = sp["native"]["real_time_factor"]
+            log(f"  real-time factor native {rt['native']['median']:.0f}x, "
+                f"python {rt['python']['median']:.0f}x")
+        except Exception as exc:          # report, never fake a number
+            sp["native"] = {"error": f"{type(exc).__name__}: {exc}"}
         log(f"speed 5: memory over {size['memory_runs']} runs (subprocess)")
         try:
             sp["memory"] = memory.memory_bench(plant, ctrl, size["memory_runs"])

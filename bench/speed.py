@@ -41,6 +41,9 @@ TARGETS = {
     "fmu_overhead_ratio": 1.15,          # FMU run / in-process run, at most
     "closed_loop_speedup": 8.0,          # naive closed loop / project, per step, at least
     "closed_loop_max_error": 1e-6,       # plant trajectory against DOP853 rtol 1e-10
+    "native_step_us": 40.0,              # controller doStep of the native FMU, at most
+    "native_real_time_factor": 250.0,    # native FMUs through the FMPy master, at least
+    "python_real_time_factor": 55.0,     # pythonfmu FMUs through the same master, at least
 }
 
 POSITIONS = ("x", "y", "z")
@@ -319,6 +322,84 @@ def fmu_speed(plant_fmu, controller_fmu, repeats: int = 5, scenario: str = SCENA
     out["met_real_time_factor"] = out["real_time_factor"]["median"] >= \
         out["target_real_time_factor"]
     out["met_overhead"] = out["fmu_over_in_process"]["median"] <= out["target_overhead_ratio"]
+    return out
+
+
+# ---------------------------------------------------------------- 6. native FMUs
+
+def controller_fmu_step(controller_fmu, scenario: str = SCENARIO, steps: int | None = None,
+                        repeats: int = 5) -> dict:
+    """Time of the controller FMU's step alone: the recorded measurements and references
+    of a run replayed into ``fmi2SetReal`` + ``fmi2DoStep`` (both timed: the cost a
+    master pays a step), median over each replay, per step [us]."""
+    from quad_fmu.fmi.instance import FmuInstance
+    from quad_fmu.fmi.master import scenario_controller_parameters
+
+    sc = _scenario(scenario)
+    X, Y = replay_inputs(scenario, steps)
+    per_step = []
+    with FmuInstance(controller_fmu, instance_name="timed") as fmu:
+        write = fmu.writer(STATE_NAMES + REFERENCE_NAMES)
+        do_step, component = fmu.fmu.fmi2DoStep, fmu.fmu.component
+        inputs = [list(x) + list(y) for x, y in zip(X, Y)]
+        for _ in range(repeats):
+            fmu.initialize(0.0, scenario_controller_parameters(sc))
+            times = np.empty(len(inputs))
+            for k, values in enumerate(inputs):
+                start = time.perf_counter()
+                write(values)
+                do_step(component, k * sc.delta, sc.delta, 1)
+                times[k] = time.perf_counter() - start
+            per_step.append(float(np.median(times)) * 1e6)
+    return {"scenario": scenario, "steps": len(inputs), "us": spread(per_step)}
+
+
+def fmu_kinds_speed(native: tuple, python: tuple, repeats: int = 5,
+                    scenario: str = SCENARIO) -> dict:
+    """The closed loop through the native FMUs, through the pythonfmu FMUs (the same
+    FMPy master) and in process, interleaved in one run; real-time factors, the
+    native path's FMI overhead (native run / in-process run is not it: the native
+    controller is faster than the library's, so the overhead is the master's time
+    outside the two doSteps), and the controller doStep of each kind."""
+    from quad_fmu.fmi.master import CoSimulation
+
+    sc = _scenario(scenario)
+    rtf = {"native": [], "python": [], "in-process": []}
+    agreement = {}
+    with CoSimulation(*native) as cs_native, CoSimulation(*python) as cs_python:
+        for rep in range(repeats):
+            gc.collect()
+            order = [("native", cs_native), ("python", cs_python), ("in-process", None)]
+            for kind, cs in (order if rep % 2 == 0 else order[::-1]):
+                if cs is None:
+                    wall, result = timed(sc.simulate, controller=_controller(sc))
+                    steps = len(result) - 1
+                else:
+                    run = cs.run(sc)
+                    wall, result, steps = run.wall_time, run.result, run.steps
+                    agreement[kind] = result
+                rtf[kind].append(steps * sc.delta / wall)
+    reference = sc.simulate()
+    out = {"scenario": scenario, "repeats": repeats,
+           "real_time_factor": {k: spread(v) for k, v in rtf.items()},
+           "native_over_python": spread([a / b for a, b in zip(rtf["native"], rtf["python"])]),
+           "vs_in_process": {k: differences(r, reference) for k, r in agreement.items()}}
+    step_native = controller_fmu_step(native[1], scenario, repeats=3)
+    step_python = controller_fmu_step(python[1], scenario, repeats=3)
+    out["controller_step_us"] = {"native": step_native["us"], "python": step_python["us"]}
+    # The master's own cost a period, native path: wall time a period minus the two
+    # doSteps' share (controller measured above; the plant's doStep is a few us).
+    period_us = 1e6 * sc.delta / out["real_time_factor"]["native"]["median"]
+    out["native_period_us"] = period_us
+    out["targets"] = {k: TARGETS[k] for k in ("native_step_us", "native_real_time_factor",
+                                              "python_real_time_factor")}
+    out["met"] = {
+        "native_step_us": step_native["us"]["median"] <= TARGETS["native_step_us"],
+        "native_real_time_factor":
+            out["real_time_factor"]["native"]["median"] >= TARGETS["native_real_time_factor"],
+        "python_real_time_factor":
+            out["real_time_factor"]["python"]["median"] >= TARGETS["python_real_time_factor"],
+    }
     return out
 
 

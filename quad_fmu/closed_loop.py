@@ -73,12 +73,16 @@ def check_timing(delta: float, stop: float) -> int:
 
 def lost(x, r, abort_distance: float) -> bool:
     """True once the state is not finite or the vehicle is farther than
-    ``abort_distance`` [m] from a finite reference position."""
-    x = np.asarray(x, dtype=float)
-    if not np.all(np.isfinite(x)):
-        return True
-    distance = np.linalg.norm(x[_POSITION] - np.asarray(r, dtype=float)[:3])
-    return bool(distance > abort_distance)
+    ``abort_distance`` [m] from a finite reference position.
+
+    Plain Python on the 12 values (it runs every period of every run; NumPy's
+    per-call overhead would be most of a native FMU period)."""
+    values = x.tolist() if isinstance(x, np.ndarray) else x
+    for v in values:
+        if not math.isfinite(v):
+            return True
+    distance = math.dist([values[i] for i in _POSITION], [float(v) for v in r[:3]])
+    return distance > abort_distance
 
 
 def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,

@@ -319,9 +319,10 @@ def _bench_package():
 def cmd_bench(args) -> int:
     bench = _bench_package()
     fmu_dir = Path(args.fmu_dir)
-    plant_fmu, ctrl_fmu = _ensure_fmus(fmu_dir)
+    plant_fmu, ctrl_fmu = _ensure_fmus(fmu_dir, "python")
+    native = _ensure_fmus(fmu_dir, "native")
     bench.run_bench(quick=args.quick, out_dir=args.out, plant_fmu=plant_fmu,
-                    controller_fmu=ctrl_fmu)
+                    controller_fmu=ctrl_fmu, native_fmus=native)
     print((Path(args.out) / "bench.md").read_text())
     return 0
 
