@@ -72,6 +72,9 @@ CONTROLLERS: dict[str, Callable[[Scenario], object]] = {
 
 #: Scenarios whose comparison is plotted (the step and the large-yaw ones).
 PLOTTED = ("vcca2015-fig3", "yaw180")
+#: Scenarios whose side-by-side figure shows the paper's RHC, the tuned one and the PID.
+SIDE_BY_SIDE = ("circle", "rotor-limits")
+SIDE_BY_SIDE_CONTROLLERS = ("RHC BL1", "RHC tuned", "CascadedPID")
 
 
 def run_cell(sc: Scenario, controller_name: str) -> tuple[dict, np.ndarray]:
@@ -138,6 +141,10 @@ def run_tracking(scenarios=None, controllers=None, *, stop: float | None = None,
                                   "delta": sc.delta, "cells": cells}
         if plot and name in PLOTTED:
             out["plots"].append(str(plot_comparison(sc, results, Path(out_dir))))
+        chosen = {c: results[c] for c in SIDE_BY_SIDE_CONTROLLERS if c in results}
+        if plot and name in SIDE_BY_SIDE and len(chosen) > 1:
+            out["plots"].append(str(plot_comparison(sc, chosen, Path(out_dir),
+                                                    suffix="-side-by-side")))
     return out
 
 
@@ -147,7 +154,7 @@ def position_rmse(cell: dict) -> float:
     return float(np.sqrt(r["x"] ** 2 + r["y"] ** 2 + r["z"] ** 2))
 
 
-def plot_comparison(sc: Scenario, results: dict, out_dir: Path) -> Path:
+def plot_comparison(sc: Scenario, results: dict, out_dir: Path, suffix: str = "") -> Path:
     """Four panels (x, y, z, psi) against time, one line per controller, reference dashed.
 
     The axes are scaled to the reference and the controllers that stayed
@@ -181,7 +188,7 @@ def plot_comparison(sc: Scenario, results: dict, out_dir: Path) -> Path:
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(f"{sc.name}: {sc.description}", fontsize=10)
     fig.tight_layout()
-    path = out_dir / f"tracking_{sc.name}.png"
+    path = out_dir / f"tracking_{sc.name}{suffix}.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -6,6 +6,7 @@ Speed itself is not tested here (the machine is shared): ``quad-fmu bench`` repo
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -135,6 +136,14 @@ def test_tracking_bench_runs_headless(tmp_path):
     text = "\n".join(report.tracking_tables(table))
     assert "`yaw180`" in text and "RHC BL2" in text
     json.dumps(table)
+
+
+def test_tracking_bench_draws_the_side_by_side_figures(tmp_path):
+    table = tracking.run_tracking(scenarios=["circle", "hover"],
+                                  controllers=["RHC BL1", "RHC tuned", "CascadedPID", "HoverLQR"],
+                                  stop=0.5, plot=True, out_dir=tmp_path)
+    assert [Path(p).name for p in table["plots"]] == ["tracking_circle-side-by-side.png"]
+    assert (tmp_path / "tracking_circle-side-by-side.png").read_bytes()[:4] == b"\x89PNG"
 
 
 def test_report_marks_missing_fmu_parts_as_not_done():
