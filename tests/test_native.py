@@ -3,7 +3,9 @@
 A shared library of linalg.c and model.c (and a small shim giving ctypes the struct
 sizes and fields) is compiled with zig cc into a temporary folder and called with
 ctypes: the Riccati solver against scipy, eq. 4/5 and the linear models, the plant
-trajectory and the controller step along the paper's Fig. 3 run.
+trajectory and the controller step along the paper's Fig. 3 run and along runs of
+the controller variants with the additions beyond the paper (quad_fmu.scenarios.VARIANTS:
+feedforward, observer, integral action, thrust floor, limiter, governor).
 """
 import ctypes
 import time
@@ -19,7 +21,7 @@ from quad_fmu.params import LUUKKONEN2011, VCCA2015
 from quad_fmu.plant import Actuator, Plant
 from quad_fmu.references import reference
 from quad_fmu.rotor_map import mixer, rotor_speeds_from_u
-from quad_fmu.scenarios import scenario
+from quad_fmu.scenarios import VARIANTS, scenario, with_variant
 from quad_fmu.simulate import simulate
 
 pytest.importorskip("ziglang")
@@ -31,6 +33,37 @@ SHIM = r"""
 #define EXPORT __attribute__((visibility("default")))
 EXPORT size_t shim_sizeof_plant(void) { return sizeof(qf_plant); }
 EXPORT size_t shim_sizeof_controller(void) { return sizeof(qf_controller); }
+EXPORT size_t shim_sizeof_additions(void) { return sizeof(qf_additions); }
+EXPORT double shim_controller_kappa(const qf_controller *c) { return c->kappa; }
+/* Set the state a step starts from (the Python controller's, before its step). */
+EXPORT void shim_controller_sync(qf_controller *c, const double *u, const double *w,
+                                 int have_prev, const double *ref3, const int *valid,
+                                 const double *d_hat, int have_pred, const double *pred,
+                                 const double *xi, int have_r_c, const double *r_c,
+                                 double kappa)
+{
+    for (int i = 0; i < 4; ++i) {
+        c->u[i] = u[i]; c->w[i] = w[i];
+        c->ref_prev[i] = ref3[i]; c->ref_rate[i] = ref3[4 + i];
+        c->ref_rate_valid[i] = valid[i];
+        c->xi[i] = xi[i]; c->r_c[i] = r_c[i];
+    }
+    for (int i = 0; i < 12; ++i) { c->d_hat[i] = d_hat[i]; c->prediction[i] = pred[i]; }
+    c->have_prev = have_prev; c->have_prediction = have_pred; c->have_r_c = have_r_c;
+    c->kappa = kappa;
+}
+EXPORT int shim_additions_check(const qf_additions *a, char *msg, size_t size)
+    { return qf_additions_check(a, msg, size); }
+EXPORT void shim_desaturate(const qf_vehicle *p, const double *w_max, const double *u,
+                            double *out)
+{
+    double M[16], Minv[16], Minv_num[16];
+    qf_rotor_maps(p, M, Minv);
+    qf_inverse(4, M, Minv_num);
+    qf_desaturate(M, Minv_num, w_max, p->b, u, out);
+}
+EXPORT void shim_transition(const double *A, const double *B, const double *K, double h,
+                            double *Phi) { qf_closed_loop_transition(12, 4, A, B, K, h, Phi); }
 EXPORT const double *shim_plant_x(const qf_plant *s) { return s->x; }
 EXPORT const double *shim_plant_w(const qf_plant *s) { return s->w; }
 EXPORT const double *shim_controller_u(const qf_controller *c) { return c->u; }
@@ -89,6 +122,22 @@ class Diag(ctypes.Structure):
                 ("riccati_failed", ctypes.c_long)]
 
 
+class Additions(ctypes.Structure):
+    """qf_additions: RecedingHorizonController's fields delta .. governor_points."""
+    _fields_ = [("delta", ctypes.c_double), ("feedforward", ctypes.c_int),
+                ("step_threshold", ctypes.c_double), ("observer_gain", ctypes.c_double),
+                ("integral_gain", ctypes.c_double), ("computation_delay", ctypes.c_int),
+                ("thrust_floor", ctypes.c_double), ("limiter", ctypes.c_int),
+                ("governor", ctypes.c_int), ("governor_horizon", ctypes.c_double),
+                ("governor_points", ctypes.c_int)]
+
+
+def additions(ctrl: RecedingHorizonController) -> Additions:
+    return Additions(**{name: (int(getattr(ctrl, name)) if t is ctypes.c_int
+                               else float(getattr(ctrl, name)))
+                        for name, t in Additions._fields_})
+
+
 def vehicle(p):
     return Vehicle(**{k: float(v) for k, v in p.as_dict().items()})
 
@@ -112,6 +161,10 @@ def lib(tmp_path_factory):
     lib = ctypes.CDLL(str(path))
     lib.shim_sizeof_plant.restype = ctypes.c_size_t
     lib.shim_sizeof_controller.restype = ctypes.c_size_t
+    lib.shim_sizeof_additions.restype = ctypes.c_size_t
+    assert lib.shim_sizeof_additions() == ctypes.sizeof(Additions)
+    lib.shim_controller_kappa.restype = ctypes.c_double
+    lib.shim_transition.argtypes = [D, D, D, ctypes.c_double, D]
     for name in ("shim_plant_x", "shim_plant_w", "shim_controller_u", "shim_controller_w"):
         getattr(lib, name).restype = D
     lib.shim_controller_diag.restype = ctypes.POINTER(Diag)
@@ -124,7 +177,8 @@ def lib(tmp_path_factory):
                                   ctypes.c_double, D, D, ctypes.c_double]
     lib.qf_controller_init_full.argtypes = [ctypes.c_void_p, ctypes.POINTER(Vehicle),
                                             ctypes.c_int, D, D, ctypes.c_int, D, ctypes.c_int,
-                                            ctypes.c_double, ctypes.c_int]
+                                            ctypes.c_double, ctypes.c_int,
+                                            ctypes.POINTER(Additions)]
     return lib
 
 
@@ -352,7 +406,8 @@ class CController:
         rc = lib.qf_controller_init_full(self.buf, ctypes.byref(vehicle(ctrl.params)), model,
                                          ptr(arr(ctrl.Q)), ptr(arr(ctrl.R)),
                                          int(ctrl.rotor_limits), ptr(w_max), int(ctrl.literal),
-                                         cond_max, int(ctrl.warm_start))
+                                         cond_max, int(ctrl.warm_start),
+                                         ctypes.byref(additions(ctrl)))
         assert rc == 0
 
     def step(self, x, y_ref):
@@ -370,6 +425,18 @@ class CController:
     def diag(self):
         return self.lib.shim_controller_diag(self.buf).contents
 
+    @property
+    def kappa(self):
+        return self.lib.shim_controller_kappa(self.buf)
+
+    def sync(self, state):
+        u, w, have_prev, ref3, valid, d_hat, have_pred, pred, xi, have_r_c, r_c, kappa = state
+        self.lib.shim_controller_sync(
+            self.buf, ptr(arr(u)), ptr(arr(w)), int(have_prev), ptr(ref3),
+            valid.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), ptr(arr(d_hat)),
+            int(have_pred), ptr(pred), ptr(arr(xi)), int(have_r_c), ptr(r_c),
+            ctypes.c_double(kappa))
+
 
 class Recording:
     """A Python controller that records what it is given."""
@@ -377,6 +444,7 @@ class Recording:
     def __init__(self, ctrl):
         self.ctrl = ctrl
         self.calls = []
+        self.states = []
 
     @property
     def last(self):
@@ -387,10 +455,26 @@ class Recording:
         return self.ctrl.diagnostics
 
     def step(self, x, y_ref):
+        before = self.state()
         step = self.ctrl.step(x, y_ref)
         self.calls.append((np.array(x, float), np.array(y_ref, float), step.u.copy(),
-                           step.w.copy(), step.status))
+                           step.w.copy(), step.status, self.ctrl.kappa))
+        self.states.append(before)
         return step
+
+    def state(self):
+        """What the C controller's step starts from: last control and the additions'
+        state (the Riccati warm start is left to the C solver: it converges to the
+        same L from either start)."""
+        c = self.ctrl
+        diff = c._differentiator
+        return (c.last.u.copy(), c.last.w.copy(), diff._prev is not None,
+                arr(np.concatenate([np.zeros(4) if diff._prev is None else diff._prev,
+                                    diff._rate])),
+                np.ascontiguousarray(diff._rate_valid, dtype=np.intc), c.d_hat.copy(),
+                c._prediction is not None,
+                arr(np.zeros(12) if c._prediction is None else c._prediction), c.xi.copy(),
+                c.r_c is not None, arr(np.zeros(4) if c.r_c is None else c.r_c), c.kappa)
 
 
 SCENARIOS = [("vcca2015-fig3", {}), ("vcca2015-fig3", {"model": "SDC"}),
@@ -407,7 +491,7 @@ def test_controller_step_matches_along_the_run(lib, name, changes):
     c = CController(lib, sc.make_controller())
     worst = 0.0
     statuses = {}
-    for x, y_ref, u_ref, w_ref, status_ref in rec.calls:
+    for x, y_ref, u_ref, w_ref, status_ref, _ in rec.calls:
         status = c.step(x, y_ref)
         assert status == int(status_ref)
         statuses[Status(status).name] = statuses.get(Status(status).name, 0) + 1
@@ -421,6 +505,130 @@ def test_controller_step_matches_along_the_run(lib, name, changes):
     print(f"{name} {changes}: {len(rec.calls)} steps {statuses}, worst u difference "
           f"{worst:.2e}, Newton steps C {lib.shim_controller_newton(c.buf)} "
           f"Python {rec.ctrl.newton_steps}")
+
+
+def boundary_tie(w, w_max, status_a, status_b, rel=1e-9) -> bool:
+    """True if two statuses may differ by rounding alone: one OK, the other SATURATED,
+    and a rotor square w_i^2 of the command within rel w_max^2 of 0 or w_max^2. The
+    reference governor puts the command exactly on the rotor envelope (that is its
+    ratio test), where clipped != w^2 is decided by the last bit."""
+    if {int(status_a), int(status_b)} != {int(Status.OK), int(Status.SATURATED)}:
+        return False
+    top = np.square(w_max) * np.ones(4)
+    w2 = np.square(np.asarray(w, dtype=float))
+    return bool(np.any(np.minimum(w2, np.abs(top - w2)) <= rel * top))
+
+
+VARIANT_SCENARIOS = ["vcca2015-fig3", "circle", "yaw180", "gust", "rotor-limits",
+                     "mass-mismatch"]
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+@pytest.mark.parametrize("name", VARIANT_SCENARIOS)
+def test_controller_variant_step_matches_along_the_run(lib, name, variant):
+    """The additions (feedforward, observer or integral action, thrust floor, limiter,
+    governor; scenarios.VARIANTS) along a closed-loop run of the Python controller:
+    the C step from the same x, y_ref and controller state gives the same status, u
+    and w^2 within 1e-9, the governor's kappa within 1e-9, and the same counts. The
+    one exception: OK against SATURATED where the command sits on the rotor envelope
+    to rounding (:func:`boundary_tie`, counted and printed; the saturated counts may
+    differ by as many).
+
+    Each C step starts from the Python controller's state before that step (last
+    control, differentiator history, observer estimate and prediction, integrator,
+    governor reference): replayed open loop (x recorded, not responding to u), the
+    governor's and the observer's recursions amplify a difference of 1e-14 to 0.1 in
+    about 100 steps in the Python controller itself, so a free-running replay tests
+    that sensitivity, not the port. The closed loop through the FMUs
+    (test_native_fmus.py) runs free."""
+    sc = with_variant(scenario(name), variant)
+    rec = Recording(sc.make_controller())
+    sc.simulate(rec)
+    c = CController(lib, sc.make_controller())
+    worst_u = worst_kappa = worst_w2 = worst_tie = 0.0
+    statuses = {}
+    ties = 0
+    w_max = np.asarray(sc.make_controller()._w_max)
+    for k, (x, y_ref, u_ref, w_ref, status_ref, kappa_ref) in enumerate(rec.calls):
+        c.sync(rec.states[k])
+        status = c.step(x, y_ref)
+        if status != int(status_ref):
+            assert boundary_tie(w_ref, w_max, status, status_ref), (k, status, status_ref)
+            ties += 1
+        statuses[Status(status).name] = statuses.get(Status(status).name, 0) + 1
+        du = np.abs(c.u - u_ref).max() / max(1.0, np.abs(u_ref).max())
+        # w^2, not w: the limiter puts rotors at w = 0, where sqrt turns a rounding
+        # difference of w^2 (1e-11 of 1e5) into one of w (1e-6)
+        w2, w2_ref = np.square(c.w), np.square(w_ref)
+        dw2 = np.abs(w2 - w2_ref).max() / max(1.0, w2_ref.max())
+        if status != int(status_ref):
+            worst_tie = max(worst_tie, du)
+        else:
+            worst_u = max(worst_u, du)
+            worst_w2 = max(worst_w2, dw2)
+        worst_kappa = max(worst_kappa, abs(c.kappa - kappa_ref))
+    assert worst_u <= 1e-9, worst_u
+    if not sc.rotor_limits:       # with them, a tie decides whether u is limited at all
+        assert worst_tie <= 1e-9, worst_tie
+    assert worst_w2 <= 1e-9, worst_w2
+    assert worst_kappa <= 1e-9, worst_kappa
+    d, py = c.diag, rec.ctrl.diagnostics
+    assert (d.steps, d.singular_F, d.riccati_failed) == \
+        (py.steps, py.singular_F, py.riccati_failed)
+    assert abs(d.saturated - py.saturated) <= ties
+    kappas = [k for *_, k in rec.calls]
+    print(f"{name} {variant}: {len(rec.calls)} steps {statuses}, worst u difference "
+          f"{worst_u:.2e}, worst kappa difference {worst_kappa:.2e} (kappa < 1 at "
+          f"{sum(k < 1.0 for k in kappas)} steps), boundary ties {ties} (worst u "
+          f"difference there {worst_tie:.1e}), worst w^2 difference {worst_w2:.1e}")
+
+
+def test_desaturate_matches(lib):
+    from quad_fmu.rotor_map import desaturate
+    rng = np.random.default_rng(11)
+    for p in (VCCA2015, LUUKKONEN2011):
+        v = vehicle(p)
+        for fractions in ((1.0,) * 4, (0.5, 1.0, 1.0, 0.8)):
+            w_max = arr(p.max_rotor_speed * np.asarray(fractions))
+            for _ in range(300):
+                u = np.array([p.hover_thrust * rng.uniform(-0.5, 6.0),
+                              *(rng.uniform(-1, 1, 3) * p.hover_thrust * p.l
+                                * rng.choice([1e-3, 0.1, 1.0, 3.0]))])
+                u[3] *= p.d / p.b / p.l
+                out = np.zeros(4)
+                lib.shim_desaturate(ctypes.byref(v), ptr(w_max), ptr(u), ptr(out))
+                ref = desaturate(u, p, w_max)
+                assert np.abs(out - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max()), u
+
+
+def test_closed_loop_transition_matches(lib):
+    from quad_fmu.governor import closed_loop_transition
+    rng = np.random.default_rng(12)
+    for h in (1e-3, 0.05, 0.3, 2.0):
+        A, B, K = rng.standard_normal((12, 12)), rng.standard_normal((12, 4)), \
+            rng.standard_normal((4, 12))
+        Phi = np.zeros((12, 12))
+        lib.shim_transition(ptr(arr(A)), ptr(arr(B)), ptr(arr(K)), h, ptr(Phi))
+        ref = closed_loop_transition(A, B, K, h)
+        assert np.abs(Phi - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max()), h
+
+
+@pytest.mark.parametrize("field,value", [
+    ("delta", 0.0), ("delta", float("inf")), ("governor_horizon", -1.0),
+    ("observer_gain", 1.5), ("observer_gain", -0.1), ("integral_gain", -1.0),
+    ("thrust_floor", 2.0), ("governor_points", 0), ("step_threshold", 0.0)])
+def test_additions_refused_with_the_library_message(lib, field, value):
+    from quad_fmu.errors import ParameterError
+    with pytest.raises(ParameterError) as info:
+        RecedingHorizonController(**{field: value})
+    good = additions(RecedingHorizonController())
+    setattr(good, field, value)
+    msg = ctypes.create_string_buffer(256)
+    assert lib.shim_additions_check(ctypes.byref(good), msg, 256) == -1
+    text = msg.value.decode()
+    assert text.split(", got")[0] == str(info.value).split(", got")[0], (text, info.value)
+    assert lib.shim_additions_check(ctypes.byref(additions(RecedingHorizonController())),
+                                    msg, 256) == 0
 
 
 def test_controller_start_is_hover(lib):

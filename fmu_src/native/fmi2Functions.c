@@ -277,10 +277,24 @@ static int build(qf_state *s, char *msg, size_t size)
         snprintf(msg, size, "literal applies to model BL1 only (model = %d)", model);
         return -1;
     }
+    /* RecedingHorizonController.__post_init__'s rules for the additions */
+    qf_additions add;
+    add.delta = v[VR_delta];
+    add.feedforward = v[VR_feedforward] != 0.0;
+    add.step_threshold = v[VR_step_threshold];
+    add.observer_gain = v[VR_observer_gain];
+    add.integral_gain = v[VR_integral_gain];
+    add.computation_delay = v[VR_computation_delay] != 0.0;
+    add.thrust_floor = v[VR_thrust_floor];
+    add.limiter = v[VR_limiter] != 0.0;
+    add.governor = v[VR_governor] != 0.0;
+    add.governor_horizon = v[VR_governor_horizon];
+    add.governor_points = (int)v[VR_governor_points];
+    if (qf_additions_check(&add, msg, size)) return -1;
     if (check_bounds(v, msg, size)) return -1;
     for (int i = 0; i < 4; ++i) w_max[i] = p.w_max;
     if (qf_controller_init(&s->core, &p, model, q, r, v[VR_rotor_limits] != 0.0, w_max,
-                           literal, 1e12, 1) != 0) {
+                           literal, 1e12, 1, &add) != 0) {
         snprintf(msg, size, "the controller could not be set up (R not invertible)");
         return -1;
     }

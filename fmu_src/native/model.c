@@ -369,13 +369,197 @@ int qf_plant_advance(qf_plant *s, double h, char *msg, size_t size)
     return 0;
 }
 
+/* ---- controller: the additions' building blocks ---------------------------------------- */
+
+void qf_additions_defaults(qf_additions *a)
+{
+    a->delta = 0.01;
+    a->feedforward = 0;
+    a->step_threshold = QF_DEFAULT_STEP_THRESHOLD;
+    a->observer_gain = 0.0;
+    a->integral_gain = 0.0;
+    a->computation_delay = 1;
+    a->thrust_floor = 0.0;
+    a->limiter = 0;
+    a->governor = 0;
+    a->governor_horizon = 1.0;
+    a->governor_points = 20;
+}
+
+int qf_additions_check(const qf_additions *a, char *msg, size_t size)
+{
+    const char *names[2] = {"delta", "governor_horizon"};
+    const double values[2] = {a->delta, a->governor_horizon};
+    for (int i = 0; i < 2; ++i) {
+        if (!(isfinite(values[i]) && values[i] > 0.0)) {
+            snprintf(msg, size, "%s must be positive and finite, got %.17g", names[i],
+                     values[i]);
+            return -1;
+        }
+    }
+    if (!(a->observer_gain >= 0.0 && a->observer_gain <= 1.0)) {
+        snprintf(msg, size, "observer_gain must be in [0, 1], got %.17g", a->observer_gain);
+        return -1;
+    }
+    if (!(isfinite(a->integral_gain) && a->integral_gain >= 0.0)) {
+        snprintf(msg, size, "integral_gain must be >= 0, got %.17g", a->integral_gain);
+        return -1;
+    }
+    if (!(a->thrust_floor >= 0.0 && a->thrust_floor <= 1.0)) {
+        snprintf(msg, size, "thrust_floor must be in [0, 1], got %.17g", a->thrust_floor);
+        return -1;
+    }
+    if (a->governor_points < 1) {
+        snprintf(msg, size, "governor_points must be >= 1");
+        return -1;
+    }
+    if (!(isfinite(a->step_threshold) && a->step_threshold > 0.0)) {
+        snprintf(msg, size, "step_threshold must be positive and finite, got %.17g",
+                 a->step_threshold);
+        return -1;
+    }
+    return 0;
+}
+
+int qf_additions_on(const qf_additions *a)
+{
+    return a->feedforward || a->observer_gain > 0.0 || a->integral_gain > 0.0
+        || a->thrust_floor > 0.0 || a->governor;
+}
+
+/* desaturate's largest_scale: largest s in [0, 1] with 0 <= start + s dir <= top. */
+static double largest_scale(const double *start, const double *dir, const double *top)
+{
+    double s = 1.0;
+    for (int i = 0; i < 4; ++i) {
+        double r;
+        if (dir[i] > 0.0) r = (top[i] - start[i]) / dir[i];
+        else if (dir[i] < 0.0) r = -start[i] / dir[i];
+        else continue;
+        if (r < s) s = r;                   /* Python's min(s, r) */
+    }
+    return 0.0 > s ? 0.0 : s;               /* max(s, 0.0) */
+}
+
+void qf_desaturate(const double *M, const double *Minv_num, const double *w_max,
+                   double b, const double *u, double *u_out)
+{
+    double top[4], lowest, u1, v[4], base[4], tilt[4], start[4], yaw[4], w2[4];
+    for (int i = 0; i < 4; ++i) top[i] = w_max[i] * w_max[i];
+    lowest = top[0];
+    for (int i = 1; i < 4; ++i) if (top[i] < lowest) lowest = top[i];
+    /* thrust alone, clipped to what the rotors give (all four equal) */
+    u1 = 0.0 > u[0] ? 0.0 : u[0];
+    if (4.0 * b * lowest < u1) u1 = 4.0 * b * lowest;
+    v[0] = u1; v[1] = v[2] = v[3] = 0.0;
+    qf_mat4_vec(Minv_num, v, base);
+    v[0] = 0.0; v[1] = u[1]; v[2] = u[2];
+    qf_mat4_vec(Minv_num, v, tilt);
+    double s = largest_scale(base, tilt, top);
+    for (int i = 0; i < 4; ++i) start[i] = base[i] + s * tilt[i];
+    v[1] = v[2] = 0.0; v[3] = u[3];
+    qf_mat4_vec(Minv_num, v, yaw);
+    double t = s == 1.0 ? largest_scale(start, yaw, top) : 0.0;
+    for (int i = 0; i < 4; ++i) {
+        double c = start[i] + t * yaw[i];
+        w2[i] = c < 0.0 ? 0.0 : c > top[i] ? top[i] : c;
+    }
+    qf_mat4_vec(M, w2, u_out);
+}
+
+/* governor.largest_fraction, one constraint at a time (no array of the prediction). */
+typedef struct {
+    int outside, moving;
+    double kmin;
+} qf_fraction;
+
+static void fraction_add(qf_fraction *f, double a, double b, double top)
+{
+    double room = b > 0.0 ? top - a : a, speed = fabs(b);
+    if (!(speed > 0.0)) return;
+    if (room < 0.0) f->outside = 1;          /* already outside, moving further out */
+    double r = room / speed;
+    if (!f->moving) {
+        f->kmin = r;
+        f->moving = 1;
+    } else if (r < f->kmin || isnan(r)) {
+        f->kmin = r;                         /* np.min, nan propagating */
+    }
+}
+
+static double fraction_result(const qf_fraction *f)
+{
+    if (f->outside) return 0.0;
+    if (!f->moving) return 1.0;
+    double k = f->kmin;
+    if (0.0 > k) k = 0.0;                    /* min(max(kappa, 0.0), 1.0) */
+    if (1.0 < k) k = 1.0;
+    return k;
+}
+
+double qf_largest_fraction(int count, const double *a, const double *b, const double *top)
+{
+    qf_fraction f = {0, 0, 0.0};
+    for (int i = 0; i < count; ++i) fraction_add(&f, a[i], b[i], top[i % 4]);
+    return fraction_result(&f);
+}
+
+static void matmul(int n, const double *a, const double *b, double *c)
+{
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) {
+            double t = 0.0;
+            for (int k = 0; k < n; ++k) t += a[i * n + k] * b[k * n + j];
+            c[i * n + j] = t;
+        }
+}
+
+void qf_closed_loop_transition(int n, int m, const double *A, const double *B,
+                               const double *K, double h, double *Phi)
+{
+    double Mx[QF_NMAX * QF_NMAX], T[QF_NMAX * QF_NMAX], P[QF_NMAX * QF_NMAX];
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) {
+            double bk = 0.0;
+            for (int l = 0; l < m; ++l) bk += B[i * m + l] * K[l * n + j];
+            Mx[i * n + j] = (A[i * n + j] - bk) * h;
+        }
+    double norm = qf_norm1(n, Mx);
+    int s = 0;
+    if (norm > 0.5) {
+        s = (int)ceil(log2(norm / 0.5));
+        if (s < 0) s = 0;
+    }
+    double scale = ldexp(1.0, s);
+    for (int i = 0; i < n * n; ++i) Mx[i] = Mx[i] / scale;
+    /* degree-8 Taylor by Horner: T = I + M/8, then T = I + M T / k, k = 7 .. 1 */
+    for (int i = 0; i < n * n; ++i) T[i] = Mx[i] / 8.0;
+    for (int i = 0; i < n; ++i) T[i * n + i] += 1.0;
+    for (int k = 7; k >= 1; --k) {
+        matmul(n, Mx, T, P);
+        for (int i = 0; i < n * n; ++i) T[i] = P[i] / (double)k;
+        for (int i = 0; i < n; ++i) T[i * n + i] += 1.0;
+    }
+    for (int k = 0; k < s; ++k) {
+        matmul(n, T, T, P);
+        memcpy(T, P, sizeof(double) * n * n);
+    }
+    memcpy(Phi, T, sizeof(double) * n * n);
+}
+
 /* ---- controller ----------------------------------------------------------------------- */
 
 #define NF (QF_NX + QF_NY)
 
+static const int OUTPUT_ROWS[QF_NY] = {QF_X, QF_Y, QF_Z, QF_PSI};
+static const int OUTPUT_RATE_ROWS[QF_NY] = {QF_X_DOT, QF_Y_DOT, QF_Z_DOT, QF_PSI_DOT};
+static const int RATE_ROWS[6] = {QF_X_DOT, QF_Y_DOT, QF_Z_DOT, QF_PHI_DOT, QF_THETA_DOT,
+                                 QF_PSI_DOT};
+
 int qf_controller_init_full(qf_controller *c, const qf_vehicle *p, int model, const double *Q,
                             const double *R, int rotor_limits, const double *w_max,
-                            int literal, double cond_max, int warm_start)
+                            int literal, double cond_max, int warm_start,
+                            const qf_additions *add)
 {
     memset(c, 0, sizeof *c);
     if (model != QF_BL1 && model != QF_BL2 && model != QF_SDC) return -1;
@@ -386,6 +570,9 @@ int qf_controller_init_full(qf_controller *c, const qf_vehicle *p, int model, co
     memcpy(c->w_max, w_max, sizeof c->w_max);
     c->cond_max = cond_max;
     qf_rotor_maps(p, c->M, c->Minv);
+    if (qf_inverse(4, c->M, c->Minv_num) != 0) return -1;   /* desaturate's np.linalg.inv */
+    if (add != NULL) c->add = *add;
+    else qf_additions_defaults(&c->add);
     if (qf_riccati_init(&c->riccati, QF_NX, QF_NU, Q, R) != 0) return -1;
     c->riccati.warm_start = warm_start ? 1 : 0;
     qf_controller_reset(c);
@@ -394,13 +581,13 @@ int qf_controller_init_full(qf_controller *c, const qf_vehicle *p, int model, co
 
 int qf_controller_init(qf_controller *c, const qf_vehicle *p, int model, const double *q,
                        const double *r, int rotor_limits, const double *w_max, int literal,
-                       double cond_max, int warm_start)
+                       double cond_max, int warm_start, const qf_additions *add)
 {
     double Q[QF_NX * QF_NX] = {0}, R[QF_NU * QF_NU] = {0};
     for (int i = 0; i < QF_NX; ++i) Q[i * QF_NX + i] = q[i];
     for (int i = 0; i < QF_NU; ++i) R[i * QF_NU + i] = r[i];
     return qf_controller_init_full(c, p, model, Q, R, rotor_limits, w_max, literal, cond_max,
-                                   warm_start);
+                                   warm_start, add);
 }
 
 void qf_controller_reset(qf_controller *c)
@@ -415,6 +602,17 @@ void qf_controller_reset(qf_controller *c)
     c->diag.riccati_residual = NAN;
     c->diag.worst_riccati_residual = 0.0;
     c->method = 0;
+    c->have_prev = 0;
+    memset(c->ref_prev, 0, sizeof c->ref_prev);
+    memset(c->ref_rate, 0, sizeof c->ref_rate);
+    memset(c->ref_rate_valid, 0, sizeof c->ref_rate_valid);
+    memset(c->d_hat, 0, sizeof c->d_hat);
+    c->have_prediction = 0;
+    memset(c->prediction, 0, sizeof c->prediction);
+    memset(c->xi, 0, sizeof c->xi);
+    c->have_r_c = 0;
+    memset(c->r_c, 0, sizeof c->r_c);
+    c->kappa = 1.0;
 }
 
 long qf_controller_held(const qf_controller *c)
@@ -428,42 +626,47 @@ static int hold(qf_controller *c, int status)
     return status;
 }
 
-static void linearize(const qf_controller *c, const double *x, double *A, double *B, double *e)
+static void linearize(const qf_controller *c, const double *x, const double *u_v, double *A,
+                      double *B, double *e)
 {
     switch (c->model) {
-    case QF_BL2: qf_bl2(x, c->u, &c->p, A, B, e); break;
-    case QF_SDC: qf_sdc(x, c->u, &c->p, A, B, e); break;
-    default: qf_bl1(x, c->u, &c->p, c->literal, A, B, e); break;
+    case QF_BL2: qf_bl2(x, u_v, &c->p, A, B, e); break;
+    case QF_SDC: qf_sdc(x, u_v, &c->p, A, B, e); break;
+    default: qf_bl1(x, u_v, &c->p, c->literal, A, B, e); break;
     }
 }
 
 /* F = [[A, B], [C, 0]], its LU and the exact 1-norm condition; 0 if usable. */
 static int factor_F(qf_controller *c, const double *A, const double *B, double *lu, int *piv)
 {
-    static const int outputs[QF_NY] = {QF_X, QF_Y, QF_Z, QF_PSI};
     double F[NF * NF];
     memset(F, 0, sizeof F);
     for (int i = 0; i < QF_NX; ++i) {
         for (int j = 0; j < QF_NX; ++j) F[i * NF + j] = A[i * QF_NX + j];
         for (int j = 0; j < QF_NU; ++j) F[i * NF + QF_NX + j] = B[i * QF_NU + j];
     }
-    for (int k = 0; k < QF_NY; ++k) F[(QF_NX + k) * NF + outputs[k]] = 1.0;
+    for (int k = 0; k < QF_NY; ++k) F[(QF_NX + k) * NF + OUTPUT_ROWS[k]] = 1.0;
     memcpy(lu, F, sizeof F);
     int info = qf_lu(NF, lu, piv);
     c->diag.cond_F = info == 0 ? qf_cond1(NF, F, lu, piv) : INFINITY;
     return c->diag.cond_F <= c->cond_max ? 0 : -1;   /* also catches inf and nan */
 }
 
-/* The control law and the rotor limits (controller.limited_step); 0 or -1. */
+/* The rotor limits (controller.limited_step, with the priority limiter); 0 or -1. */
 static int limited(qf_controller *c, const double *u, double *u_out, double *w, int *sat)
 {
     for (int i = 0; i < QF_NU; ++i)
         if (!isfinite(u[i])) return -1;
     *sat = qf_rotor_speeds(c->Minv, c->w_max, u, w);
     if (*sat && c->rotor_limits) {
-        double w2[4];
-        for (int i = 0; i < 4; ++i) w2[i] = w[i] * w[i];
-        qf_mat4_vec(c->M, w2, u_out);
+        if (c->add.limiter) {
+            qf_desaturate(c->M, c->Minv_num, c->w_max, c->p.b, u, u_out);
+            qf_rotor_speeds(c->Minv, c->w_max, u_out, w);
+        } else {
+            double w2[4];
+            for (int i = 0; i < 4; ++i) w2[i] = w[i] * w[i];
+            qf_mat4_vec(c->M, w2, u_out);
+        }
     } else {
         memcpy(u_out, u, sizeof(double) * QF_NU);
     }
@@ -472,23 +675,135 @@ static int limited(qf_controller *c, const double *u, double *u_out, double *w, 
     return 0;
 }
 
+/* ReferenceDifferentiator.update: rate and acceleration of the sampled reference. */
+static void differentiate(qf_controller *c, const double *y, double *rate, double *accel)
+{
+    const qf_additions *a = &c->add;
+    int valid[QF_NY];
+    for (int i = 0; i < QF_NY; ++i) {
+        if (!c->have_prev) {
+            rate[i] = 0.0;
+            valid[i] = 0;
+        } else {
+            double dy = y[i] - c->ref_prev[i];
+            valid[i] = fabs(dy) <= a->step_threshold;
+            rate[i] = valid[i] ? dy / a->delta : 0.0;
+        }
+        accel[i] = valid[i] && c->ref_rate_valid[i] ? (rate[i] - c->ref_rate[i]) / a->delta
+                                                    : 0.0;
+    }
+    memcpy(c->ref_prev, y, sizeof c->ref_prev);
+    memcpy(c->ref_rate, rate, sizeof c->ref_rate);
+    memcpy(c->ref_rate_valid, valid, sizeof c->ref_rate_valid);
+    c->have_prev = 1;
+}
+
+/* The reference governor (quad_fmu.governor): the largest kappa in [0, 1] keeping the
+ * predicted w^2(t_j) = a_j + kappa b_j in [0, w_max^2], t_j = j T / N, j = 0 .. N, with
+ * z_j = Phi^j (x - x_s0) and X_j = Phi^j X propagated one interval at a time. */
+static double governor_fraction(const qf_controller *c, const double *A, const double *B,
+                                const double *K, const double *x, const double *steady,
+                                const double *change)
+{
+    const int n = c->add.governor_points;
+    double Phi[QF_NX * QF_NX], z[QF_NX], X[QF_NX], tz[QF_NX], tx[QF_NX], a0[4], b0[4];
+    double top[4];
+    qf_closed_loop_transition(QF_NX, QF_NU, A, B, K, c->add.governor_horizon / n, Phi);
+    for (int i = 0; i < QF_NX; ++i) {
+        z[i] = x[i] - steady[i];
+        X[i] = change[i];
+    }
+    qf_mat4_vec(c->Minv, steady + QF_NX, a0);      /* M^-1 u_s0 */
+    qf_mat4_vec(c->Minv, change + QF_NX, b0);      /* M^-1 U */
+    for (int i = 0; i < 4; ++i) top[i] = c->w_max[i] * c->w_max[i];
+    qf_fraction f = {0, 0, 0.0};
+    for (int j = 0; j <= n; ++j) {
+        if (j > 0) {
+            for (int r = 0; r < QF_NX; ++r) {
+                double s1 = 0.0, s2 = 0.0;
+                for (int k = 0; k < QF_NX; ++k) {
+                    s1 += Phi[r * QF_NX + k] * z[k];
+                    s2 += Phi[r * QF_NX + k] * X[k];
+                }
+                tz[r] = s1;
+                tx[r] = s2;
+            }
+            memcpy(z, tz, sizeof z);
+            memcpy(X, tx, sizeof X);
+        }
+        double kz[4], kx[4], mz[4], mx[4];
+        for (int i = 0; i < QF_NU; ++i) {
+            double s1 = 0.0, s2 = 0.0;
+            for (int k = 0; k < QF_NX; ++k) {
+                s1 += K[i * QF_NX + k] * z[k];
+                s2 += K[i * QF_NX + k] * X[k];
+            }
+            kz[i] = s1;
+            kx[i] = s2;
+        }
+        qf_mat4_vec(c->Minv, kz, mz);
+        qf_mat4_vec(c->Minv, kx, mx);
+        for (int i = 0; i < 4; ++i) fraction_add(&f, a0[i] - mz[i], b0[i] + mx[i], top[i]);
+    }
+    return fraction_result(&f);
+}
+
 int qf_controller_step(qf_controller *c, const double *x, const double *y_ref)
 {
-    double A[QF_NX * QF_NX], B[QF_NX * QF_NU], e[QF_NX], lu[NF * NF], rhs[NF];
+    double A[QF_NX * QF_NX], B[QF_NX * QF_NU], e[QF_NX], lu[NF * NF], rhs[NF], change[NF];
     double L[QF_NX * QF_NX], K[QF_NU * QF_NX], u[QF_NU], u_out[QF_NU], w[QF_NU], residual;
+    double u_prev[QF_NU], u_v[QF_NU], rate[QF_NY], accel[QF_NY], r_c[QF_NY], gap[QF_NY];
     int piv[NF], sat = 0;
+    const qf_additions *a = &c->add;
+    const int extended = qf_additions_on(a);
     qf_diagnostics *d = &c->diag;
     ++d->steps;
+    memcpy(u_prev, c->u, sizeof u_prev);
+    memcpy(u_v, c->u, sizeof u_v);
+    if (extended) {
+        /* reference derivatives (feedforward) */
+        if (a->feedforward) differentiate(c, y_ref, rate, accel);
+        /* disturbance observer: the innovation of the last step's prediction */
+        if (a->observer_gain > 0.0 && c->have_prediction)
+            for (int k = 0; k < 6; ++k) {
+                int i = RATE_ROWS[k];
+                c->d_hat[i] += (a->observer_gain / a->delta) * (x[i] - c->prediction[i]);
+            }
+        c->have_prediction = 0;
+        if (a->integral_gain > 0.0)
+            for (int i = 0; i < QF_NY; ++i)
+                c->xi[i] += a->integral_gain * a->delta * (y_ref[i] - x[OUTPUT_ROWS[i]]);
+        if (a->thrust_floor > 0.0 && u_v[0] < a->thrust_floor * c->p.m * c->p.g)
+            u_v[0] = a->thrust_floor * c->p.m * c->p.g;
+    }
     /* 1. linearize at (x_k, u_v) */
-    linearize(c, x, A, B, e);
+    linearize(c, x, u_v, A, B, e);
+    if (extended)
+        for (int i = 0; i < QF_NX; ++i) e[i] = e[i] + c->d_hat[i];
     /* 2. F and its condition */
     if (factor_F(c, A, B, lu, piv) != 0) {
         ++d->singular_F;
         return hold(c, QF_SINGULAR_F_HELD);
     }
-    /* 3. steady state F [x_s; u_s] = [-e; y_d] */
+    /* 3. steady state F [x_s; u_s] = [x_dot_des - e; y_ref + xi] (the paper: [-e; y_ref]),
+     * for the governor's reference r_c, and its change per unit kappa F [X; U] = [0; gap] */
     for (int i = 0; i < QF_NX; ++i) rhs[i] = -e[i];
-    for (int i = 0; i < QF_NY; ++i) rhs[QF_NX + i] = y_ref[i];
+    if (extended && a->feedforward)
+        for (int i = 0; i < QF_NY; ++i) {
+            rhs[OUTPUT_ROWS[i]] += rate[i];
+            rhs[OUTPUT_RATE_ROWS[i]] += accel[i];
+        }
+    for (int i = 0; i < QF_NY; ++i) rhs[QF_NX + i] = extended ? y_ref[i] + c->xi[i] : y_ref[i];
+    if (extended && a->governor) {
+        for (int i = 0; i < QF_NY; ++i) {
+            r_c[i] = c->have_r_c ? c->r_c[i] : x[OUTPUT_ROWS[i]] + c->xi[i];
+            gap[i] = rhs[QF_NX + i] - r_c[i];
+            rhs[QF_NX + i] = r_c[i];
+        }
+        memset(change, 0, sizeof change);
+        for (int i = 0; i < QF_NY; ++i) change[QF_NX + i] = gap[i];
+        qf_lu_solve(NF, lu, piv, change);
+    }
     qf_lu_solve(NF, lu, piv, rhs);
     for (int i = 0; i < NF; ++i) {
         if (!isfinite(rhs[i])) {
@@ -496,8 +811,6 @@ int qf_controller_step(qf_controller *c, const double *x, const double *y_ref)
             return hold(c, QF_SINGULAR_F_HELD);
         }
     }
-    memcpy(c->x_s, rhs, sizeof c->x_s);
-    memcpy(c->u_s, rhs + QF_NX, sizeof c->u_s);
     /* 4. Riccati */
     if (qf_riccati_solve(&c->riccati, A, B, L, K, &residual, &c->method) != 0) {
         ++d->riccati_failed;
@@ -506,6 +819,16 @@ int qf_controller_step(qf_controller *c, const double *x, const double *y_ref)
     }
     d->riccati_residual = residual;
     if (residual > d->worst_riccati_residual) d->worst_riccati_residual = residual;
+    /* 4b. the reference governor moves r_c toward the reference by kappa */
+    if (extended && a->governor) {
+        double kappa = governor_fraction(c, A, B, K, x, rhs, change);
+        c->kappa = kappa;
+        for (int i = 0; i < QF_NY; ++i) c->r_c[i] = r_c[i] + kappa * gap[i];
+        c->have_r_c = 1;
+        for (int i = 0; i < NF; ++i) rhs[i] = rhs[i] + kappa * change[i];
+    }
+    memcpy(c->x_s, rhs, sizeof c->x_s);
+    memcpy(c->u_s, rhs + QF_NX, sizeof c->u_s);
     /* 5. u = u_s - K (x - x_s), then the rotor limits */
     double dx[QF_NX];
     for (int j = 0; j < QF_NX; ++j) dx[j] = x[j] - c->x_s[j];
@@ -519,6 +842,25 @@ int qf_controller_step(qf_controller *c, const double *x, const double *y_ref)
         return hold(c, QF_RICCATI_FAILED_HELD);
     }
     if (sat) ++d->saturated;
+    /* 6. the observer's prediction x_hat_(k+1): this model over delta with the control
+     * the plant gets (second-order Taylor) */
+    if (extended && a->observer_gain > 0.0) {
+        const double *ua = a->computation_delay ? u_prev : u_out;
+        double fx[QF_NX];
+        for (int i = 0; i < QF_NX; ++i) {
+            double ax = 0.0, bu = 0.0;
+            for (int j = 0; j < QF_NX; ++j) ax += A[i * QF_NX + j] * x[j];
+            for (int j = 0; j < QF_NU; ++j) bu += B[i * QF_NU + j] * ua[j];
+            fx[i] = ax + bu + e[i];
+        }
+        const double h2 = 0.5 * a->delta * a->delta;
+        for (int i = 0; i < QF_NX; ++i) {
+            double afx = 0.0;
+            for (int j = 0; j < QF_NX; ++j) afx += A[i * QF_NX + j] * fx[j];
+            c->prediction[i] = x[i] + a->delta * fx[i] + h2 * afx;
+        }
+        c->have_prediction = 1;
+    }
     memcpy(c->u, u_out, sizeof c->u);
     memcpy(c->w, w, sizeof c->w);
     c->status = sat ? QF_SATURATED : QF_OK;

@@ -87,13 +87,50 @@ int qf_plant_advance(qf_plant *s, double h, char *msg, size_t size);
 
 /* ---- controller: quad_fmu.controller --------------------------------------------------
  * One step is the pipeline linearize -> F test -> steady state -> Riccati gain ->
- * control law -> rotor limits (qf_controller_step in model.c, each stage a
- * function). The additions planned on the Python side (feedforward, observer,
- * thrust floor, governor) go in as further stages and parameters of this struct. */
+ * (reference governor) -> control law -> rotor limits (qf_controller_step in
+ * model.c, each stage a function). The additions beyond the paper (docs section
+ * 12: feedforward, disturbance observer, integral action, thrust floor, priority
+ * limiter, reference governor) are the parameters of qf_additions, each off by
+ * default; with all of them off the step is the paper's. */
 typedef struct {
     double cond_F, riccati_residual, worst_riccati_residual;
     long steps, saturated, singular_F, riccati_failed;
 } qf_diagnostics;
+
+/* RecedingHorizonController's fields delta .. governor_points (same defaults). */
+typedef struct {
+    double delta;               /* sampling period [s] the additions assume */
+    int feedforward;            /* reference feedforward */
+    double step_threshold;      /* per-sample jump the differentiator takes as a step */
+    double observer_gain;       /* disturbance observer gain in [0, 1] (0: off) */
+    double integral_gain;       /* integral action [1/s] (0: off) */
+    int computation_delay;      /* the observer's prediction applies the previous u */
+    double thrust_floor;        /* linearization thrust >= thrust_floor m g */
+    int limiter;                /* priority limiter instead of per-rotor clipping */
+    int governor;               /* reference governor */
+    double governor_horizon;    /* its prediction horizon [s] */
+    int governor_points;        /* its sampled times */
+} qf_additions;
+
+#define QF_DEFAULT_STEP_THRESHOLD 0.05
+
+/* The defaults: every addition off (the paper's controller). */
+void qf_additions_defaults(qf_additions *a);
+/* 0 if a obeys RecedingHorizonController.__post_init__'s rules (and those of
+ * ReferenceDifferentiator), else -1 with the same message. */
+int qf_additions_check(const qf_additions *a, char *msg, size_t size);
+/* True if some addition changing the step is on (RecedingHorizonController.additions). */
+int qf_additions_on(const qf_additions *a);
+
+/* quad_fmu.rotor_map.desaturate: the priority limiter. Minv_num is M^-1 by LU (as
+ * np.linalg.inv), w_max the four limits; u_out producible by rotors in [0, w_max]. */
+void qf_desaturate(const double *M, const double *Minv_num, const double *w_max,
+                   double b, const double *u, double *u_out);
+/* quad_fmu.governor.largest_fraction over one constraint set, streamed: see model.c. */
+double qf_largest_fraction(int count, const double *a, const double *b, const double *top);
+/* quad_fmu.governor.closed_loop_transition: exp((A - B K) h), n x n, m inputs. */
+void qf_closed_loop_transition(int n, int m, const double *A, const double *B,
+                               const double *K, double h, double *Phi);
 
 typedef struct {
     /* parameters */
@@ -101,25 +138,39 @@ typedef struct {
     int model, literal, rotor_limits;
     double w_max[QF_NU];
     double cond_max;
-    double M[16], Minv[16];
+    double M[16], Minv[16], Minv_num[16];
+    qf_additions add;
     /* state */
     qf_riccati riccati;
     double u[QF_NU], w[QF_NU];
     int status;
     qf_diagnostics diag;
+    /* the additions' state (ReferenceDifferentiator, observer, integrator, governor) */
+    int have_prev;                                  /* differentiator: a sample seen */
+    double ref_prev[QF_NY], ref_rate[QF_NY];
+    int ref_rate_valid[QF_NY];
+    double d_hat[QF_NX];                            /* disturbance estimate (rate rows) */
+    int have_prediction;
+    double prediction[QF_NX];                       /* x_hat_(k+1) */
+    double xi[QF_NY];                               /* integral-action state */
+    int have_r_c;
+    double r_c[QF_NY];                              /* the governor's reference */
+    double kappa;                                   /* the governor's last fraction */
     /* the last step's intermediate results (for tests and diagnostics) */
     double x_s[QF_NX], u_s[QF_NU];
     int method;
 } qf_controller;
 
-/* q (12) and r (4): the diagonals of Q and R. 0, or -1 (bad sizes/R). */
+/* q (12) and r (4): the diagonals of Q and R; add: the additions (NULL: all off,
+ * else checked by the caller with qf_additions_check). 0, or -1 (bad sizes/R). */
 int qf_controller_init(qf_controller *c, const qf_vehicle *p, int model, const double *q,
                        const double *r, int rotor_limits, const double *w_max, int literal,
-                       double cond_max, int warm_start);
+                       double cond_max, int warm_start, const qf_additions *add);
 /* Same, with full Q (12 x 12) and R (4 x 4) matrices. */
 int qf_controller_init_full(qf_controller *c, const qf_vehicle *p, int model, const double *Q,
                             const double *R, int rotor_limits, const double *w_max,
-                            int literal, double cond_max, int warm_start);
+                            int literal, double cond_max, int warm_start,
+                            const qf_additions *add);
 void qf_controller_reset(qf_controller *c);
 /* One control step from the measured x (12) and the reference y_ref (4), both
  * finite (the caller checks). Returns the status; c->u, c->w hold the control. */
