@@ -24,7 +24,7 @@ from quad_fmu.fmi.master import CoSimulation  # noqa: E402
 from quad_fmu.fmi.native import NATIVE_SOURCES, PLATFORMS, build_native_fmus, compiler  # noqa
 from quad_fmu.fmi.slaves.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES  # noqa: E402
 from quad_fmu.names import STATE_NAMES  # noqa: E402
-from quad_fmu.scenarios import scenario  # noqa: E402
+from quad_fmu.scenarios import FAULTS, SCENARIOS, scenario, with_fault, with_variant  # noqa
 
 pytestmark = pytest.mark.integration
 
@@ -73,8 +73,25 @@ def test_native_fmu_has_the_variables_of_the_pythonfmu_fmu(native_fmus, built_fm
     assert [(v[0], int(v[1])) for v in native] == [(v.name, i) for i, v in enumerate(table)]
 
 
-NAMED = ["vcca2015-fig3", "hover", "circle", "figure8", "yaw180", "gust", "mass-mismatch",
-         "rotor-limits", "rotor-limits-tuned"]
+NAMED = list(SCENARIOS)
+
+
+def _state_error(res, ref) -> float:
+    return max(float(np.max(np.abs(res[s] - ref[s]) / np.maximum(1.0, np.abs(ref[s]))))
+               for s in STATE_NAMES)
+
+
+def _status_ties(res, ref, w_max, rel=1e-9) -> int:
+    """Steps whose statuses differ: each must be OK against SATURATED with a rotor
+    square of the reference command within rel w_max^2 of 0 or w_max^2 (the governor
+    puts the command on the envelope, where the flag is decided by the last bit)."""
+    differ = np.flatnonzero(res["status"] != ref["status"])
+    top = w_max ** 2
+    for k in differ:
+        assert {int(res["status"][k]), int(ref["status"][k])} == {0, 1}, k
+        w2 = np.array([ref[f"ctrl.w{i}"][k] for i in range(1, 5)]) ** 2
+        assert np.min(np.minimum(w2, np.abs(top - w2))) <= rel * top, k
+    return len(differ)
 
 
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
@@ -88,14 +105,107 @@ def test_native_cosimulation_equals_the_library(native_fmus, algorithm):
             ref = sc.simulate()
             res = run.result
             assert len(res) == len(ref), name
-            err = max(float(np.max(np.abs(res[s] - ref[s]) / np.maximum(1.0, np.abs(ref[s]))))
-                      for s in STATE_NAMES)
+            err = _state_error(res, ref)
             assert err <= 1e-9, (name, err)
             assert np.array_equal(res["status"], ref["status"]), name
             assert np.array_equal(res["held_steps"], ref["held_steps"]), name
             worst[name] = (err, run.real_time_factor)
     print(f"{algorithm}: " + ", ".join(f"{k} {e:.1e} (rtf {r:.0f})"
                                        for k, (e, r) in worst.items()))
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_native_cosimulation_equals_the_library_under_every_fault(native_fmus, algorithm):
+    """Every fault of scenarios.FAULTS on hover, stop = 5 s (the faults act from 2-5 s
+    on; 5 s keeps the group to seconds): every state within 1e-9, statuses equal."""
+    worst = {}
+    with CoSimulation(native_fmus["plant"], native_fmus["controller"]) as cs:
+        for fault in FAULTS:
+            sc = with_fault(scenario("hover"), fault).with_overrides(algorithm=algorithm,
+                                                                     stop=5.0)
+            res, ref = cs.run(sc).result, sc.simulate()
+            assert len(res) == len(ref), fault
+            err = _state_error(res, ref)
+            assert err <= 1e-9, (fault, err)
+            assert np.array_equal(res["status"], ref["status"]), fault
+            assert np.array_equal(res["held_steps"], ref["held_steps"]), fault
+            worst[fault] = err
+    print(f"{algorithm}: " + ", ".join(f"{k} {e:.1e}" for k, e in worst.items()))
+
+
+#: The "tuned" variant where the closed loops part by more than rounding, with the
+#: measured worst state difference (x 10), and why: the reference governor keeps the
+#: command on the rotor envelope, so decisions that are ties to the last bit (a rotor
+#: square at 0 or w_max^2: the priority limiter's "does roll/pitch fit" test, the
+#: governor's ratio test for a constraint with a near-zero rate) come out differently
+#: in C and in numpy/OpenBLAS, and the loops then follow different (both valid) paths.
+TUNED_TIE_BOUNDS = {
+    ("mass-mismatch", "jacobi"): 4e-4, ("rotor-limits", "jacobi"): 0.5,
+    ("rotor-limits-tuned", "jacobi"): 0.5, ("mass-mismatch", "gauss-seidel"): 4e-6,
+    ("rotor-limits", "gauss-seidel"): 6e-3, ("rotor-limits-tuned", "gauss-seidel"): 6e-3,
+}
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_native_cosimulation_equals_the_library_tuned(native_fmus, algorithm):
+    """The "tuned" variant (scenarios.VARIANTS: tuned weights, feedforward, observer,
+    thrust floor, limiter, governor) of every named scenario, stop = 5 s (the first
+    steps and the transients; the full 20 s only add time): every state within 1e-9,
+    statuses equal but for envelope ties (_status_ties), except where a tie makes the
+    loops part (TUNED_TIE_BOUNDS, printed)."""
+    worst = {}
+    with CoSimulation(native_fmus["plant"], native_fmus["controller"]) as cs:
+        for name in NAMED:
+            sc = with_variant(scenario(name), "tuned").with_overrides(algorithm=algorithm,
+                                                                      stop=5.0)
+            res, ref = cs.run(sc).result, sc.simulate()
+            assert len(res) == len(ref), name
+            err = _state_error(res, ref)
+            bound = TUNED_TIE_BOUNDS.get((name, algorithm), 1e-9)
+            assert err <= bound, (name, err)
+            ties = _status_ties(res, ref, sc.controller_params.max_rotor_speed) \
+                if bound == 1e-9 else -1
+            worst[name] = (err, ties)
+    print(f"{algorithm}: " + ", ".join(f"{k} {e:.1e} (status ties {t})"
+                                       for k, (e, t) in worst.items()))
+
+
+def test_native_controller_state_restored_mid_run_reproduces_it(native_fmus):
+    """The controller FMU with the "tuned" variant, fed the measurements of an
+    in-process run: a state saved (and serialized) at 2 s and restored gives the
+    following 2 s of outputs bit for bit (differentiator history, observer estimate
+    and prediction, governor reference, Riccati warm start are all in the state)."""
+    from quad_fmu.fmi.master import scenario_controller_parameters
+    from quad_fmu.names import INPUT_NAMES, REFERENCE_NAMES, ROTOR_NAMES
+
+    sc = with_variant(scenario("vcca2015-fig3"), "tuned").with_overrides(stop=4.0)
+    ref = sc.simulate()
+    outputs = list(INPUT_NAMES) + list(ROTOR_NAMES)
+    h = sc.delta
+
+    def run(fmu, k0, k1):
+        out = []
+        for k in range(k0, k1):
+            fmu.set(**{n: float(ref[n][k]) for n in STATE_NAMES},
+                    **{n: float(ref[n][k]) for n in REFERENCE_NAMES})
+            fmu.step(k * h, h)
+            out.append(fmu.get(outputs))
+        return np.array(out)
+
+    with FmuInstance(native_fmus["controller"], role="controller") as fmu:
+        fmu.initialize(0.0, scenario_controller_parameters(sc))
+        run(fmu, 0, 200)
+        state = fmu.fmu.getFMUstate()
+        blob = fmu.fmu.serializeFMUstate(state)
+        first = run(fmu, 200, 400)
+        fmu.fmu.setFMUstate(state)
+        again = run(fmu, 200, 400)
+        fmu.fmu.setFMUstate(fmu.fmu.deSerializeFMUstate(blob))
+        third = run(fmu, 200, 400)
+        fmu.fmu.freeFMUstate(state)
+    assert np.array_equal(first, again)
+    assert np.array_equal(first, third)
+    assert np.ptp(first[:, 0]) > 0          # the run does something
 
 
 @pytest.mark.parametrize("role,name", [("plant", "u1"), ("plant", "Fy_ext"),
