@@ -62,6 +62,10 @@ def test_native_fmu_is_valid_and_complete(native_fmus, role):
     listed = [f.get("name") for f in cosim.find("SourceFiles")]
     assert listed and all(f"sources/{name}" in names for name in listed)
     assert "sources/config.h" in names
+    doc = zipfile.ZipFile(fmu).read("documentation/index.html").decode()
+    assert "needs no Python" in doc and "embedded Python" not in doc
+    assert all(f"<code>{v.name}</code>" in doc
+               for v in (PLANT_VARIABLES if role == "plant" else CONTROLLER_VARIABLES))
 
 
 @pytest.mark.parametrize("role", ["plant", "controller"])

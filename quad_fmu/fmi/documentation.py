@@ -57,9 +57,38 @@ defaults); initialize again after it.</p>
 """
 
 
-def documentation(info: dict, bundle: Bundle, model_description: bytes) -> str:
-    """``documentation/index.html`` of one FMU (see the module doc)."""
-    model_id = bundle.spec.model_identifier
+#: The host section of a native (C99) FMU.
+NATIVE_HOST = """
+<h2>What a host needs</h2>
+<p>Nothing beyond an FMI 2.0 co-simulation host: this is the native C99 build
+(<code>binaries/linux64/{id}.so</code>, <code>binaries/win64/{id}.dll</code>,
+<code>binaries/darwin64/{id}.dylib</code>, and the sources in <code>sources/</code>). It
+needs no Python, numpy or scipy, links only the C library and libm, allocates nothing
+after instantiation, and runs in any host (FMPy, OpenModelica, Dymola, Simulink, a C
+program) with <code>needsExecutionTool="false"</code>.</p>
+<h2>Errors</h2>
+<ul>
+<li>A non-finite Real input, or a step size that is negative or not finite, refuses the
+step: <code>fmi2DoStep</code> returns <code>fmi2Error</code> with a message naming the
+variable; the state is left as it was.</li>
+<li>A parameter that breaks its rule makes <code>fmi2ExitInitializationMode</code> return
+<code>fmi2Error</code> with the library's message naming it. The instance can still be
+reset, terminated and freed.</li>
+</ul>
+<h2>FMU state</h2>
+<p><code>fmi2GetFMUstate</code>/<code>fmi2SetFMUstate</code> save and restore every value and
+the complete internal state (for the controller also the reference differentiator, the
+disturbance observer, the integrator, the governor and the Riccati warm start), so a run
+restored at some time continues bit for bit. Serialized states are the state's bytes
+behind a header: the same FMU build and platform only.</p>
+"""
+
+
+def documentation(info: dict, bundle: Bundle | str, model_description: bytes,
+                  host: str | None = None) -> str:
+    """``documentation/index.html`` of one FMU (see the module doc); ``bundle`` may be
+    the model identifier, ``host`` replaces the pythonfmu host section."""
+    model_id = bundle if isinstance(bundle, str) else bundle.spec.model_identifier
     md = ET.fromstring(model_description)
     de = md.find("DefaultExperiment").attrib
     rows = {"input": [], "output": [], "parameter": []}
@@ -105,7 +134,7 @@ at a communication step of {de["stepSize"]} s. Vehicle defaults: the paper's sim
 </pre>
 <h2>Variables</h2>
 {chr(10).join(tables)}
-{_HOST.format(id=model_id, python=python)}
+{(_HOST if host is None else host).format(id=model_id, python=python)}
 </body>
 </html>
 """

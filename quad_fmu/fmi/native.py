@@ -143,6 +143,23 @@ def _descriptions() -> dict[str, str]:
             "controller": RHCController.description + suffix}
 
 
+def native_documentation(role: str, model_id: str, xml) -> str:
+    """``documentation/index.html`` of a native FMU: the pythonfmu FMUs' generator
+    (:mod:`quad_fmu.fmi.documentation`) with the native host section."""
+    import importlib
+
+    from .documentation import NATIVE_HOST, documentation
+
+    module = importlib.import_module(
+        f"{slaves.__name__}.{'quadrotor_plant' if role == 'plant' else 'rhc_controller'}")
+    info = {"description": _descriptions()[role], "module_doc": module.__doc__ or "",
+            "variables": [{"name": v.name, "causality": v.causality, "type": v.type,
+                           "unit": v.unit, "description": v.description}
+                          for v in VARIABLES[role]]}
+    xml = xml.encode() if isinstance(xml, str) else xml
+    return documentation(info, model_id, xml, host=NATIVE_HOST)
+
+
 def sources_digest(role: str) -> str:
     """Digest of everything a native FMU is made of (sources, headers, variable table)."""
     h = hashlib.sha256()
@@ -186,6 +203,8 @@ def build_native_fmu(role: str, out_dir: str | os.PathLike = "build",
         try:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
                 zf.writestr("modelDescription.xml", xml)
+                zf.writestr("documentation/index.html",
+                            native_documentation(role, model_id, xml))
                 for platform, path in binaries.items():
                     zf.write(path, f"binaries/{platform}/{path.name}")
                 for name, data in sorted(flat.items()):
