@@ -646,11 +646,16 @@ def test_controller_holds_on_an_ill_conditioned_F(lib):
     assert np.array_equal(c.u, u0)
 
 
-def test_controller_step_timing(lib):
-    """The median C control step along the Fig. 3 run (printed; a loose bound)."""
+@pytest.mark.parametrize("variant", [None, "tuned"])
+def test_controller_step_timing(lib, variant):
+    """The C control step through ctypes along the Fig. 3 run (20 s, 2000 steps), with
+    every addition off and with the "tuned" variant: median, 10-90 % range and max
+    (printed; a loose bound). The call overhead of ctypes (about 1 us) is included."""
     sc = scenario("vcca2015-fig3")
+    if variant is not None:
+        sc = with_variant(sc, variant)
     rec = Recording(sc.make_controller())
-    sc.with_overrides(stop=10.0).simulate(rec)
+    sc.simulate(rec)
     c = CController(lib, sc.make_controller())
     times = []
     for x, y_ref, *_ in rec.calls:
@@ -658,7 +663,8 @@ def test_controller_step_timing(lib):
         t0 = time.perf_counter()
         c.lib.qf_controller_step(c.buf, ptr(xs), ptr(ys))
         times.append(time.perf_counter() - t0)
-    median = float(np.median(times)) * 1e6
-    print(f"C controller step: median {median:.1f} us, max {max(times) * 1e6:.1f} us "
-          f"over {len(times)} steps")
+    t = np.array(times) * 1e6
+    p10, median, p90 = np.percentile(t, (10, 50, 90))
+    print(f"C controller step ({variant or 'paper'}): median {median:.1f} us, 10-90 % "
+          f"{p10:.1f}-{p90:.1f} us, max {t.max():.1f} us over {len(t)} steps")
     assert median < 5000
