@@ -5,10 +5,15 @@ The C sources are in ``fmu_src/native`` (installed as ``quad_fmu/fmi/slaves/nati
 - ``linalg.c/.h``: LU, exact 1-norm condition, sign-function Lyapunov solver,
   warm-started Newton-Kleinman Riccati solver with a Hamiltonian-sign fallback;
 - ``model.c/.h``: eq. 5, the rotor map, BL1/BL2/SDC, the plant (actuator, RK4)
-  and the controller step, twins of :mod:`quad_fmu.plant` and
-  :mod:`quad_fmu.controller`;
+  and the controller step with the additions beyond the paper (docs section 12:
+  feedforward, observer, integral action, thrust floor, priority limiter, reference
+  governor), twins of :mod:`quad_fmu.plant`, :mod:`quad_fmu.controller`,
+  :mod:`quad_fmu.reference_rates`, :mod:`quad_fmu.governor` and
+  :func:`quad_fmu.rotor_map.desaturate`;
 - ``fmi2Functions.c``: the FMI 2.0 co-simulation glue, one file for both models;
 - ``fmi2/``: the FMI 2.0.1 standard headers (2-clause BSD, Modelica Association).
+
+Each FMU also carries ``documentation/index.html`` (:func:`native_documentation`).
 
 :func:`config_header` generates the ``config.h`` each FMU is compiled with from the
 one variable table (:mod:`quad_fmu.fmi.slaves.variables`): the model identifier,
