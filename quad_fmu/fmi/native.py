@@ -5,10 +5,15 @@ The C sources are in ``fmu_src/native`` (installed as ``quad_fmu/fmi/slaves/nati
 - ``linalg.c/.h``: LU, exact 1-norm condition, sign-function Lyapunov solver,
   warm-started Newton-Kleinman Riccati solver with a Hamiltonian-sign fallback;
 - ``model.c/.h``: eq. 5, the rotor map, BL1/BL2/SDC, the plant (actuator, RK4)
-  and the controller step, twins of :mod:`quad_fmu.plant` and
-  :mod:`quad_fmu.controller`;
+  and the controller step with the additions beyond the paper (docs section 12:
+  feedforward, observer, integral action, thrust floor, priority limiter, reference
+  governor), twins of :mod:`quad_fmu.plant`, :mod:`quad_fmu.controller`,
+  :mod:`quad_fmu.reference_rates`, :mod:`quad_fmu.governor` and
+  :func:`quad_fmu.rotor_map.desaturate`;
 - ``fmi2Functions.c``: the FMI 2.0 co-simulation glue, one file for both models;
 - ``fmi2/``: the FMI 2.0.1 standard headers (2-clause BSD, Modelica Association).
+
+Each FMU also carries ``documentation/index.html`` (:func:`native_documentation`).
 
 :func:`config_header` generates the ``config.h`` each FMU is compiled with from the
 one variable table (:mod:`quad_fmu.fmi.slaves.variables`): the model identifier,
@@ -143,6 +148,23 @@ def _descriptions() -> dict[str, str]:
             "controller": RHCController.description + suffix}
 
 
+def native_documentation(role: str, model_id: str, xml) -> str:
+    """``documentation/index.html`` of a native FMU: the pythonfmu FMUs' generator
+    (:mod:`quad_fmu.fmi.documentation`) with the native host section."""
+    import importlib
+
+    from .documentation import NATIVE_HOST, documentation
+
+    module = importlib.import_module(
+        f"{slaves.__name__}.{'quadrotor_plant' if role == 'plant' else 'rhc_controller'}")
+    info = {"description": _descriptions()[role], "module_doc": module.__doc__ or "",
+            "variables": [{"name": v.name, "causality": v.causality, "type": v.type,
+                           "unit": v.unit, "description": v.description}
+                          for v in VARIABLES[role]]}
+    xml = xml.encode() if isinstance(xml, str) else xml
+    return documentation(info, model_id, xml, host=NATIVE_HOST)
+
+
 def sources_digest(role: str) -> str:
     """Digest of everything a native FMU is made of (sources, headers, variable table)."""
     h = hashlib.sha256()
@@ -186,6 +208,8 @@ def build_native_fmu(role: str, out_dir: str | os.PathLike = "build",
         try:
             with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
                 zf.writestr("modelDescription.xml", xml)
+                zf.writestr("documentation/index.html",
+                            native_documentation(role, model_id, xml))
                 for platform, path in binaries.items():
                     zf.write(path, f"binaries/{platform}/{path.name}")
                 for name, data in sorted(flat.items()):
