@@ -364,17 +364,8 @@ class RecedingHorizonController:
         d.steps += 1
         u_v = self._last.u
         A, B, e = self._linearize(x, u_v, self.params)
-        F = self._F
-        F[:N_STATES, :N_STATES] = A
-        F[:N_STATES, N_STATES:] = B
-        lu, piv, info = dgetrf(F)
-        if info == 0:
-            rcond, _ = dgecon(lu, np.abs(F).sum(axis=0).max(), norm="1")
-            d.cond_F = 1.0 / rcond if rcond > 0.0 else float("inf")
-        else:
-            d.cond_F = float("inf")
-        if not d.cond_F <= self.cond_max:      # also catches inf and nan
-            d.singular_F += 1
+        lu, piv = self._factor_F(A, B)
+        if lu is None:
             return self._hold(Status.SINGULAR_F_HELD)
         rhs = self._rhs
         rhs[:N_STATES] = -e
@@ -429,17 +420,8 @@ class RecedingHorizonController:
             u_v[0] = self.thrust_floor * p.m * p.g
         A, B, e = self._linearize(x, u_v, p)
         e = e + self.d_hat
-        F = self._F
-        F[:N_STATES, :N_STATES] = A
-        F[:N_STATES, N_STATES:] = B
-        lu, piv, info = dgetrf(F)
-        if info == 0:
-            rcond, _ = dgecon(lu, np.abs(F).sum(axis=0).max(), norm="1")
-            d.cond_F = 1.0 / rcond if rcond > 0.0 else float("inf")
-        else:
-            d.cond_F = float("inf")
-        if not d.cond_F <= self.cond_max:
-            d.singular_F += 1
+        lu, piv = self._factor_F(A, B)
+        if lu is None:
             return self._hold(Status.SINGULAR_F_HELD)
         top = -e
         if self.feedforward:
@@ -498,6 +480,24 @@ class RecedingHorizonController:
             self._prediction = x + self.delta * fx + (0.5 * self.delta ** 2) * (A @ fx)
         self._last = step
         return step
+
+    def _factor_F(self, A: np.ndarray, B: np.ndarray):
+        """LU of F = [[A, B], [C, 0]] and its pivots; (None, None) where F is singular or
+        its estimated 1-norm condition number exceeds cond_max (counted as singular)."""
+        d = self.diagnostics
+        F = self._F
+        F[:N_STATES, :N_STATES] = A
+        F[:N_STATES, N_STATES:] = B
+        lu, piv, info = dgetrf(F)
+        if info == 0:
+            rcond, _ = dgecon(lu, np.abs(F).sum(axis=0).max(), norm="1")
+            d.cond_F = 1.0 / rcond if rcond > 0.0 else float("inf")
+        else:
+            d.cond_F = float("inf")
+        if not d.cond_F <= self.cond_max:      # also catches inf and nan
+            d.singular_F += 1
+            return None, None
+        return lu, piv
 
     def _hold(self, status: Status) -> ControlStep:
         self._last = ControlStep(self._last.u, self._last.w, status)

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError
-from .names import N_INPUTS, N_STATES, State as S
+from .names import N_STATES, State as S
 from .params import VehicleParams
 
 #: Target closed-loop poles of the tuned weight set (chosen on the vcca2015 bench,

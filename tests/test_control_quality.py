@@ -17,7 +17,7 @@ from quad_fmu.linear_models import bl1
 from quad_fmu.metrics import envelope_violations, tracking_metrics
 from quad_fmu.params import LUUKKONEN2011, VCCA2015
 from quad_fmu.reference_rates import ReferenceDifferentiator
-from quad_fmu.rotor_map import desaturate, mixer, rotor_squares
+from quad_fmu.rotor_map import desaturate, rotor_squares
 from quad_fmu.scenarios import SCENARIOS, with_variant
 from quad_fmu.weights import chain_weights, even_part, pair, tuned_weights
 

@@ -19,10 +19,8 @@ from quad_fmu.dynamics import f
 from quad_fmu.linear_models import bl1, bl2, sdc
 from quad_fmu.params import LUUKKONEN2011, VCCA2015
 from quad_fmu.plant import Actuator, Plant
-from quad_fmu.references import reference
 from quad_fmu.rotor_map import mixer, rotor_speeds_from_u
 from quad_fmu.scenarios import VARIANTS, scenario, with_variant
-from quad_fmu.simulate import simulate
 
 pytest.importorskip("ziglang")
 

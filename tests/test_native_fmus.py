@@ -21,7 +21,7 @@ from fmpy.validation import validate_fmu  # noqa: E402
 
 from quad_fmu.fmi.instance import FmuInstance  # noqa: E402
 from quad_fmu.fmi.master import CoSimulation  # noqa: E402
-from quad_fmu.fmi.native import NATIVE_SOURCES, PLATFORMS, build_native_fmus, compiler  # noqa
+from quad_fmu.fmi.native import NATIVE_SOURCES, PLATFORMS, compiler  # noqa
 from quad_fmu.fmi.slaves.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES  # noqa: E402
 from quad_fmu.names import STATE_NAMES  # noqa: E402
 from quad_fmu.scenarios import FAULTS, SCENARIOS, scenario, with_fault, with_variant  # noqa

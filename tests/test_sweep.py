@@ -19,7 +19,6 @@ def test_plant_changes_reach_the_plant_and_its_fmu_parameters():
 
 # --- specs -------------------------------------------------------------------------------
 
-import math
 import os
 import signal
 import subprocess

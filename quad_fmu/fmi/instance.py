@@ -234,6 +234,15 @@ class FmuInstance:
     def step(self, t: float, h: float) -> None:
         self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
 
+    def checked_step(self, t: float, h: float) -> None:
+        """``fmi2DoStep(t, h)`` through the raw call; a refusal raises the CosimError of
+        :meth:`error` (the master's per-step path)."""
+        mark = self.logged
+        try:
+            self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
+        except Exception as exc:
+            raise self.error(exc, mark, t) from None
+
     def close(self) -> None:
         """Terminate and free the instance (errors ignored), remove an owned folder."""
         if self.fmu is not None:

@@ -102,11 +102,7 @@ class _PlantUnit:
             raise self.fmu.error(exc, mark) from None
 
     def step(self, t: float, h: float) -> None:
-        mark = self.fmu.logged
-        try:
-            self.fmu.fmu.fmi2DoStep(self.fmu.fmu.component, t, h, 1)
-        except Exception as exc:
-            raise self.fmu.error(exc, mark, t) from None
+        self.fmu.checked_step(t, h)
 
 
 class _ControllerUnit:

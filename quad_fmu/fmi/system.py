@@ -55,7 +55,7 @@ from ..names import FORCE_NAMES, INPUT_NAMES, REFERENCE_NAMES, STATE_NAMES
 from ..records import Recorder, result_columns, result_dtype
 from .errors import CosimError, CosimInterrupted
 from .instance import FmuInstance
-from .ssp import Component, Connector, SystemSpec, read_ssp, same_unit
+from .ssp import Component, SystemSpec, read_ssp, same_unit
 
 _ROLE_SIGNATURES = {
     # role: (inputs it must have, outputs it must have), by SSD connector
@@ -182,11 +182,7 @@ class _Unit:
             raise self.fmu.error(exc, mark) from None
 
     def step(self, t: float, h: float) -> None:
-        mark = self.fmu.logged
-        try:
-            self.fmu.fmu.fmi2DoStep(self.fmu.fmu.component, t, h, 1)
-        except Exception as exc:
-            raise self.fmu.error(exc, mark, t) from None
+        self.fmu.checked_step(t, h)
 
 
 def _check_static(spec: SystemSpec, where: str) -> list[str]:

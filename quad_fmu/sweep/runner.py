@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .results import ResultStore, flatten
-from .spec import ALWAYS, METRIC_TYPES, Run, SweepSpec, SweepSpecError
+from .spec import Run, SweepSpec
 
 #: Aimed-for work per task [s]: dask's few milliseconds per task stay far below 5 %.
 TASK_SECONDS = 0.5
