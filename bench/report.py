@@ -349,4 +349,10 @@ def markdown(data: dict) -> str:
         lines += reliability_tables(rel)
         if rel.get("plots"):
             lines += ["", "Plots: " + ", ".join(f"`{p}`" for p in rel["plots"])]
+    sw = data.get("sweep")
+    if sw:
+        from .sweep import markdown as sweep_markdown
+        lines += ["", "## Sweeps on dask", ""]
+        lines += ([f"not done: {sw.get('not_done') or sw.get('error')}"]
+                  if "not_done" in sw or "error" in sw else [sweep_markdown(sw).rstrip()])
     return "\n".join(lines) + "\n"

@@ -23,10 +23,12 @@ from .timing import blas_threads, environment, limit_blas_threads
 SIZES = {
     False: {"step_steps": 2000, "step_repeats": 7, "closed_loop_repeats": 3,
             "closed_loop_stop": None, "fmu_repeats": 5, "memory_runs": 100,
-            "profile_steps": 2000, "long_run_stop": 3600.0},
+            "profile_steps": 2000, "long_run_stop": 3600.0, "sweep_runs": 200,
+            "sweep_repeats": 3},
     True: {"step_steps": 500, "step_repeats": 3, "closed_loop_repeats": 2,
            "closed_loop_stop": 5.0, "fmu_repeats": 2, "memory_runs": 10,
-           "profile_steps": 500, "long_run_stop": 360.0},
+           "profile_steps": 500, "long_run_stop": 360.0, "sweep_runs": 40,
+           "sweep_repeats": 1},
 }
 
 
@@ -179,6 +181,18 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
     data["reliability"] = reliability.run_reliability(
         plant_fmu=None if reason else plant, controller_fmu=None if reason else ctrl,
         plot=plot, out_dir=out_dir, log=log)
+
+    log("sweeps: throughput with 1 and with 2 dask workers (through the pythonfmu FMUs)")
+    if reason:
+        data["sweep"] = {"not_done": reason}
+    else:
+        try:
+            from . import sweep
+            data["sweep"] = sweep.sweep_bench(runs=size["sweep_runs"],
+                                              repeats=size["sweep_repeats"], fmus="python",
+                                              fmu_dir=Path(plant).parent)
+        except Exception as exc:          # report, never fake a number
+            data["sweep"] = {"error": f"{type(exc).__name__}: {exc}"}
 
     data["blas_threads_end"] = blas_threads()
     data["load_average_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
