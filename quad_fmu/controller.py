@@ -375,14 +375,9 @@ class RecedingHorizonController:
             d.singular_F += 1
             return self._hold(Status.SINGULAR_F_HELD)
         x_s, u_s = steady[:N_STATES], steady[N_STATES:]
-        try:
-            sol = self._riccati.solve(A, B)
-        except RiccatiError:
-            d.riccati_failed += 1
-            d.riccati_residual = float("nan")
+        sol = self._solve_riccati(A, B)
+        if sol is None:
             return self._hold(Status.RICCATI_FAILED_HELD)
-        d.riccati_residual = sol.residual
-        d.worst_riccati_residual = max(d.worst_riccati_residual, sol.residual)
         u = u_s - sol.K @ (x - x_s)
         step = limited_step(u, self.params, self._w_max, self.rotor_limits, self.limiter) \
             if np.isfinite(u).all() else None
@@ -445,14 +440,9 @@ class RecedingHorizonController:
         if not np.isfinite(steady).all():
             d.singular_F += 1
             return self._hold(Status.SINGULAR_F_HELD)
-        try:
-            sol = self._riccati.solve(A, B)
-        except RiccatiError:
-            d.riccati_failed += 1
-            d.riccati_residual = float("nan")
+        sol = self._solve_riccati(A, B)
+        if sol is None:
             return self._hold(Status.RICCATI_FAILED_HELD)
-        d.riccati_residual = sol.residual
-        d.worst_riccati_residual = max(d.worst_riccati_residual, sol.residual)
         K = sol.K
         if self.governor:
             n = int(self.governor_points)
@@ -480,6 +470,20 @@ class RecedingHorizonController:
             self._prediction = x + self.delta * fx + (0.5 * self.delta ** 2) * (A @ fx)
         self._last = step
         return step
+
+    def _solve_riccati(self, A: np.ndarray, B: np.ndarray):
+        """The stabilizing Riccati solution for (A, B), its residual recorded; None (a
+        failed solve, counted) if there is none."""
+        d = self.diagnostics
+        try:
+            sol = self._riccati.solve(A, B)
+        except RiccatiError:
+            d.riccati_failed += 1
+            d.riccati_residual = float("nan")
+            return None
+        d.riccati_residual = sol.residual
+        d.worst_riccati_residual = max(d.worst_riccati_residual, sol.residual)
+        return sol
 
     def _factor_F(self, A: np.ndarray, B: np.ndarray):
         """LU of F = [[A, B], [C, 0]] and its pivots; (None, None) where F is singular or

@@ -97,9 +97,20 @@ def _replacements(items: list[str]) -> dict:
     return out
 
 
+def _run_failed(exc, csv_path) -> int:
+    """Report an interrupted or failed run (its rows are kept in csv_path); the exit code."""
+    from .errors import CosimInterrupted
+    if isinstance(exc, CosimInterrupted):
+        print(f"quad-fmu: {exc}", file=sys.stderr)
+        return 130
+    kept = 0 if exc.result is None else len(exc.result)
+    print(f"quad-fmu: error: {exc} ({kept} rows kept in {csv_path})", file=sys.stderr)
+    return 1
+
+
 def _simulate_ssp(args) -> int:
     from ..scenarios import scenario
-    from .errors import CosimError, CosimInterrupted
+    from .errors import CosimError
     from .system import SystemSimulation
     if args.model or args.fault:
         raise QuadFmuError("--model and --fault change the FMUs' parameters or the master; "
@@ -116,13 +127,8 @@ def _simulate_ssp(args) -> int:
         try:
             run = sim.run(stop=args.stop, step_size=args.delta, algorithm=args.algorithm,
                           scenario=sc, record_every=args.record_every, csv_path=csv_path)
-        except CosimInterrupted as exc:
-            print(f"quad-fmu: {exc}", file=sys.stderr)
-            return 130
-        except CosimError as exc:
-            kept = 0 if exc.result is None else len(exc.result)
-            print(f"quad-fmu: error: {exc} ({kept} rows kept in {csv_path})", file=sys.stderr)
-            return 1
+        except CosimError as exc:            # CosimInterrupted too
+            return _run_failed(exc, csv_path)
     print(f"{args.ssp}: {len(sim.order)} components ({', '.join(sim.order)}), "
           f"{run.algorithm}, step {run.step_size:g} s, {run.steps} steps, "
           f"wall time {run.wall_time:.3f} s, real-time factor {run.real_time_factor:.1f}")
@@ -235,7 +241,7 @@ def cmd_simulate(args) -> int:
         require("matplotlib", "plot", "quad-fmu simulate's figures (or pass --no-plots)")
     require("fmpy", "fmi", "quad-fmu simulate")
     from ..plots import plot_inputs, plot_outputs, plot_path
-    from .errors import CosimError, CosimInterrupted
+    from .errors import CosimError
     from .master import cosimulate
     if args.ssp is not None:
         return _simulate_ssp(args)
@@ -252,13 +258,8 @@ def cmd_simulate(args) -> int:
     try:
         run = cosimulate(sc, plant_fmu, ctrl_fmu, csv_path=csv_path,
                          record_every=args.record_every)
-    except CosimInterrupted as exc:
-        print(f"quad-fmu: {exc}", file=sys.stderr)
-        return 130
-    except CosimError as exc:
-        kept = 0 if exc.result is None else len(exc.result)
-        print(f"quad-fmu: error: {exc} ({kept} rows kept in {csv_path})", file=sys.stderr)
-        return 1
+    except CosimError as exc:            # CosimInterrupted too
+        return _run_failed(exc, csv_path)
     summary = _summary(run.result, sc, run, args.fmus)
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
     title = f"{sc.name}: {sc.model}, delta = {sc.delta:g} s, {run.algorithm}"
