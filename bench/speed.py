@@ -340,7 +340,7 @@ def controller_fmu_step(controller_fmu, scenario: str = SCENARIO, steps: int | N
     per_step = []
     with FmuInstance(controller_fmu, instance_name="timed") as fmu:
         write = fmu.writer(STATE_NAMES + REFERENCE_NAMES)
-        do_step, component = fmu.fmu.fmi2DoStep, fmu.fmu.component
+        do_step, component = fmu.raw("fmi2DoStep"), fmu.fmu.component
         inputs = [list(x) + list(y) for x, y in zip(X, Y)]
         for _ in range(repeats):
             fmu.initialize(0.0, scenario_controller_parameters(sc))

@@ -78,9 +78,10 @@ def lost(x, r, abort_distance: float) -> bool:
     Plain Python on the 12 values (it runs every period of every run; NumPy's
     per-call overhead would be most of a native FMU period)."""
     values = x.tolist() if isinstance(x, np.ndarray) else x
-    for v in values:
-        if not math.isfinite(v):
-            return True
+    # One sum instead of twelve tests: it is NaN or infinite if any value is; it
+    # overflows otherwise only with a value beyond 1e307, a state as lost as that.
+    if not math.isfinite(sum(values)):
+        return True
     distance = math.dist([values[i] for i in _POSITION], [float(v) for v in r[:3]])
     return distance > abort_distance
 

@@ -547,6 +547,7 @@ def test_controller_variant_step_matches_along_the_run(lib, name, variant):
     statuses = {}
     ties = 0
     w_max = np.asarray(sc.make_controller()._w_max)
+    M = mixer(sc.controller_params)
     for k, (x, y_ref, u_ref, w_ref, status_ref, kappa_ref) in enumerate(rec.calls):
         c.sync(rec.states[k])
         status = c.step(x, y_ref)
@@ -556,9 +557,12 @@ def test_controller_variant_step_matches_along_the_run(lib, name, variant):
         statuses[Status(status).name] = statuses.get(Status(status).name, 0) + 1
         du = np.abs(c.u - u_ref).max() / max(1.0, np.abs(u_ref).max())
         # w^2, not w: the limiter puts rotors at w = 0, where sqrt turns a rounding
-        # difference of w^2 (1e-11 of 1e5) into one of w (1e-6)
+        # difference of w^2 (1e-11 of 1e5) into one of w (1e-6). Measured as thrust
+        # and torques (the mixer M w^2), the space of u and of the Riccati tolerance:
+        # w^2 = M^-1 u divides the yaw torque by d, 40 times smaller than b, so a
+        # 1e-10 difference of u is one of 2e-9 in w^2 relative to its largest entry.
         w2, w2_ref = np.square(c.w), np.square(w_ref)
-        dw2 = np.abs(w2 - w2_ref).max() / max(1.0, w2_ref.max())
+        dw2 = np.abs(M @ (w2 - w2_ref)).max() / max(1.0, np.abs(M @ w2_ref).max())
         if status != int(status_ref):
             worst_tie = max(worst_tie, du)
         else:

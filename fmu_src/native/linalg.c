@@ -1,11 +1,13 @@
 /* Small dense linear algebra for the quad-fmu native FMUs; see linalg.h. */
 #include "linalg.h"
 
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
 #define N2MAX (2 * QF_NMAX)
 #define SIGN_MAX_ITER 100
+#define SCHUR_MAX_ITER 60
 
 int qf_lu(int n, double *a, int *piv)
 {
@@ -66,13 +68,32 @@ double qf_norm1(int n, const double *a)
     return best;
 }
 
+/* inv = a^-1 from the LU factors: the solves of qf_lu_solve for all columns of I at
+ * once, row by row (the same operations in the same order for every entry, so the
+ * same result as n calls of qf_lu_solve; the rows vectorize). */
 static void inverse_from_lu(int n, const double *lu, const int *piv, double *inv)
 {
-    double col[N2MAX];
-    for (int j = 0; j < n; ++j) {
-        for (int i = 0; i < n; ++i) col[i] = (i == j) ? 1.0 : 0.0;
-        qf_lu_solve(n, lu, piv, col);
-        for (int i = 0; i < n; ++i) inv[i * n + j] = col[i];
+    for (int i = 0; i < n * n; ++i) inv[i] = 0.0;
+    for (int i = 0; i < n; ++i) inv[i * n + i] = 1.0;
+    for (int k = 0; k < n; ++k)
+        if (piv[k] != k)
+            for (int j = 0; j < n; ++j) {
+                double t = inv[k * n + j];
+                inv[k * n + j] = inv[piv[k] * n + j];
+                inv[piv[k] * n + j] = t;
+            }
+    for (int i = 1; i < n; ++i)
+        for (int l = 0; l < i; ++l) {
+            double f = lu[i * n + l];
+            for (int j = 0; j < n; ++j) inv[i * n + j] -= f * inv[l * n + j];
+        }
+    for (int i = n - 1; i >= 0; --i) {
+        for (int l = i + 1; l < n; ++l) {
+            double f = lu[i * n + l];
+            for (int j = 0; j < n; ++j) inv[i * n + j] -= f * inv[l * n + j];
+        }
+        double d = lu[i * n + i];
+        for (int j = 0; j < n; ++j) inv[i * n + j] /= d;
     }
 }
 
@@ -113,37 +134,43 @@ int qf_cholesky_ok(int n, const double *a)
     return 0;
 }
 
+/* The products below accumulate each entry over l in ascending order, row by row
+ * (c[i][:] += a[i][l] b[l][:]), so that the inner loops run over contiguous rows. */
+
 /* c = a b with a (r x k), b (k x s) */
 static void matmul(int r, int k, int s, const double *a, const double *b, double *c)
 {
-    for (int i = 0; i < r; ++i)
-        for (int j = 0; j < s; ++j) {
-            double t = 0.0;
-            for (int l = 0; l < k; ++l) t += a[i * k + l] * b[l * s + j];
-            c[i * s + j] = t;
+    for (int i = 0; i < r; ++i) {
+        double *ci = c + i * s;
+        for (int j = 0; j < s; ++j) ci[j] = 0.0;
+        for (int l = 0; l < k; ++l) {
+            double f = a[i * k + l];
+            const double *bl = b + l * s;
+            for (int j = 0; j < s; ++j) ci[j] += f * bl[j];
         }
+    }
 }
 
 /* c = a' b with a (k x r), b (k x s) */
 static void matmul_tn(int r, int k, int s, const double *a, const double *b, double *c)
 {
-    for (int i = 0; i < r; ++i)
-        for (int j = 0; j < s; ++j) {
-            double t = 0.0;
-            for (int l = 0; l < k; ++l) t += a[l * r + i] * b[l * s + j];
-            c[i * s + j] = t;
+    for (int i = 0; i < r * s; ++i) c[i] = 0.0;
+    for (int l = 0; l < k; ++l) {
+        const double *bl = b + l * s;
+        for (int i = 0; i < r; ++i) {
+            double f = a[l * r + i], *ci = c + i * s;
+            for (int j = 0; j < s; ++j) ci[j] += f * bl[j];
         }
+    }
 }
 
 /* c = a b' with a (r x k), b (s x k) */
 static void matmul_nt(int r, int k, int s, const double *a, const double *b, double *c)
 {
-    for (int i = 0; i < r; ++i)
-        for (int j = 0; j < s; ++j) {
-            double t = 0.0;
-            for (int l = 0; l < k; ++l) t += a[i * k + l] * b[j * k + l];
-            c[i * s + j] = t;
-        }
+    double bt[N2MAX * N2MAX];
+    for (int j = 0; j < s; ++j)
+        for (int l = 0; l < k; ++l) bt[l * s + j] = b[j * k + l];
+    matmul(r, k, s, a, bt, c);
 }
 
 static void symmetrize(int n, double *x)
@@ -170,9 +197,8 @@ static double fro(int count, const double *x)
 }
 
 /* One scaled Newton step of the sign iteration on Z (order n) in place; inv, lu
- * scratch. With w != NULL also the Lyapunov companion W <- (c W + Z^-T W Z^-1 / c) / 2.
- * Returns the 1-norm of the change of Z, or -1 if Z is singular. */
-static double sign_step(int n, double *z, double *w, int scale, double *inv, double *lu)
+ * scratch. Returns the 1-norm of the change of Z, or -1 if Z is singular. */
+static double sign_step(int n, double *z, int scale, double *inv, double *lu)
 {
     int piv[N2MAX];
     memcpy(lu, z, sizeof(double) * (size_t)(n * n));
@@ -184,13 +210,6 @@ static double sign_step(int n, double *z, double *w, int scale, double *inv, dou
         for (int k = 0; k < n; ++k) logdet += log(fabs(lu[k * n + k]));
         c = exp(-logdet / n);
         if (!isfinite(c) || c <= 0.0) c = 1.0;
-    }
-    if (w != NULL) {
-        double t[N2MAX * N2MAX];
-        matmul(n, n, n, w, inv, t);          /* W Z^-1 */
-        matmul_tn(n, n, n, inv, t, lu);      /* Z^-T W Z^-1 (lu reused as scratch) */
-        for (int i = 0; i < n * n; ++i) w[i] = 0.5 * (c * w[i] + lu[i] / c);
-        symmetrize(n, w);
     }
     double delta = 0.0;
     for (int j = 0; j < n; ++j) {
@@ -205,13 +224,13 @@ static double sign_step(int n, double *z, double *w, int scale, double *inv, dou
     return delta;
 }
 
-/* Iterate Z to sign(Z) (and W along). Returns 0 once converged, -1 otherwise. */
-static int sign_iterate(int n, double *z, double *w)
+/* Iterate Z to sign(Z). Returns 0 once converged, -1 otherwise. */
+static int sign_iterate(int n, double *z)
 {
     double inv[N2MAX * N2MAX], lu[N2MAX * N2MAX];
     int scale = 1, extra = -1;
     for (int it = 0; it < SIGN_MAX_ITER; ++it) {
-        double delta = sign_step(n, z, w, scale, inv, lu);
+        double delta = sign_step(n, z, scale, inv, lu);
         if (!(delta >= 0.0) || !all_finite(n * n, z)) return -1;
         if (extra >= 0) {
             if (--extra < 0) return 0;
@@ -224,17 +243,204 @@ static int sign_iterate(int n, double *z, double *w)
     return -1;
 }
 
+/* Real Schur form by Householder reduction to Hessenberg form and the Francis
+ * double-shift QR iteration (Golub and Van Loan, algorithms 7.4.2 and 7.5.2):
+ * a (n x n) is overwritten by T = U' a U, upper quasi-triangular (1 x 1 blocks and
+ * 2 x 2 blocks, the latter not standardized), and u receives U. Returns 0, or -1
+ * if a block needs more than SCHUR_MAX_ITER sweeps. */
+#define A_(i, j) a[(i) * n + (j)]
+static int real_schur(int n, double *a, double *u)
+{
+    for (int i = 0; i < n * n; ++i) u[i] = 0.0;
+    for (int i = 0; i < n; ++i) u[i * n + i] = 1.0;
+    for (int k = 0; k + 2 < n; ++k) {
+        int len = n - k - 1;
+        double v[QF_NMAX], norm = 0.0;
+        for (int i = 0; i < len; ++i) { v[i] = A_(k + 1 + i, k); norm += v[i] * v[i]; }
+        norm = sqrt(norm);
+        if (norm == 0.0) continue;
+        double alpha = v[0] > 0.0 ? -norm : norm;
+        v[0] -= alpha;
+        double vv = 0.0;
+        for (int i = 0; i < len; ++i) vv += v[i] * v[i];
+        double beta = 2.0 / vv;
+        for (int j = k; j < n; ++j) {              /* P a, rows k+1 .. n-1 */
+            double s = 0.0;
+            for (int i = 0; i < len; ++i) s += v[i] * A_(k + 1 + i, j);
+            s *= beta;
+            for (int i = 0; i < len; ++i) A_(k + 1 + i, j) -= s * v[i];
+        }
+        for (int r = 0; r < n; ++r) {              /* a P and u P, columns k+1 .. n-1 */
+            double s = 0.0, t = 0.0;
+            for (int i = 0; i < len; ++i) {
+                s += A_(r, k + 1 + i) * v[i];
+                t += u[r * n + k + 1 + i] * v[i];
+            }
+            s *= beta; t *= beta;
+            for (int i = 0; i < len; ++i) {
+                A_(r, k + 1 + i) -= s * v[i];
+                u[r * n + k + 1 + i] -= t * v[i];
+            }
+        }
+        A_(k + 1, k) = alpha;
+        for (int i = 1; i < len; ++i) A_(k + 1 + i, k) = 0.0;
+    }
+
+    double scale = qf_norm1(n, a);
+    int hi = n - 1, iter = 0;
+    while (hi >= 1) {
+        int l = hi;                                /* the active block is l .. hi */
+        while (l > 0) {
+            double s = fabs(A_(l - 1, l - 1)) + fabs(A_(l, l));
+            if (s == 0.0) s = scale;
+            if (fabs(A_(l, l - 1)) <= DBL_EPSILON * s) { A_(l, l - 1) = 0.0; break; }
+            --l;
+        }
+        if (l >= hi - 1) { hi = l - 1; iter = 0; continue; }   /* a 1 x 1 or 2 x 2 block */
+        if (++iter > SCHUR_MAX_ITER) return -1;
+        double sum, prod;                          /* of the two shifts */
+        if (iter % 10 == 0) {                      /* exceptional shift */
+            double e = fabs(A_(hi, hi - 1)) + fabs(A_(hi - 1, hi - 2));
+            sum = 1.5 * e;
+            prod = e * e;
+        } else {
+            sum = A_(hi - 1, hi - 1) + A_(hi, hi);
+            prod = A_(hi - 1, hi - 1) * A_(hi, hi) - A_(hi - 1, hi) * A_(hi, hi - 1);
+        }
+        /* first column of (H - s1 I)(H - s2 I) */
+        double x = A_(l, l) * A_(l, l) + A_(l, l + 1) * A_(l + 1, l) - sum * A_(l, l) + prod;
+        double y = A_(l + 1, l) * (A_(l, l) + A_(l + 1, l + 1) - sum);
+        double z = A_(l + 1, l) * A_(l + 2, l + 1);
+        for (int k = l; k < hi; ++k) {
+            int len = (k + 2 <= hi) ? 3 : 2;       /* the last reflector is 2 x 2 */
+            double v[3] = {x, y, len == 3 ? z : 0.0};
+            double norm = sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+            if (norm != 0.0) {
+                double alpha = v[0] > 0.0 ? -norm : norm;
+                v[0] -= alpha;
+                double beta = 2.0 / (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+                int first = k > l ? k - 1 : l;
+                for (int j = first; j < n; ++j) {  /* from the left, rows k .. k+len-1 */
+                    double s = 0.0;
+                    for (int i = 0; i < len; ++i) s += v[i] * A_(k + i, j);
+                    s *= beta;
+                    for (int i = 0; i < len; ++i) A_(k + i, j) -= s * v[i];
+                }
+                int last = k + 3 < hi ? k + 3 : hi;
+                for (int r = 0; r <= last; ++r) {  /* from the right, columns k .. */
+                    double s = 0.0;
+                    for (int i = 0; i < len; ++i) s += A_(r, k + i) * v[i];
+                    s *= beta;
+                    for (int i = 0; i < len; ++i) A_(r, k + i) -= s * v[i];
+                }
+                for (int r = 0; r < n; ++r) {
+                    double s = 0.0;
+                    for (int i = 0; i < len; ++i) s += u[r * n + k + i] * v[i];
+                    s *= beta;
+                    for (int i = 0; i < len; ++i) u[r * n + k + i] -= s * v[i];
+                }
+                if (k > l) {                       /* the bulge's column is now (alpha, 0, 0) */
+                    A_(k, k - 1) = alpha;
+                    for (int i = 1; i < len; ++i) A_(k + i, k - 1) = 0.0;
+                }
+            }
+            if (k + 1 < hi) {
+                x = A_(k + 1, k);
+                y = A_(k + 2, k);
+                z = (k + 3 <= hi) ? A_(k + 3, k) : 0.0;
+            }
+        }
+    }
+    return 0;
+}
+
+/* Solve the (p q) x (p q) system T11' Y + Y T22 = C for Y (p x q, p, q in {1, 2};
+ * t11, t22 the diagonal blocks read from t with stride n). y holds C on entry. */
+static int small_sylvester(int n, const double *t, int i0, int p, int j0, int q, double *y)
+{
+    double M[16], b[4];
+    int pq = p * q;
+    for (int i = 0; i < 16; ++i) M[i] = 0.0;
+    for (int a = 0; a < p; ++a)
+        for (int c = 0; c < q; ++c) {
+            int row = a * q + c;
+            b[row] = y[row];
+            for (int e = 0; e < p; ++e) M[row * pq + e * q + c] += t[(i0 + e) * n + i0 + a];
+            for (int d = 0; d < q; ++d) M[row * pq + a * q + d] += t[(j0 + d) * n + j0 + c];
+        }
+    for (int k = 0; k < pq; ++k) {                 /* Gaussian elimination, partial pivoting */
+        int piv = k;
+        for (int i = k + 1; i < pq; ++i)
+            if (fabs(M[i * pq + k]) > fabs(M[piv * pq + k])) piv = i;
+        if (M[piv * pq + k] == 0.0) return -1;
+        if (piv != k) {
+            for (int j = 0; j < pq; ++j) {
+                double s = M[k * pq + j]; M[k * pq + j] = M[piv * pq + j]; M[piv * pq + j] = s;
+            }
+            double s = b[k]; b[k] = b[piv]; b[piv] = s;
+        }
+        for (int i = k + 1; i < pq; ++i) {
+            double f = M[i * pq + k] / M[k * pq + k];
+            for (int j = k; j < pq; ++j) M[i * pq + j] -= f * M[k * pq + j];
+            b[i] -= f * b[k];
+        }
+    }
+    for (int k = pq - 1; k >= 0; --k) {
+        double s = b[k];
+        for (int j = k + 1; j < pq; ++j) s -= M[k * pq + j] * y[j];
+        y[k] = s / M[k * pq + k];
+    }
+    return 0;
+}
+
+/* The largest real part of the eigenvalues of the diagonal block of t at i0 (size p). */
+static double block_abscissa(int n, const double *t, int i0, int p)
+{
+    if (p == 1) return t[i0 * n + i0];
+    double a = t[i0 * n + i0], b = t[i0 * n + i0 + 1];
+    double c = t[(i0 + 1) * n + i0], d = t[(i0 + 1) * n + i0 + 1];
+    double half = 0.5 * (a + d), disc = 0.25 * (a - d) * (a - d) + b * c;
+    return disc > 0.0 ? half + sqrt(disc) : half;
+}
+
 int qf_lyapunov(int n, const double *A, const double *W, double *X)
 {
-    double z[QF_NMAX * QF_NMAX], w[QF_NMAX * QF_NMAX];
+    double t[QF_NMAX * QF_NMAX], u[QF_NMAX * QF_NMAX];
+    double c[QF_NMAX * QF_NMAX], tmp[QF_NMAX * QF_NMAX];
+    int start[QF_NMAX + 1], size[QF_NMAX], blocks = 0;
     if (n < 1 || n > QF_NMAX) return -1;
-    memcpy(z, A, sizeof(double) * (size_t)(n * n));
-    memcpy(w, W, sizeof(double) * (size_t)(n * n));
-    if (sign_iterate(n, z, w) != 0) return -1;
-    /* sign(A) = -I exactly when A is Hurwitz */
-    for (int i = 0; i < n; ++i) z[i * n + i] += 1.0;
-    if (!(qf_norm1(n, z) <= 1e-8)) return -1;
-    for (int i = 0; i < n * n; ++i) X[i] = 0.5 * w[i];
+    memcpy(t, A, sizeof(double) * (size_t)(n * n));
+    if (real_schur(n, t, u) != 0) return -1;
+    for (int i = 0; i < n; i += size[blocks++]) {
+        start[blocks] = i;
+        size[blocks] = (i + 1 < n && t[(i + 1) * n + i] != 0.0) ? 2 : 1;
+        if (!(block_abscissa(n, t, i, size[blocks]) < 0.0)) return -1;   /* not Hurwitz */
+    }
+    /* T' Y + Y T = C with C = -U' W U, block by block (Bartels-Stewart), Y symmetric */
+    matmul(n, n, n, W, u, tmp);
+    matmul_tn(n, n, n, u, tmp, c);
+    for (int i = 0; i < n * n; ++i) c[i] = -c[i];
+    for (int bi = 0; bi < blocks; ++bi)
+        for (int bj = bi; bj < blocks; ++bj) {
+            int i0 = start[bi], p = size[bi], j0 = start[bj], q = size[bj];
+            double y[4];
+            for (int a = 0; a < p; ++a)
+                for (int e = 0; e < q; ++e) {
+                    int i = i0 + a, j = j0 + e;
+                    double s = c[i * n + j];
+                    for (int k = 0; k < i0; ++k) s -= t[k * n + i] * c[k * n + j];
+                    for (int k = 0; k < j0; ++k) s -= c[i * n + k] * t[k * n + j];
+                    y[a * q + e] = s;
+                }
+            if (small_sylvester(n, t, i0, p, j0, q, y) != 0) return -1;
+            for (int a = 0; a < p; ++a)            /* c holds Y where it is solved */
+                for (int e = 0; e < q; ++e) {
+                    c[(i0 + a) * n + j0 + e] = y[a * q + e];
+                    c[(j0 + e) * n + i0 + a] = y[a * q + e];
+                }
+        }
+    matmul_nt(n, n, n, c, u, tmp);                 /* X = U Y U' */
+    matmul(n, n, n, u, tmp, X);
     symmetrize(n, X);
     return all_finite(n * n, X) ? 0 : -1;
 }
@@ -330,7 +536,7 @@ int qf_care_scratch(int n, int m, const double *A, const double *B, const double
             Z[(n + i) * N + j] = -Q[i * n + j];
             Z[(n + i) * N + n + j] = -A[j * n + i];
         }
-    if (sign_iterate(N, Z, NULL) != 0) return -1;
+    if (sign_iterate(N, Z) != 0) return -1;
     /* [Z12; Z22 + I] X = -[Z11 + I; Z21] */
     for (int i = 0; i < n; ++i)
         for (int j = 0; j < n; ++j) {

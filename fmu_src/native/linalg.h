@@ -17,10 +17,11 @@
  *   gate cond_1(F) <= 1e12 decides on a well-defined number. dgecon's estimate is
  *   a lower bound of it and, for matrices this small, nearly always equal to it,
  *   so the two gates agree except for F within a hair of the threshold.
- * - Lyapunov solver (dgees + dtrsyl, Bartels-Stewart): the matrix sign function
- *   iteration (Roberts 1971; Newton on sign([[A', W], [0, -A]]) = [[-I, 2X], [0, I]])
- *   with determinant scaling. It needs nothing but LU, and its convergence to
- *   sign(A) = -I is the Hurwitz test Bartels-Stewart reads off the Schur diagonal.
+ * - Lyapunov solver (dgees + dtrsyl, Bartels-Stewart): the same method. The real
+ *   Schur form comes from a Householder Hessenberg reduction and the Francis
+ *   double-shift QR iteration, unblocked; the quasi-triangular equation is solved
+ *   block by block (1 x 1 and 2 x 2 blocks, systems of order at most 4). The Schur
+ *   diagonal blocks give the Hurwitz test.
  * - Riccati from scratch (scipy solve_continuous_are, Schur method): the sign
  *   function of the Hamiltonian, the stable subspace from a Householder least
  *   squares solve, then Newton-Kleinman polishing to full accuracy.
@@ -46,7 +47,7 @@ int qf_inverse(int n, const double *a, double *inv);
 int qf_cholesky_ok(int n, const double *a);
 
 /* X with A' X + X A + W = 0 (W symmetric), X symmetrized. Returns 0, or -1 if A
- * is not Hurwitz (or the iteration does not converge, or a value is not finite). */
+ * is not Hurwitz (or the QR iteration does not converge, or a value is not finite). */
 int qf_lyapunov(int n, const double *A, const double *W, double *X);
 
 /* ||A'L + LA - L B Rinv B' L + Q||_F / (2||A'L||_F + ||L B Rinv B' L||_F + ||Q||_F),

@@ -68,6 +68,7 @@ class FmuInstance:
         self._owns_unzipdir = False
         self._instantiated = False
         self.initialized = False
+        self._do_step = None
         if unzipdir is not None:
             self.path = Path(path) if path is not None else Path(unzipdir)
             md = model_description or fmpy.read_model_description(str(unzipdir))
@@ -192,13 +193,27 @@ class FmuInstance:
     def get_int(self, names) -> list[int]:
         return self.fmu.getInteger(self.vrs(names))
 
+    def raw(self, function: str):
+        """A call of the FMI function ``function`` straight through its ctypes entry in
+        the loaded library (FMPy's method adds two Python calls and a logging check;
+        on the per-step path those are a tenth of a native FMU's period): the status
+        is checked here and a refusal raises FMPy's ``FMICallException``."""
+        from fmpy.fmi1 import FMICallException
+        call = getattr(self.fmu.dll, function)   # with FMPy's argtypes and restype
+
+        def checked(*args) -> None:
+            status = call(*args)
+            if status > FMI_WARNING:
+                raise FMICallException(function=function, status=status)
+        return checked
+
     def reader(self, names, kind: str = "Real"):
         """A function returning the current values of ``names`` (Real or Integer) as a list."""
         vr = (ctypes.c_uint * len(names))(*self.vrs(names))
         if kind == "Real":
-            buf, call = (ctypes.c_double * len(names))(), self.fmu.fmi2GetReal
+            buf, call = (ctypes.c_double * len(names))(), self.raw("fmi2GetReal")
         else:
-            buf, call = (ctypes.c_int * len(names))(), self.fmu.fmi2GetInteger
+            buf, call = (ctypes.c_int * len(names))(), self.raw("fmi2GetInteger")
         component, n = self.fmu.component, len(names)
 
         def read() -> list:
@@ -211,7 +226,7 @@ class FmuInstance:
         """A function setting the Real variables ``names`` from a sequence of values."""
         vr = (ctypes.c_uint * len(names))(*self.vrs(names))
         buf = (ctypes.c_double * len(names))()
-        call, component, n = self.fmu.fmi2SetReal, self.fmu.component, len(names)
+        call, component, n = self.raw("fmi2SetReal"), self.fmu.component, len(names)
 
         def write(values) -> None:
             buf[:] = values
@@ -238,8 +253,10 @@ class FmuInstance:
         """``fmi2DoStep(t, h)`` through the raw call; a refusal raises the CosimError of
         :meth:`error` (the master's per-step path)."""
         mark = self.logged
+        if self._do_step is None:
+            self._do_step = self.raw("fmi2DoStep")
         try:
-            self.fmu.fmi2DoStep(self.fmu.component, t, h, 1)
+            self._do_step(self.fmu.component, t, h, 1)
         except Exception as exc:
             raise self.error(exc, mark, t) from None
 

@@ -2,7 +2,7 @@
 
 The C sources are in ``fmu_src/native`` (installed as ``quad_fmu/fmi/slaves/native``):
 
-- ``linalg.c/.h``: LU, exact 1-norm condition, sign-function Lyapunov solver,
+- ``linalg.c/.h``: LU, exact 1-norm condition, Bartels-Stewart Lyapunov solver (real Schur form),
   warm-started Newton-Kleinman Riccati solver with a Hamiltonian-sign fallback;
 - ``model.c/.h``: eq. 5, the rotor map, BL1/BL2/SDC, the plant (actuator, RK4)
   and the controller step with the additions beyond the paper (docs section 12:
