@@ -5,6 +5,7 @@ darwin64 with zig cc): fmpy's validator, the same variables as the pythonfmu FMU
 the closed loop through quad_fmu.fmi.master.CoSimulation against the in-process
 library run, a C host with no Python (and under valgrind), bad inputs and parameters.
 """
+import os
 import shutil
 import subprocess
 import xml.etree.ElementTree as ET
@@ -21,7 +22,7 @@ from fmpy.validation import validate_fmu  # noqa: E402
 
 from quad_fmu.fmi.instance import FmuInstance  # noqa: E402
 from quad_fmu.fmi.master import CoSimulation  # noqa: E402
-from quad_fmu.fmi.native import NATIVE_SOURCES, PLATFORMS, compiler  # noqa
+from quad_fmu.fmi.native import MODEL_IDENTIFIERS, NATIVE_SOURCES, PLATFORMS, compiler  # noqa
 from quad_fmu.fmi.slaves.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES  # noqa: E402
 from quad_fmu.names import STATE_NAMES  # noqa: E402
 from quad_fmu.scenarios import FAULTS, SCENARIOS, scenario, with_fault, with_variant  # noqa
@@ -263,23 +264,39 @@ def test_native_invalid_parameter_fails_initialization(native_fmus, role, parame
         fmu.close()
 
 
-def _host(native_fmus, tmp_path):
+def _host(native_fmus, tmp_path, platform="linux64"):
+    """The command running tests/native/host.c, compiled for ``platform``, on the
+    native FMUs' binaries of that platform."""
     dirs = {}
     for role, fmu in native_fmus.items():
         dirs[role] = tmp_path / role
         zipfile.ZipFile(fmu).extractall(dirs[role])
-    exe = tmp_path / "host"
-    proc = subprocess.run([*compiler(), "-mcpu=baseline", "-std=c99", "-D_POSIX_C_SOURCE=199309L",
-                           "-Wall",
+    if platform == "linux64":
+        exe, flags = tmp_path / "host", ["-mcpu=baseline", "-ldl", "-lm"]
+    else:
+        exe, flags = tmp_path / "host.exe", ["-target", PLATFORMS[platform][0]]
+    proc = subprocess.run([*compiler(), "-std=c99", "-D_POSIX_C_SOURCE=199309L", "-Wall",
                            "-Wextra", "-Werror", "-O2", f"-I{NATIVE_SOURCES / 'fmi2'}",
-                           str(HOST), "-o", str(exe), "-ldl", "-lm"],
+                           str(HOST), "-o", str(exe), *flags],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     guids = [ET.fromstring((dirs[r] / "modelDescription.xml").read_bytes()).get("guid")
              for r in ("plant", "controller")]
-    return [str(exe), str(dirs["plant"] / "binaries/linux64/QuadrotorPlant.so"),
-            str(dirs["controller"] / "binaries/linux64/RHCController.so"), *guids,
-            (dirs["plant"] / "resources").as_uri()]
+    suffix = PLATFORMS[platform][1]
+    binary = {r: dirs[r] / "binaries" / platform / (MODEL_IDENTIFIERS[r] + suffix)
+              for r in ("plant", "controller")}
+    uri = (dirs["plant"] / "resources").as_uri()
+    if platform == "win64":     # Wine maps the Linux root to drive Z:
+        binary = {r: "Z:" + str(b).replace("/", "\\") for r, b in binary.items()}
+        uri = "file:///Z:" + str(dirs["plant"] / "resources")
+    return [str(exe), str(binary["plant"]), str(binary["controller"]), *guids, uri]
+
+
+def _wine():
+    for name in ("wine64", "wine"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return "/usr/lib/wine/wine64" if Path("/usr/lib/wine/wine64").is_file() else None
 
 
 def test_c_host_runs_the_closed_loop_without_python(native_fmus, tmp_path):
@@ -304,3 +321,15 @@ def test_c_host_is_clean_under_valgrind(native_fmus, tmp_path):
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert "ERROR SUMMARY: 0 errors" in proc.stderr
     assert "definitely lost: 0 bytes" in proc.stderr or "no leaks are possible" in proc.stderr
+
+
+@pytest.mark.skipif(os.environ.get("QUAD_FMU_WINE") != "1" or _wine() is None,
+                    reason="a local check: set QUAD_FMU_WINE=1 with Wine installed")
+def test_c_host_runs_the_win64_binaries_under_wine(native_fmus, tmp_path):
+    # The same host and checks, compiled for win64, on the FMUs' win64 DLLs.
+    cmd = _host(native_fmus, tmp_path, "win64")
+    proc = subprocess.run([_wine(), *cmd], capture_output=True, text=True, timeout=600,
+                          env={**os.environ, "WINEDEBUG": "-all"})
+    print(proc.stdout)
+    assert proc.returncode == 0, proc.stdout + proc.stderr[-4000:]
+    assert "all checks passed" in proc.stdout

@@ -1,5 +1,5 @@
 /* A minimal FMI 2.0 co-simulation host with no Python: loads the two native quad-fmu
- * FMUs' linux64 binaries with dlopen, runs the paper's Fig. 3 closed loop (Jacobi,
+ * FMUs' linux64 binaries with dlopen (or the win64 ones with LoadLibrary), runs the paper's Fig. 3 closed loop (Jacobi,
  * delta = 0.01 s, 20 s) with plain FMI 2.0 calls, checks that every output settles at
  * its reference, then checks that bad inputs and parameters give fmi2Error (never a
  * crash) and that the instances stay usable for reset/terminate/free.
@@ -10,7 +10,18 @@
  * (index in quad_fmu.fmi.slaves.variables); the test checks them against the model
  * descriptions before it runs the host.
  */
+#ifdef _WIN32
+/* The same host for the win64 binaries (run under Wine on Linux). */
+#include <windows.h>
+#define RTLD_NOW 0
+#define RTLD_LOCAL 0
+static void *dlopen(const char *path, int flags) { (void)flags; return (void *)LoadLibraryA(path); }
+static void *dlsym(void *h, const char *name) { return (void *)GetProcAddress((HMODULE)h, name); }
+static int dlclose(void *h) { return FreeLibrary((HMODULE)h) ? 0 : 1; }
+static const char *dlerror(void) { return "LoadLibrary failed"; }
+#else
 #include <dlfcn.h>
+#endif
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
