@@ -319,25 +319,40 @@ static int real_schur(int n, double *a, double *u)
                 double alpha = v[0] > 0.0 ? -norm : norm;
                 v[0] -= alpha;
                 double beta = 2.0 / (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
-                int first = k > l ? k - 1 : l;
-                for (int j = first; j < n; ++j) {  /* from the left, rows k .. k+len-1 */
-                    double s = 0.0;
-                    for (int i = 0; i < len; ++i) s += v[i] * A_(k + i, j);
-                    s *= beta;
-                    for (int i = 0; i < len; ++i) A_(k + i, j) -= s * v[i];
-                }
-                int last = k + 3 < hi ? k + 3 : hi;
-                for (int r = 0; r <= last; ++r) {  /* from the right, columns k .. */
-                    double s = 0.0;
-                    for (int i = 0; i < len; ++i) s += A_(r, k + i) * v[i];
-                    s *= beta;
-                    for (int i = 0; i < len; ++i) A_(r, k + i) -= s * v[i];
-                }
-                for (int r = 0; r < n; ++r) {
-                    double s = 0.0;
-                    for (int i = 0; i < len; ++i) s += u[r * n + k + i] * v[i];
-                    s *= beta;
-                    for (int i = 0; i < len; ++i) u[r * n + k + i] -= s * v[i];
+                int first = k > l ? k - 1 : l, last = k + 3 < hi ? k + 3 : hi;
+                double v0 = v[0], v1 = v[1], v2 = v[2];
+                if (len == 3) {
+                    for (int j = first; j < n; ++j) {  /* from the left, rows k .. k+2 */
+                        double *r0 = a + k * n + j;
+                        double s = beta * (v0 * r0[0] + v1 * r0[n] + v2 * r0[2 * n]);
+                        r0[0] -= s * v0; r0[n] -= s * v1; r0[2 * n] -= s * v2;
+                    }
+                    for (int r = 0; r <= last; ++r) {  /* from the right, columns k .. k+2 */
+                        double *c0 = a + r * n + k;
+                        double s = beta * (c0[0] * v0 + c0[1] * v1 + c0[2] * v2);
+                        c0[0] -= s * v0; c0[1] -= s * v1; c0[2] -= s * v2;
+                    }
+                    for (int r = 0; r < n; ++r) {
+                        double *c0 = u + r * n + k;
+                        double s = beta * (c0[0] * v0 + c0[1] * v1 + c0[2] * v2);
+                        c0[0] -= s * v0; c0[1] -= s * v1; c0[2] -= s * v2;
+                    }
+                } else {
+                    for (int j = first; j < n; ++j) {
+                        double *r0 = a + k * n + j;
+                        double s = beta * (v0 * r0[0] + v1 * r0[n]);
+                        r0[0] -= s * v0; r0[n] -= s * v1;
+                    }
+                    for (int r = 0; r <= last; ++r) {
+                        double *c0 = a + r * n + k;
+                        double s = beta * (c0[0] * v0 + c0[1] * v1);
+                        c0[0] -= s * v0; c0[1] -= s * v1;
+                    }
+                    for (int r = 0; r < n; ++r) {
+                        double *c0 = u + r * n + k;
+                        double s = beta * (c0[0] * v0 + c0[1] * v1);
+                        c0[0] -= s * v0; c0[1] -= s * v1;
+                    }
                 }
                 if (k > l) {                       /* the bulge's column is now (alpha, 0, 0) */
                     A_(k, k - 1) = alpha;
