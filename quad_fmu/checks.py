@@ -11,9 +11,9 @@ def finite_vector(name: str, value, n: int, names: tuple[str, ...] | None = None
     arr = np.asarray(value, dtype=float)
     if arr.shape != (n,):
         raise InputError(f"{name} must have shape ({n},), found {arr.shape}")
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        i = int(np.argmax(bad))
+    finite = np.isfinite(arr)
+    if not finite.all():
+        i = int(np.argmin(finite))
         label = f"{name}[{i}]" + (f" ({names[i]})" if names else "")
         raise InputError(f"{label} must be finite, got {arr[i]!r}")
     return arr

@@ -42,7 +42,7 @@ from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 
 from .checks import finite_vector, weight_matrix
 from .dynamics import hover_input
-from .rotor_map import desaturate, rotor_speeds_from_u, u_from_rotor_speeds
+from .rotor_map import clipped_rotor_speeds, desaturate, rotor_speeds_from_u, u_from_rotor_speeds
 from .errors import ParameterError
 from .governor import closed_loop_transition, largest_fraction, predict_rotor_squares
 from .linear_models import MODELS, bl1, output_matrix
@@ -113,6 +113,9 @@ def limited_step(u: np.ndarray, params: VehicleParams, w_max, rotor_limits: bool
 #: Rows of the rate states (x_dot, y_dot, z_dot, phi_dot, theta_dot, psi_dot): where
 #: the disturbance observer estimates d_hat.
 RATE_ROWS = np.array((S.x_dot, S.y_dot, S.z_dot, S.phi_dot, S.theta_dot, S.psi_dot))
+#: The same rows as a slice (every second state from x_dot): a view, cheaper to index.
+_RATE_SLICE = slice(S.x_dot, None, 2)
+assert (np.arange(N_STATES)[_RATE_SLICE] == RATE_ROWS).all()
 #: The rates of the outputs x, y, z, psi: where x_dot_des holds the reference's
 #: acceleration (its velocity goes in the output rows).
 OUTPUT_RATE_ROWS = np.array((S.x_dot, S.y_dot, S.z_dot, S.psi_dot))
@@ -257,6 +260,7 @@ class RecedingHorizonController:
         self._F = np.zeros((N_STATES + N_OUTPUTS, N_STATES + N_INPUTS))
         self._F[N_STATES:, :N_STATES] = self._C
         self._rhs = np.zeros(N_STATES + N_OUTPUTS)
+        self._rhs2 = np.zeros((N_STATES + N_OUTPUTS, 2))   # the governor's two columns
         self._riccati = RiccatiSolver(self.Q, self.R, warm_start=self.warm_start)
         for name in ("delta", "governor_horizon"):
             v = getattr(self, name)
@@ -368,7 +372,7 @@ class RecedingHorizonController:
         if lu is None:
             return self._hold(Status.SINGULAR_F_HELD)
         rhs = self._rhs
-        rhs[:N_STATES] = -e
+        np.negative(e, out=rhs[:N_STATES])
         rhs[N_STATES:] = y_ref
         steady, _ = dgetrs(lu, piv, rhs)
         if not np.isfinite(steady).all():      # e overflowed: no usable steady state
@@ -379,8 +383,7 @@ class RecedingHorizonController:
         if sol is None:
             return self._hold(Status.RICCATI_FAILED_HELD)
         u = u_s - sol.K @ (x - x_s)
-        step = limited_step(u, self.params, self._w_max, self.rotor_limits, self.limiter) \
-            if np.isfinite(u).all() else None
+        step = self._limited_step(u) if np.isfinite(u).all() else None
         if step is None or not np.isfinite(step.w).all():   # overflowed far from hover
             d.riccati_failed += 1
             return self._hold(Status.RICCATI_FAILED_HELD)
@@ -403,8 +406,8 @@ class RecedingHorizonController:
                          else finite_vector("y_ref_accel", y_ref_accel, N_OUTPUTS))
         # Disturbance observer: innovation of the last step's prediction.
         if self.observer_gain > 0.0 and self._prediction is not None:
-            self.d_hat[RATE_ROWS] += (self.observer_gain / self.delta) * (
-                x[RATE_ROWS] - self._prediction[RATE_ROWS])
+            self.d_hat[_RATE_SLICE] += (self.observer_gain / self.delta) * (
+                x[_RATE_SLICE] - self._prediction[_RATE_SLICE])
         self._prediction = None
         if self.integral_gain > 0.0:
             self.xi += self.integral_gain * self.delta * (y_ref - x[_OUTPUT_ROWS])
@@ -425,7 +428,7 @@ class RecedingHorizonController:
         target = y_ref + self.xi
         if self.governor:
             r_c = x[_OUTPUT_ROWS] + self.xi if self.r_c is None else self.r_c
-            rhs = np.zeros((N_STATES + N_OUTPUTS, 2))
+            rhs = self._rhs2
             rhs[:N_STATES, 0] = top
             rhs[N_STATES:, 0] = r_c
             gap = target - r_c
@@ -456,8 +459,7 @@ class RecedingHorizonController:
             steady = steady + kappa * change[:, 0]
         x_s, u_s = steady[:N_STATES], steady[N_STATES:]
         u = u_s - K @ (x - x_s)
-        step = limited_step(u, p, self._w_max, self.rotor_limits, self.limiter) \
-            if np.isfinite(u).all() else None
+        step = self._limited_step(u) if np.isfinite(u).all() else None
         if step is None or not np.isfinite(step.w).all():
             d.riccati_failed += 1
             return self._hold(Status.RICCATI_FAILED_HELD)
@@ -502,6 +504,13 @@ class RecedingHorizonController:
             d.singular_F += 1
             return None, None
         return lu, piv
+
+    def _limited_step(self, u: np.ndarray) -> ControlStep:
+        """:func:`limited_step` for this controller, with its rotor map and limits at hand."""
+        w, saturated = clipped_rotor_speeds(self._M_inv @ u, self._top)
+        if saturated and self.rotor_limits:        # the limits change u
+            return limited_step(u, self.params, self._w_max, True, self.limiter)
+        return ControlStep(u, w, Status.SATURATED if saturated else Status.OK)
 
     def _hold(self, status: Status) -> ControlStep:
         self._last = ControlStep(self._last.u, self._last.w, status)

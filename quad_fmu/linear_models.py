@@ -14,6 +14,7 @@ the paper as printed.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import Callable, NamedTuple
 
 import numpy as np
@@ -44,8 +45,8 @@ _CHAIN = ((S.x, S.x_dot), (S.y, S.y_dot), (S.z, S.z_dot),
           (S.phi, S.phi_dot), (S.theta, S.theta_dot), (S.psi, S.psi_dot))
 
 
-def _base(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
-    """A with the integrator chain, B with the torque columns."""
+@lru_cache(maxsize=32)
+def _base_arrays(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     A = np.zeros((N_STATES, N_STATES))
     for row, col in _CHAIN:
         A[row, col] = 1.0
@@ -53,7 +54,15 @@ def _base(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
     B[S.phi_dot, 1] = 1.0 / p.Ix
     B[S.theta_dot, 2] = 1.0 / p.Iy
     B[S.psi_dot, 3] = 1.0 / p.Iz
+    A.flags.writeable = False
+    B.flags.writeable = False
     return A, B
+
+
+def _base(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
+    """A with the integrator chain, B with the torque columns (new arrays each call)."""
+    A, B = _base_arrays(p)
+    return A.copy(), B.copy()
 
 
 def _gravity(p: VehicleParams) -> np.ndarray:
@@ -67,7 +76,7 @@ def _sinc(a: float) -> float:
     return math.sin(a) / a if abs(a) > 1e-6 else 1.0 - a * a / 6.0
 
 
-def _thrust_directions(x: np.ndarray) -> tuple[float, ...]:
+def _thrust_directions(x) -> tuple[float, ...]:
     phi, th, psi = x[S.phi], x[S.theta], x[S.psi]
     return (math.cos(phi), math.sin(phi), math.cos(th), math.sin(th),
             math.cos(psi), math.sin(psi))
@@ -86,8 +95,9 @@ def bl1(x: np.ndarray, u: np.ndarray, p: VehicleParams, *, literal: bool = False
     literal : bool
         Drop e (e = 0), as the paper prints BL1.
     """
-    cph, sph, cth, sth, cps, sps = _thrust_directions(x)
-    a = u[0] / p.m
+    # From Python floats: the same values, cheaper scalar arithmetic than numpy's.
+    cph, sph, cth, sth, cps, sps = _thrust_directions(x.tolist())
+    a = float(u[0]) / p.m
     A, B = _base(p)
     # Translational rows: d/d(phi, theta, psi) of u1/m * (thrust direction).
     A[S.x_dot, S.phi] = a * (-sph * sth * cps + cph * sps)

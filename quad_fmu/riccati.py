@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-from scipy.linalg.lapack import dgees, dtrsyl
+from scipy.linalg.lapack import dgees, dpotrf, dtrsyl
 
 from .errors import QuadFmuError
 
@@ -40,13 +40,18 @@ def _fro(M: np.ndarray) -> float:
     return math.sqrt(np.vdot(M, M))
 
 
-def relative_residual(A, B, Q, R_inv, L) -> float:
-    """||A'L + LA - L B R^-1 B' L + Q||_F over the sum of the terms' norms."""
+def relative_residual(A, B, Q, R_inv, L, q_norm: float | None = None) -> float:
+    """||A'L + LA - L B R^-1 B' L + Q||_F over the sum of the terms' norms
+    (``q_norm``: ||Q||_F where the caller has it)."""
     AL = A.T @ L
     LB = L @ B
     quad = LB @ R_inv @ LB.T
-    res = AL + AL.T - quad + Q
-    return _fro(res) / (2.0 * _fro(AL) + _fro(quad) + _fro(Q))
+    res = AL + AL.T
+    res -= quad
+    res += Q
+    if q_norm is None:
+        q_norm = _fro(Q)
+    return _fro(res) / (2.0 * _fro(AL) + _fro(quad) + q_norm)
 
 
 def _stabilizing(Acl: np.ndarray) -> bool:
@@ -89,11 +94,14 @@ def _lyapunov_stable(Acl: np.ndarray, W: np.ndarray) -> np.ndarray | None:
     T, _, _, _, U, _, info = dgees(_no_sort, Acl, compute_v=1, sort_t=0, overwrite_a=0)
     if info != 0 or not T.diagonal().max() < 0.0:
         return None
-    C = -(U.T @ W @ U)
-    Y, scale, info = dtrsyl(T, T, C, trana="T", tranb="N", isgn=1)
-    if info < 0 or not np.isfinite(scale) or scale == 0.0:
+    C = U.T @ W @ U
+    np.negative(C, out=C)
+    Y, scale, info = dtrsyl(T, T, C, trana="T", tranb="N", isgn=1, overwrite_c=1)
+    if info < 0 or not math.isfinite(scale) or scale == 0.0:
         return None
-    X = U @ (Y / scale) @ U.T
+    if scale != 1.0:                  # dtrsyl scaled the solution down to avoid overflow
+        Y = Y / scale
+    X = U @ Y @ U.T
     return 0.5 * (X + X.T)
 
 
@@ -120,6 +128,7 @@ class RiccatiSolver:
     max_iter: int = 10
     warm_start: bool = True
     _R_inv: np.ndarray = field(init=False, repr=False)
+    _Q_norm: float = field(init=False, repr=False)
     _L: np.ndarray | None = field(default=None, init=False, repr=False)
     _L_prev: np.ndarray | None = field(default=None, init=False, repr=False)
     newton_steps: int = field(default=0, init=False)
@@ -127,6 +136,7 @@ class RiccatiSolver:
 
     def __post_init__(self) -> None:
         self._R_inv = np.linalg.inv(self.R)
+        self._Q_norm = _fro(self.Q)
 
     def reset(self) -> None:
         """Forget the warm start and the counters."""
@@ -177,20 +187,20 @@ class RiccatiSolver:
         return sol
 
     def _newton(self, A, B, L) -> RiccatiSolution | None:
-        BR = B @ self._R_inv
+        Q, R, R_inv = self.Q, self.R, self._R_inv
+        BR = B @ R_inv
         for _ in range(self.max_iter):
             K = BR.T @ L
-            L = _lyapunov_stable(A - B @ K, self.Q + K.T @ self.R @ K)
+            L = _lyapunov_stable(A - B @ K, Q + K.T @ R @ K)
             self.newton_steps += 1
-            if L is None or not np.all(np.isfinite(L)):
+            if L is None or not np.isfinite(L).all():
                 return None
-            residual = relative_residual(A, B, self.Q, self._R_inv, L)
+            residual = relative_residual(A, B, Q, R_inv, L, self._Q_norm)
             if residual <= self.tol:
                 # Kleinman: the previous gain stabilized (checked by the Lyapunov
-                # solve) and L > 0, so the gain of L stabilizes too.
-                try:
-                    np.linalg.cholesky(L)
-                except np.linalg.LinAlgError:
+                # solve) and L > 0 (its Cholesky factorization exists), so the
+                # gain of L stabilizes too.
+                if dpotrf(L, lower=1, clean=0)[1] != 0:
                     return None
                 return RiccatiSolution(L, BR.T @ L, residual, "newton")
         return None

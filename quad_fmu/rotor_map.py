@@ -76,9 +76,14 @@ def rotor_speeds_from_u(u: np.ndarray, p: VehicleParams,
         True if some w_i^2 fell outside [0, w_max^2] and was clipped, i.e. the
         rotors cannot produce u.
     """
-    w2 = rotor_squares(u, p)
     w_max = p.max_rotor_speed if w_max is None else w_max
     top = np.square(w_max) * np.ones(N_INPUTS)
+    return clipped_rotor_speeds(rotor_squares(u, p), top)
+
+
+def clipped_rotor_speeds(w2: np.ndarray, top: np.ndarray) -> tuple[np.ndarray, bool]:
+    """Rotor speeds for squared speeds w2 clipped to [0, top] (top = w_max^2, (4,)),
+    and whether any was clipped (:func:`rotor_speeds_from_u`)."""
     clipped = np.clip(w2, 0.0, top)
     saturated = bool(np.any(clipped != w2))
     return np.sqrt(clipped), saturated
