@@ -15,13 +15,18 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
+from types import SimpleNamespace
 from typing import Callable, NamedTuple
 
 import numpy as np
 
 from .dynamics import f
-from .names import N_INPUTS, N_OUTPUTS, N_STATES, OUTPUT_STATES, State as S
+from .names import N_INPUTS, N_OUTPUTS, N_STATES, OUTPUT_STATES, State
 from .params import VehicleParams
+
+#: The state indices (:class:`~quad_fmu.names.State`) as plain ints: numpy indexes
+#: with them several times faster than with IntEnum members.
+S = SimpleNamespace(**{state.name: int(state) for state in State})
 
 
 class LinearModel(NamedTuple):

@@ -43,9 +43,9 @@ def _fro(M: np.ndarray) -> float:
 def relative_residual(A, B, Q, R_inv, L, q_norm: float | None = None) -> float:
     """||A'L + LA - L B R^-1 B' L + Q||_F over the sum of the terms' norms
     (``q_norm``: ||Q||_F where the caller has it)."""
-    AL = A.T @ L
-    LB = L @ B
-    quad = LB @ R_inv @ LB.T
+    AL = A.T.dot(L)               # ndarray.dot: the product of @, called faster
+    LB = L.dot(B)
+    quad = LB.dot(R_inv).dot(LB.T)
     res = AL + AL.T
     res -= quad
     res += Q
@@ -94,14 +94,14 @@ def _lyapunov_stable(Acl: np.ndarray, W: np.ndarray) -> np.ndarray | None:
     T, _, _, _, U, _, info = dgees(_no_sort, Acl, compute_v=1, sort_t=0, overwrite_a=0)
     if info != 0 or not T.diagonal().max() < 0.0:
         return None
-    C = U.T @ W @ U
+    C = U.T.dot(W).dot(U)                 # U' W U (ndarray.dot: @, called faster)
     np.negative(C, out=C)
     Y, scale, info = dtrsyl(T, T, C, trana="T", tranb="N", isgn=1, overwrite_c=1)
     if info < 0 or not math.isfinite(scale) or scale == 0.0:
         return None
     if scale != 1.0:                  # dtrsyl scaled the solution down to avoid overflow
         Y = Y / scale
-    X = U @ Y @ U.T
+    X = U.dot(Y).dot(U.T)
     return 0.5 * (X + X.T)
 
 
@@ -188,10 +188,10 @@ class RiccatiSolver:
 
     def _newton(self, A, B, L) -> RiccatiSolution | None:
         Q, R, R_inv = self.Q, self.R, self._R_inv
-        BR = B @ R_inv
+        BR = B.dot(R_inv)                 # ndarray.dot: the products of @, called faster
         for _ in range(self.max_iter):
-            K = BR.T @ L
-            L = _lyapunov_stable(A - B @ K, Q + K.T @ R @ K)
+            K = BR.T.dot(L)
+            L = _lyapunov_stable(A - B.dot(K), Q + K.T.dot(R).dot(K))
             self.newton_steps += 1
             if L is None or not np.isfinite(L).all():
                 return None
@@ -202,5 +202,5 @@ class RiccatiSolver:
                 # gain of L stabilizes too.
                 if dpotrf(L, lower=1, clean=0)[1] != 0:
                     return None
-                return RiccatiSolution(L, BR.T @ L, residual, "newton")
+                return RiccatiSolution(L, BR.T.dot(L), residual, "newton")
         return None
