@@ -25,6 +25,9 @@ kappa moves it toward the envelope; when it moves it away, kappa = 0.
 """
 from __future__ import annotations
 
+import math
+from functools import lru_cache
+
 import numpy as np
 
 
@@ -43,12 +46,19 @@ def largest_fraction(a: np.ndarray, b: np.ndarray, top) -> float:
     room = np.where(b > 0.0, top - a, a)          # distance to the bound b moves toward
     speed = np.abs(b)
     moving = speed > 0.0
-    if np.any(moving & (room < 0.0)):             # already outside, and moving further out
+    if (moving & (room < 0.0)).any():             # already outside, and moving further out
         return 0.0
     if not moving.any():
         return 1.0
-    kappa = float(np.min(room[moving] / speed[moving]))
+    kappa = float((room[moving] / speed[moving]).min())
     return min(max(kappa, 0.0), 1.0)
+
+
+@lru_cache(maxsize=8)
+def _identity(n: int) -> np.ndarray:
+    eye = np.eye(n)
+    eye.flags.writeable = False
+    return eye
 
 
 def closed_loop_transition(A: np.ndarray, B: np.ndarray, K: np.ndarray, h: float) -> np.ndarray:
@@ -58,17 +68,21 @@ def closed_loop_transition(A: np.ndarray, B: np.ndarray, K: np.ndarray, h: float
     1e-9 after scaling the 1-norm to 1/2), a tenth of the cost of
     ``scipy.linalg.expm`` at 12 x 12, which matters at one call per control step.
     """
-    M = (A - B @ K) * h
+    M = A - B.dot(K)                  # ndarray.dot: the products of @, called faster
+    M *= h
     norm = float(np.abs(M).sum(axis=0).max())
-    s = max(0, int(np.ceil(np.log2(norm / 0.5)))) if norm > 0.5 else 0
-    M = M / (2.0 ** s)
-    n = M.shape[0]
-    eye = np.eye(n)
-    T = eye + M / 8.0
-    for k in (7, 6, 5, 4, 3, 2, 1):
-        T = eye + (M @ T) / k
+    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    if s:
+        M /= 2.0 ** s
+    eye = _identity(M.shape[0])
+    T = M / 8.0
+    T += eye
+    for k in (7, 6, 5, 4, 3, 2, 1):           # Horner: T <- I + M T / k
+        T = M.dot(T)
+        T /= k
+        T += eye
     for _ in range(s):
-        T = T @ T
+        T = T.dot(T)
     return T
 
 
@@ -84,16 +98,22 @@ def predict_rotor_squares(Phi: np.ndarray, K: np.ndarray, M_inv: np.ndarray,
     """
     X = X.reshape(X.shape[0], -1)
     U = U.reshape(U.shape[0], -1)
-    # Rows M^-1 K Phi^j for j = 0 .. n, by doubling: [S; S Phi^m] with Phi^m squared.
-    S = M_inv @ K
+    # Rows M^-1 K Phi^j for j = 0 .. n, by doubling: the first `count` blocks times
+    # P = Phi^count give the next ones, then P is squared.
+    S = np.empty((4 * (n + 1), K.shape[1]))
+    S[:4] = M_inv.dot(K)              # ndarray.dot: the products of @, called faster
     P = Phi
     count = 1
     while count < n + 1:
-        S = np.vstack((S, S @ P))
-        P = P @ P
-        count *= 2
-    S = S[:4 * (n + 1)]
-    W = S @ np.column_stack((z0, X))               # (4 (n+1), 1+m)
+        new = min(count, n + 1 - count)
+        S[4 * count:4 * (count + new)] = S[:4 * new].dot(P)
+        count += new
+        if count < n + 1:
+            P = P.dot(P)
+    Z = np.empty((z0.shape[0], 1 + X.shape[1]))
+    Z[:, 0] = z0
+    Z[:, 1:] = X
+    W = S.dot(Z)                                   # (4 (n+1), 1+m)
     a = (M_inv @ u_s0)[None, :] - W[:, 0].reshape(n + 1, 4)
     b = (M_inv @ U).T[:, None, :] + W[:, 1:].T.reshape(-1, n + 1, 4)
     return a, b
