@@ -89,15 +89,54 @@ def clipped_rotor_speeds(w2: np.ndarray, top: np.ndarray) -> tuple[np.ndarray, b
     return np.sqrt(clipped), saturated
 
 
+def priority_scales(base, tilt, yaw, top) -> tuple[float, float]:
+    """(s, t) of :func:`desaturate`: the largest s in [0, 1] for which some t in
+    [0, 1] keeps every rotor square 0 <= base_i + s tilt_i + t yaw_i <= top_i, and
+    the largest such t.
+
+    Each rotor with yaw_i != 0 bounds t between two lines in s,
+    lower_i(s) <= t <= upper_i(s), and t in [0, 1] adds the lines 0 and 1. Some t
+    exists while every lower line is below every upper line: for each pair,
+    (a + c s) <= (e + f s), a bound s <= (e - a) / (c - f) where c > f (s = 0 always
+    passes, since base fits). A rotor with yaw_i = 0 bounds s directly. So s is a
+    ratio test over the pairs, and t the lowest upper line at s.
+    """
+    lower, upper = [(0.0, 0.0)], [(1.0, 0.0)]        # t >= a + c s,  t <= e + f s
+    s = 1.0
+    for b, p, q, hi in zip(base, tilt, yaw, top):
+        if q > 0.0:
+            lower.append((-b / q, -p / q))
+            upper.append(((hi - b) / q, -p / q))
+        elif q < 0.0:
+            lower.append(((hi - b) / q, -p / q))
+            upper.append((-b / q, -p / q))
+        elif p > 0.0:
+            s = min(s, (hi - b) / p)
+        elif p < 0.0:
+            s = min(s, -b / p)
+    for a, c in lower:
+        for e, f in upper:
+            if c > f:
+                s = min(s, (e - a) / (c - f))
+    s = max(s, 0.0)
+    t = min(e + f * s for e, f in upper)
+    return s, min(max(t, 0.0), 1.0)
+
+
 def desaturate(u: np.ndarray, params: VehicleParams,
                w_max: float | np.ndarray | None = None) -> np.ndarray:
     """The u closest to a command that rotors in [0, w_max] can produce, by priority.
 
     Thrust first, then the roll and pitch torques, then the yaw torque (the
-    usual multicopter mixer priority): the yaw torque is scaled down until the
-    rotor squares fit, then, if that is not enough, the roll and pitch torques
-    too; a thrust the rotors cannot give at all is clipped. Exact (a ratio test
-    on the linear map of eq. 4), no iteration.
+    usual multicopter mixer priority). A thrust the rotors cannot give at all is
+    clipped. With w^2 = base + s tilt + t yaw (the thrust's, the roll and pitch
+    torques' and the yaw torque's rotor squares, eq. 4), the roll and pitch
+    torques are scaled by the largest s in [0, 1] for which some yaw scale t in
+    [0, 1] lets the rotor squares fit (the yaw torque gives way first), and the
+    yaw torque by the largest such t (:func:`priority_scales`). Exact (ratio
+    tests on the linear map of eq. 4), no iteration, and continuous in u: a
+    command a rounding error outside the envelope gives what one just inside
+    gives, itself.
 
     Parameters
     ----------
@@ -124,21 +163,8 @@ def desaturate(u: np.ndarray, params: VehicleParams,
     # Thrust alone, clipped to what the rotors give (all four equal).
     u1 = min(max(u[0], 0.0), 4.0 * params.b * float(np.min(top)))
     base = M_inv @ np.array((u1, 0.0, 0.0, 0.0))
-
-    def largest_scale(start: np.ndarray, direction: np.ndarray) -> float:
-        """Largest s in [0, 1] with 0 <= start + s direction <= top."""
-        s = 1.0
-        for w2, dw, hi in zip(start, direction, top):
-            if dw > 0.0:
-                s = min(s, (hi - w2) / dw)
-            elif dw < 0.0:
-                s = min(s, -w2 / dw)
-        return max(s, 0.0)
-
     tilt = M_inv @ np.array((0.0, u[1], u[2], 0.0))
-    s = largest_scale(base, tilt)
-    start = base + s * tilt
     yaw = M_inv @ np.array((0.0, 0.0, 0.0, u[3]))
-    t = largest_scale(start, yaw) if s == 1.0 else 0.0
-    w2 = np.clip(start + t * yaw, 0.0, top)
+    s, t = priority_scales(base.tolist(), tilt.tolist(), yaw.tolist(), top.tolist())
+    w2 = np.clip(base + s * tilt + t * yaw, 0.0, top)
     return mixer(params) @ w2

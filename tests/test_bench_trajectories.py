@@ -1,6 +1,9 @@
 """Every trajectory of the bench's tracking table (every scenario x every controller)
 and every fault on hover, against the numbers recorded in tests/data before the
 library and the FMI layer were split: restructuring the code must not move them.
+The rotor-limit cells of the two controllers that use the priority limiter (the
+tuned RHC and the cascaded PID) were recorded again when the limiter was made
+continuous at the envelope (quad_fmu.rotor_map.priority_scales).
 
 The recorded runs are in-process; the FMU path is checked against the in-process
 one trajectory by trajectory in the integration tier (test_cosim.py).

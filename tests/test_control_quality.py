@@ -17,7 +17,7 @@ from quad_fmu.linear_models import bl1
 from quad_fmu.metrics import envelope_violations, tracking_metrics
 from quad_fmu.params import LUUKKONEN2011, VCCA2015
 from quad_fmu.reference_rates import ReferenceDifferentiator
-from quad_fmu.rotor_map import desaturate, rotor_squares
+from quad_fmu.rotor_map import desaturate, mixer, rotor_squares
 from quad_fmu.scenarios import SCENARIOS, with_variant
 from quad_fmu.weights import chain_weights, even_part, pair, tuned_weights
 
@@ -172,6 +172,41 @@ def test_priority_limiter_keeps_thrust_first_inside_the_envelope():
     c = RecedingHorizonController(p, rotor_limits=True, limiter=True, thrust_floor=0.2)
     step = c.step(np.zeros(12), np.array((3.0, 0, 0, 0)))
     assert step.u[0] == pytest.approx(p.m * p.g, rel=0.2)
+
+
+def test_priority_limiter_is_continuous_at_the_envelope():
+    # Rotor squares (0.1, 0.8, 0.1, 0) w_max^2: rotor 4 on the envelope, where the
+    # roll torque alone would need w4^2 = -0.15 w_max^2 and the yaw torque lifts it
+    # back (yaw pattern + - + - of eq. 4). A command a hair outside must come back a
+    # hair away, not with the yaw torque dropped (a jump of 0.011 N m in u4).
+    p = VCCA2015
+    M, top = mixer(p), p.max_rotor_speed ** 2
+    w2 = np.array((0.1, 0.8, 0.1, 0.0)) * top
+    inside = M @ w2
+    for outside in (-1e-9, -1e-6):
+        u = M @ (w2 + np.array((0.0, 0.0, 0.0, outside * top)))
+        v = desaturate(u, p)
+        assert np.abs(v - inside).max() <= 10 * abs(outside) * np.abs(inside).max()
+        assert np.all(rotor_squares(v, p) >= -1e-12 * top)
+    assert np.allclose(desaturate(inside, p), inside, rtol=0, atol=1e-15)
+
+
+def test_priority_limiter_gives_the_yaw_torque_way_first():
+    p = VCCA2015
+    M, top = mixer(p), p.max_rotor_speed ** 2
+    # Thrust and roll fit (rotor squares 0.25, 0.35, 0.25, 0.15 w_max^2); the yaw
+    # torque adds +-0.5 w_max^2, which rotor 4 can take only 0.3 of (0.15 - 0.5 t
+    # >= 0): t = 0.3, thrust and roll kept.
+    hover = np.full(4, 0.25 * top)
+    tilt = np.array((0.0, 0.1, 0.0, -0.1)) * top
+    yaw = np.array((0.5, -0.5, 0.5, -0.5)) * top
+    v = desaturate(M @ (hover + tilt + yaw), p)
+    assert rotor_squares(v, p) == pytest.approx(hover + tilt + 0.3 * yaw, rel=1e-12)
+    # A roll torque that cannot fit even with the yaw torque at zero: the yaw
+    # torque goes first (t = 0), then the roll torque is scaled until w4^2 = 0.
+    tilt = np.array((0.0, -0.4, 0.0, 0.4)) * top
+    v = desaturate(M @ (hover - tilt + 0.2 * yaw), p)
+    assert rotor_squares(v, p) == pytest.approx(hover - 0.625 * tilt, rel=1e-12, abs=1e-9 * top)
 
 
 def test_governor_ratio_test_by_hand():

@@ -134,15 +134,14 @@ def test_native_cosimulation_equals_the_library_under_every_fault(native_fmus, a
 
 
 #: The "tuned" variant where the closed loops part by more than rounding, with the
-#: measured worst state difference (x 10), and why: the reference governor keeps the
-#: command on the rotor envelope, so decisions that are ties to the last bit (a rotor
-#: square at 0 or w_max^2: the priority limiter's "does roll/pitch fit" test, the
-#: governor's ratio test for a constraint with a near-zero rate) come out differently
-#: in C and in numpy/OpenBLAS, and the loops then follow different (both valid) paths.
+#: bounds a few times the measured worst state difference, and why: on mass-mismatch (no rotor
+#: limits in the plant) the reference governor's ratio test is active for most of
+#: the first seconds, and through the governed reference the loop amplifies a
+#: difference of 1e-12 (numpy/OpenBLAS against C rounding) about tenfold every ten
+#: steps from 2.8 s until the governor lets go. Both runs are valid: the library's
+#: own run, started 1e-14 m off, parts from itself in the same way (by 4e-5).
 TUNED_TIE_BOUNDS = {
-    ("mass-mismatch", "jacobi"): 4e-4, ("rotor-limits", "jacobi"): 0.5,
-    ("rotor-limits-tuned", "jacobi"): 0.5, ("mass-mismatch", "gauss-seidel"): 4e-6,
-    ("rotor-limits", "gauss-seidel"): 6e-3, ("rotor-limits-tuned", "gauss-seidel"): 6e-3,
+    ("mass-mismatch", "jacobi"): 4e-4, ("mass-mismatch", "gauss-seidel"): 4e-6,
 }
 
 

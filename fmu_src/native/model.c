@@ -427,24 +427,51 @@ int qf_additions_on(const qf_additions *a)
         || a->thrust_floor > 0.0 || a->governor;
 }
 
-/* desaturate's largest_scale: largest s in [0, 1] with 0 <= start + s dir <= top. */
-static double largest_scale(const double *start, const double *dir, const double *top)
+/* rotor_map.priority_scales: the largest s in [0, 1] for which some t in [0, 1] keeps
+ * 0 <= base + s tilt + t yaw <= top, and the largest such t (same arithmetic). */
+static void priority_scales(const double *base, const double *tilt, const double *yaw,
+                            const double *top, double *s_out, double *t_out)
 {
+    double la[5] = {0.0}, lc[5] = {0.0}, ue[5] = {1.0}, uf[5] = {0.0};
+    int nl = 1, nu = 1;
     double s = 1.0;
     for (int i = 0; i < 4; ++i) {
-        double r;
-        if (dir[i] > 0.0) r = (top[i] - start[i]) / dir[i];
-        else if (dir[i] < 0.0) r = -start[i] / dir[i];
-        else continue;
-        if (r < s) s = r;                   /* Python's min(s, r) */
+        double b = base[i], p = tilt[i], q = yaw[i], hi = top[i];
+        if (q > 0.0) {
+            la[nl] = -b / q; lc[nl++] = -p / q;
+            ue[nu] = (hi - b) / q; uf[nu++] = -p / q;
+        } else if (q < 0.0) {
+            la[nl] = (hi - b) / q; lc[nl++] = -p / q;
+            ue[nu] = -b / q; uf[nu++] = -p / q;
+        } else if (p > 0.0) {
+            double r = (hi - b) / p;
+            if (r < s) s = r;
+        } else if (p < 0.0) {
+            double r = -b / p;
+            if (r < s) s = r;
+        }
     }
-    return 0.0 > s ? 0.0 : s;               /* max(s, 0.0) */
+    for (int i = 0; i < nl; ++i)
+        for (int j = 0; j < nu; ++j)
+            if (lc[i] > uf[j]) {
+                double r = (ue[j] - la[i]) / (lc[i] - uf[j]);
+                if (r < s) s = r;
+            }
+    if (0.0 > s) s = 0.0;
+    double t = ue[0] + uf[0] * s;
+    for (int j = 1; j < nu; ++j) {
+        double v = ue[j] + uf[j] * s;
+        if (v < t) t = v;
+    }
+    t = 0.0 > t ? 0.0 : t;
+    *s_out = s;
+    *t_out = t > 1.0 ? 1.0 : t;
 }
 
 void qf_desaturate(const double *M, const double *Minv_num, const double *w_max,
                    double b, const double *u, double *u_out)
 {
-    double top[4], lowest, u1, v[4], base[4], tilt[4], start[4], yaw[4], w2[4];
+    double top[4], lowest, u1, v[4], base[4], tilt[4], yaw[4], w2[4];
     for (int i = 0; i < 4; ++i) top[i] = w_max[i] * w_max[i];
     lowest = top[0];
     for (int i = 1; i < 4; ++i) if (top[i] < lowest) lowest = top[i];
@@ -455,13 +482,12 @@ void qf_desaturate(const double *M, const double *Minv_num, const double *w_max,
     qf_mat4_vec(Minv_num, v, base);
     v[0] = 0.0; v[1] = u[1]; v[2] = u[2];
     qf_mat4_vec(Minv_num, v, tilt);
-    double s = largest_scale(base, tilt, top);
-    for (int i = 0; i < 4; ++i) start[i] = base[i] + s * tilt[i];
     v[1] = v[2] = 0.0; v[3] = u[3];
     qf_mat4_vec(Minv_num, v, yaw);
-    double t = s == 1.0 ? largest_scale(start, yaw, top) : 0.0;
+    double s, t;
+    priority_scales(base, tilt, yaw, top, &s, &t);
     for (int i = 0; i < 4; ++i) {
-        double c = start[i] + t * yaw[i];
+        double c = base[i] + s * tilt[i] + t * yaw[i];
         w2[i] = c < 0.0 ? 0.0 : c > top[i] ? top[i] : c;
     }
     qf_mat4_vec(M, w2, u_out);
