@@ -46,6 +46,15 @@ def speed_summary(speed: dict) -> list[str]:
         med, spr = _spread(step["speedup_vs_naive"], "x")
         rows.append(["1", "controller step BL1: naive / project (per step)", med, spr,
                      f">= {step['target']:g}x", _met(step["met"])])
+    tuned = speed.get("tuned_step")
+    if tuned:
+        for name, v in tuned["scenarios"].items():
+            med, spr = _spread(v["median_step_us"]["tuned"], " us")
+            paper = v["median_step_us"]["paper"]["median"]
+            rows.append(["1", f"controller step, every addition on (tuned), `{name}` "
+                         f"(the paper's: {paper:.0f} us, same run)", med, spr,
+                         f"<= {tuned['target']:g} us",
+                         _met(v["median_step_us"]["tuned"]["median"] <= tuned["target"])])
     acc = speed.get("fast_path_accuracy")
     if acc:
         rows.append(["1", "closed loop fast path vs Schur every step: largest position / angle difference",
@@ -183,6 +192,15 @@ def speed_details(speed: dict) -> list[str]:
                 f"{_spread(bt['one_thread']['us'], ' µs')[0]} with one, on this machine now "
                 f"(median of {bt['calls']} calls); threads only add synchronization at this "
                 "size, and more so on a busy machine."]
+    tuned = speed.get("tuned_step")
+    if tuned:
+        for name, v in tuned["scenarios"].items():
+            med, spr = _spread(v["median_step_us"]["tuned"], " us")
+            paper = v["median_step_us"]["paper"]["median"]
+            rows.append(["1", f"controller step, every addition on (tuned), `{name}` "
+                         f"(the paper's: {paper:.0f} us, same run)", med, spr,
+                         f"<= {tuned['target']:g} us",
+                         _met(v["median_step_us"]["tuned"]["median"] <= tuned["target"])])
     acc = speed.get("fast_path_accuracy")
     if acc:
         out += ["", f"Fast path over the closed loop: {acc['newton_steps']} Newton steps in "
@@ -216,6 +234,19 @@ def speed_details(speed: dict) -> list[str]:
                 for r in prof["top_tottime"]]
         out += _table(["function", "calls", "own time [s]", "share", "cumulative [s]"], rows)
     return out
+
+
+def quality_table(quality: dict) -> list[str]:
+    lines = ["", "### The tuned controller against its targets", "",
+             "`RHC tuned`: every addition on, one weight set "
+             "(`with_variant(scenario, \"tuned\")`), in process.", "",
+             "| target | measured | wanted | verdict | note |", "|---|---|---|---|---|"]
+    for r in quality["rows"]:
+        v = r["value"]
+        shown = f"{v:d}" if isinstance(v, int) else _num(v)
+        lines.append(f"| {r['name']} | {shown} | {r['target']} | {_met(r['met'])} | "
+                     f"{r.get('note', '')} |")
+    return lines
 
 
 def tracking_tables(tracking: dict) -> list[str]:
@@ -335,6 +366,8 @@ def markdown(data: dict) -> str:
     lines += tracking_tables(data["tracking"])
     if data["tracking"].get("plots"):
         lines += ["", "Plots: " + ", ".join(f"`{p}`" for p in data["tracking"]["plots"])]
+    if data.get("quality"):
+        lines += quality_table(data["quality"])
     rel = data.get("reliability")
     if rel:
         lines += ["", "## Reliability", "",

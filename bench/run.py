@@ -120,6 +120,7 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
 
     log("tracking: every scenario x every controller")
     data["tracking"] = tracking.run_tracking(plot=plot, out_dir=out_dir, log=log)
+    data["quality"] = tracking.quality_summary(data["tracking"])
 
     sp = data["speed"] = {}
     log("speed 1: closed loop, fast Riccati path vs Schur every step")
@@ -127,6 +128,8 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
     log("speed 1: controller step, project vs naive")
     sp["controller_step"] = speed.controller_step_speed(size["step_steps"], size["step_repeats"])
     log(f"  median speed-up {sp['controller_step']['speedup_vs_naive']['median']:.1f}x")
+    log("speed 1: controller step with every addition on (tuned) beside the paper's")
+    sp["tuned_step"] = speed.tuned_step_speed(size["step_steps"], max(3, size["step_repeats"] - 2))
     sp["profile"] = speed.profile_controller_step(size["profile_steps"])
     sp["blas_threads"] = speed.blas_thread_effect(50 if quick else 200)
     log("speed 4: closed loop, project vs naive (solve_ivp), and a DOP853 reference")

@@ -26,7 +26,7 @@ import numpy as np
 
 from quad_fmu.controller import RecedingHorizonController
 from quad_fmu.names import REFERENCE_NAMES, STATE_NAMES
-from quad_fmu.scenarios import SCENARIOS, Scenario
+from quad_fmu.scenarios import SCENARIOS, Scenario, with_variant
 
 from .naive import NaiveRHC, ivp_closed_loop, state_matrix
 from .timing import spread, timed
@@ -44,6 +44,7 @@ TARGETS = {
     "native_step_us": 40.0,              # controller doStep of the native FMU, at most
     "native_real_time_factor": 250.0,    # native FMUs through the FMPy master, at least
     "python_real_time_factor": 55.0,     # pythonfmu FMUs through the same master, at least
+    "tuned_step_us": 200.0,              # Python controller step, every addition on, at most
 }
 
 POSITIONS = ("x", "y", "z")
@@ -159,6 +160,52 @@ def controller_step_speed(steps: int = 2000, repeats: int = 7,
         "target": TARGETS["controller_step_speedup"],
     }
     out["met"] = out["speedup_vs_naive"]["median"] >= out["target"]
+    return out
+
+
+def _replay_steps(controller, X, Y) -> np.ndarray:
+    """Per-step wall times [s] of a replay of (X, Y) into a reset controller."""
+    controller.reset()
+    gc.collect()
+    step, clock = controller.step, time.perf_counter
+    times = np.empty(len(X))
+    for i in range(len(X)):
+        start = clock()
+        step(X[i], Y[i])
+        times[i] = clock() - start
+    return times
+
+
+def tuned_step_speed(steps: int = 2000, repeats: int = 5,
+                     scenarios=("circle", SCENARIO)) -> dict:
+    """The Python controller step with every addition on (the variant "tuned") beside
+    the paper's, on the states and references of the tuned controller's own run of
+    each scenario, interleaved (the order alternates per repeat). Per replay the median
+    and the mean step; their medians over the repeats [us]."""
+    out = {"steps": steps, "repeats": repeats, "target": TARGETS["tuned_step_us"],
+           "scenarios": {}}
+    for name in scenarios:
+        sc = with_variant(_scenario(name), "tuned")
+        result = sc.simulate()
+        X = np.column_stack([result[n] for n in STATE_NAMES])[:-1][:steps]
+        Y = np.column_stack([result[n] for n in REFERENCE_NAMES])[:-1][:steps]
+        contestants = {"paper": _scenario(name).make_controller(),
+                       "tuned": sc.make_controller()}
+        median = {n: [] for n in contestants}
+        mean = {n: [] for n in contestants}
+        for rep in range(repeats):
+            for n in (("paper", "tuned") if rep % 2 == 0 else ("tuned", "paper")):
+                t = _replay_steps(contestants[n], X, Y)
+                median[n].append(1e6 * float(np.median(t)))
+                mean[n].append(1e6 * float(np.mean(t)))
+        out["scenarios"][name] = {
+            "median_step_us": {n: spread(v) for n, v in median.items()},
+            "mean_step_us": {n: spread(v) for n, v in mean.items()},
+            "tuned_over_paper": spread([a / b for a, b in zip(median["tuned"],
+                                                               median["paper"])]),
+            "steps": len(X)}
+    out["met"] = all(v["median_step_us"]["tuned"]["median"] <= out["target"]
+                     for v in out["scenarios"].values())
     return out
 
 

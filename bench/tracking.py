@@ -88,6 +88,8 @@ def run_cell(sc: Scenario, controller_name: str) -> tuple[dict, np.ndarray]:
         "rmse": m.rmse,
         "rmse_steady": m.rmse_steady,
         "outside_envelope": envelope_violations(result, sc.controller_params),
+        "outside_envelope_after_3s": envelope_violations(result, sc.controller_params,
+                                                         after=3.0),
         "max_position_error": m.max_position_error,
         "settling_time": m.settling_time,
         "held": int(result["held_steps"][-1]),
@@ -146,6 +148,76 @@ def run_tracking(scenarios=None, controllers=None, *, stop: float | None = None,
             out["plots"].append(str(plot_comparison(sc, chosen, Path(out_dir),
                                                     suffix="-side-by-side")))
     return out
+
+
+#: Position-RMSE targets [m] of the tuned controller (every addition on, one weight
+#: set), with the paper's Q = I, R = I under rotor limits as its own row.
+QUALITY_TARGETS = {"helix": 0.03, "yaw180": 0.02, "circle": 0.12, "figure8": 0.12,
+                   "hover": 0.15, "gust": 0.15, "vcca2015-fig3": 0.28,
+                   "rotor-limits-tuned": 0.40}
+#: Steady tracking (RMSE after 3 s) of the circle [m], at most.
+STEADY_CIRCLE_TARGET = 0.005
+#: rotor-limits with Q = I, R = I and the additions: position RMSE [m], at most.
+PAPER_WEIGHTS_ROTOR_LIMITS_TARGET = 0.42
+
+
+def quality_summary(tracking: dict) -> dict:
+    """The tuned controller's targets against the tracking table's cells (and one run:
+    rotor-limits with the paper's weights and every addition, variant "additions").
+
+    Rows: name, measured, target (text), met, and the PID's figure where it is the
+    yardstick ("beats the PID" on every scenario without rotor limits)."""
+    cells = {n: v["cells"] for n, v in tracking["scenarios"].items()}
+    rows = []
+
+    def tuned(name):
+        return cells[name]["RHC tuned"] if name in cells and "RHC tuned" in cells[name] \
+            else None
+
+    for name, target in QUALITY_TARGETS.items():
+        c = tuned(name)
+        if c is not None:
+            rows.append({"name": f"{name}: position RMSE [m]", "value": position_rmse(c),
+                         "target": f"<= {target:g}", "met": position_rmse(c) <= target})
+    for name, per in cells.items():
+        c, pid = per.get("RHC tuned"), per.get("CascadedPID")
+        if c is None or pid is None or SCENARIOS[name].rotor_limits:
+            continue
+        rows.append({"name": f"{name}: beats the cascaded PID", "value": position_rmse(c),
+                     "target": f"< {position_rmse(pid):.3g} (PID)",
+                     "met": position_rmse(c) < position_rmse(pid)})
+    fig3, mm = tuned("vcca2015-fig3"), tuned("mass-mismatch")
+    if fig3 is not None and mm is not None:
+        ratio = position_rmse(mm) / position_rmse(fig3)
+        rows.append({"name": "mass-mismatch / vcca2015-fig3", "value": ratio,
+                     "target": "within 5 %", "met": abs(ratio - 1.0) <= 0.05})
+    c = tuned("circle")
+    if c is not None:
+        steady = float(np.sqrt(sum(c["rmse_steady"][k] ** 2 for k in ("x", "y", "z"))))
+        rows.append({"name": "circle: position RMSE after 3 s [m]", "value": steady,
+                     "target": f"<= {STEADY_CIRCLE_TARGET:g}",
+                     "met": steady <= STEADY_CIRCLE_TARGET})
+    for name in ("hover", "circle"):
+        c = tuned(name)
+        if c is not None:
+            rows.append({"name": f"{name}: commands outside the rotor envelope after 3 s",
+                         "value": c["outside_envelope_after_3s"], "target": "0",
+                         "met": c["outside_envelope_after_3s"] == 0,
+                         "note": f"{c['outside_envelope']} in the whole run"})
+    if "rotor-limits" in cells:
+        sc = with_variant(SCENARIOS["rotor-limits"], "additions")
+        result = sc.simulate()
+        m = tracking_metrics(result, sc.ref.steps, stop=sc.stop)
+        cell = {"rmse": m.rmse}
+        held = int(result["held_steps"][-1])
+        rows.append({"name": "rotor-limits, Q = I, R = I, every addition: position RMSE [m]",
+                     "value": position_rmse(cell),
+                     "target": f"<= {PAPER_WEIGHTS_ROTOR_LIMITS_TARGET:g}, never lost, "
+                               "no held step",
+                     "met": (position_rmse(cell) <= PAPER_WEIGHTS_ROTOR_LIMITS_TARGET
+                             and not m.diverged and held == 0),
+                     "note": f"lost: {'yes' if m.diverged else 'no'}, held {held}"})
+    return {"rows": rows}
 
 
 def position_rmse(cell: dict) -> float:

@@ -157,3 +157,28 @@ def test_report_marks_missing_fmu_parts_as_not_done():
     text = report.markdown(data)
     assert "not done" in text and "no FMUs" in text
     assert "| `hover` |" in text
+
+
+def test_quality_summary_judges_the_tuned_cells_against_the_targets():
+    # Hand-made cells: position RMSE sqrt(x^2 + y^2 + z^2) of (0.06, 0.08, 0) = 0.1.
+    def cell(x, y, z, outside=0, after=0, steady=0.001):
+        return {"rmse": {"x": x, "y": y, "z": z, "psi": 0.0},
+                "rmse_steady": {"x": steady, "y": 0.0, "z": 0.0, "psi": 0.0},
+                "outside_envelope": outside, "outside_envelope_after_3s": after}
+    table = {"scenarios": {
+        "circle": {"cells": {"RHC tuned": cell(0.06, 0.08, 0.0, 31, 0, 0.004),
+                             "CascadedPID": cell(0.2, 0.2, 0.1)}},
+        "hover": {"cells": {"RHC tuned": cell(0.0, 0.0, 0.16, 0, 2),
+                            "CascadedPID": cell(0.0, 0.0, 0.15)}}}}
+    rows = {r["name"]: r for r in tracking.quality_summary(table)["rows"]}
+    assert rows["circle: position RMSE [m]"]["value"] == pytest.approx(0.1)
+    assert rows["circle: position RMSE [m]"]["met"]                   # <= 0.12
+    assert not rows["hover: position RMSE [m]"]["met"]                # 0.16 > 0.15
+    assert rows["circle: beats the cascaded PID"]["met"]
+    assert not rows["hover: beats the cascaded PID"]["met"]          # 0.16 against 0.15
+    assert rows["circle: position RMSE after 3 s [m]"]["met"]         # 4 mm <= 5 mm
+    assert rows["circle: commands outside the rotor envelope after 3 s"]["met"]
+    assert not rows["hover: commands outside the rotor envelope after 3 s"]["met"]
+    assert "rotor-limits" not in " ".join(rows)                       # not in the table
+    text = "\n".join(report.quality_table({"rows": list(rows.values())}))
+    assert "| hover: position RMSE [m] | 0.16 | <= 0.15 | **NOT met** |" in text
