@@ -183,6 +183,18 @@ def speed_details(speed: dict) -> list[str]:
                 f"Largest difference of the naive controls from the project's along the "
                 f"replay: {_num(step['naive_max_control_difference'])} "
                 f"(controls up to {_num(step['control_scale'])})."]
+    tuned = speed.get("tuned_step")
+    if tuned:
+        out += ["", f"Controller step with every addition on (the variant `tuned`) beside the "
+                f"paper's, replaying the tuned run's states, {tuned['repeats']} repeats "
+                "interleaved (per replay the median and the mean step):", ""]
+        rows = []
+        for name, v in tuned["scenarios"].items():
+            for who in ("paper", "tuned"):
+                med, spr = _spread(v["median_step_us"][who], " µs")
+                rows.append([f"`{name}`", who, med, spr,
+                             _spread(v["mean_step_us"][who], " µs")[0]])
+        out += _table(["scenario", "controller", "median step", "spread", "mean step"], rows)
     bt = speed.get("blas_threads")
     if bt:
         out += ["", f"Why everything is timed with BLAS at one thread: one "
@@ -192,15 +204,6 @@ def speed_details(speed: dict) -> list[str]:
                 f"{_spread(bt['one_thread']['us'], ' µs')[0]} with one, on this machine now "
                 f"(median of {bt['calls']} calls); threads only add synchronization at this "
                 "size, and more so on a busy machine."]
-    tuned = speed.get("tuned_step")
-    if tuned:
-        for name, v in tuned["scenarios"].items():
-            med, spr = _spread(v["median_step_us"]["tuned"], " us")
-            paper = v["median_step_us"]["paper"]["median"]
-            rows.append(["1", f"controller step, every addition on (tuned), `{name}` "
-                         f"(the paper's: {paper:.0f} us, same run)", med, spr,
-                         f"<= {tuned['target']:g} us",
-                         _met(v["median_step_us"]["tuned"]["median"] <= tuned["target"])])
     acc = speed.get("fast_path_accuracy")
     if acc:
         out += ["", f"Fast path over the closed loop: {acc['newton_steps']} Newton steps in "
