@@ -68,7 +68,6 @@ class FmuInstance:
         self._owns_unzipdir = False
         self._instantiated = False
         self.initialized = False
-        self._do_step = None
         if unzipdir is not None:
             self.path = Path(path) if path is not None else Path(unzipdir)
             md = model_description or fmpy.read_model_description(str(unzipdir))
@@ -110,6 +109,7 @@ class FmuInstance:
             self.close()
             raise CosimError(f"{self.path}: could not instantiate: {exc}; {text}") from None
         self._instantiated = True
+        self._do_step = self.raw("fmi2DoStep")
 
     def _make_callbacks(self):
         from fmpy import calloc, free
@@ -253,8 +253,6 @@ class FmuInstance:
         """``fmi2DoStep(t, h)`` through the raw call; a refusal raises the CosimError of
         :meth:`error` (the master's per-step path)."""
         mark = self.logged
-        if self._do_step is None:
-            self._do_step = self.raw("fmi2DoStep")
         try:
             self._do_step(self.fmu.component, t, h, 1)
         except Exception as exc:

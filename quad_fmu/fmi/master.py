@@ -118,7 +118,6 @@ class _ControllerUnit:
                        for n in fmu.outputs]
         self._u = [real.index(n) for n in INPUT_NAMES]
         self._write = fmu.writer(STATE_NAMES + REFERENCE_NAMES)
-        self._do_step = fmu.raw("fmi2DoStep")
 
     def read(self, record: bool):
         # All Real outputs in one call every step; the Integer ones (status,
@@ -137,9 +136,9 @@ class _ControllerUnit:
         mark = self.fmu.logged
         try:
             self._write([*x, *y_ref])
-            self._do_step(self.fmu.fmu.component, t, h, 1)
         except Exception as exc:
             raise self.fmu.error(exc, mark, t) from None
+        self.fmu.checked_step(t, h)
 
 
 @dataclass
