@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
@@ -28,8 +29,16 @@ def f(x: np.ndarray, u: np.ndarray, p: VehicleParams,
     -------
     (12,) array
     """
-    (_, xd, _, yd, _, zd, phi, phid, th, thd, psi, psid) = x.tolist()
-    u1, u2, u3, u4 = u.tolist()
+    return np.array(rates(x.tolist(), u.tolist(), p,
+                          None if force is None else force.tolist()))
+
+
+def rates(x: Sequence[float], u: Sequence[float], p: VehicleParams,
+          force: Sequence[float] | None = None) -> list[float]:
+    """:func:`f` on plain floats: eq. 5 itself, the same arithmetic (the plant's
+    integrator calls it, where building arrays would cost more than the sums)."""
+    (_, xd, _, yd, _, zd, phi, phid, th, thd, psi, psid) = x
+    u1, u2, u3, u4 = u
     cph, sph = math.cos(phi), math.sin(phi)
     cth, sth = math.cos(th), math.sin(th)
     cps, sps = math.cos(psi), math.sin(psi)
@@ -38,18 +47,18 @@ def f(x: np.ndarray, u: np.ndarray, p: VehicleParams,
     ay = a * (cph * sth * sps - sph * cps)
     az = a * cph * cth - p.g
     if force is not None:
-        fx, fy, fz = force.tolist()
+        fx, fy, fz = force
         ax += fx / p.m
         ay += fy / p.m
         az += fz / p.m
-    return np.array((
+    return [
         xd, ax,
         yd, ay,
         zd, az,
         phid, (p.Iy - p.Iz) / p.Ix * thd * psid + u2 / p.Ix,
         thd, (p.Iz - p.Ix) / p.Iy * phid * psid + u3 / p.Iy,
         psid, (p.Ix - p.Iy) / p.Iz * phid * thd + u4 / p.Iz,
-    ))
+    ]
 
 
 def hover_state() -> np.ndarray:

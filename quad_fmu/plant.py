@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from .checks import finite_vector
-from .dynamics import f, hover_input
+from .dynamics import hover_input, rates
 from .rotor_map import mixer, rotor_squares
 from .errors import InputError, ParameterError
 from .names import FORCE_NAMES, INPUT_NAMES, N_INPUTS, N_STATES, STATE_NAMES
@@ -192,26 +192,18 @@ class Plant:
     def _integrate(self, h: float, n: int) -> np.ndarray:
         hs = h / n
         p, act = self.params, self.actuator
-        force = self.force if self.force.any() else None
-        x = self.x
+        force = self.force.tolist() if self.force.any() else None
+        x = self.x.tolist()
         if act.lagged:
             for i in range(n):
                 s = i * hs
-                k1 = f(x, act.applied(s), p, force)
-                um = act.applied(s + 0.5 * hs)
-                k2 = f(x + 0.5 * hs * k1, um, p, force)
-                k3 = f(x + 0.5 * hs * k2, um, p, force)
-                k4 = f(x + hs * k3, act.applied(s + hs), p, force)
-                x = x + hs / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
+                x = _rk4_step(x, act.applied(s).tolist(), act.applied(s + 0.5 * hs).tolist(),
+                              act.applied(s + hs).tolist(), hs, p, force)
         else:
-            u = act.applied(0.0)
+            u = act.applied(0.0).tolist()
             for _ in range(n):
-                k1 = f(x, u, p, force)
-                k2 = f(x + 0.5 * hs * k1, u, p, force)
-                k3 = f(x + 0.5 * hs * k2, u, p, force)
-                k4 = f(x + hs * k3, u, p, force)
-                x = x + hs / 6.0 * (k1 + 2.0 * (k2 + k3) + k4)
-        return x
+                x = _rk4_step(x, u, u, u, hs, p, force)
+        return np.array(x)
 
     def get_state(self) -> tuple:
         return (self.x.copy(), self.force.copy(), self.actuator.get_state())
@@ -220,3 +212,16 @@ class Plant:
         x, force, act = state
         self.x, self.force = x.copy(), force.copy()
         self.actuator.set_state(act)
+
+
+def _rk4_step(x: list, u0: list, u_mid: list, u1: list, hs: float, p: VehicleParams,
+              force: list | None) -> list:
+    """One classical Runge-Kutta 4 step of eq. 5 over hs, on plain floats, with the
+    input u0 at the start, u_mid at the midpoint and u1 at the end."""
+    half = 0.5 * hs
+    k1 = rates(x, u0, p, force)
+    k2 = rates([xi + half * k for xi, k in zip(x, k1)], u_mid, p, force)
+    k3 = rates([xi + half * k for xi, k in zip(x, k2)], u_mid, p, force)
+    k4 = rates([xi + hs * k for xi, k in zip(x, k3)], u1, p, force)
+    sixth = hs / 6.0
+    return [xi + sixth * (a + 2.0 * (b + c) + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
