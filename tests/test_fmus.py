@@ -699,7 +699,8 @@ def test_each_fmu_runs_its_bundled_code_beside_the_host_quad_fmu(fmus, fig3, mon
         raise RuntimeError("the host's quad_fmu was used")
 
     monkeypatch.setattr(quad_fmu.dynamics, "f", broken)
-    monkeypatch.setattr(quad_fmu.plant, "f", broken)
+    monkeypatch.setattr(quad_fmu.dynamics, "rates", broken)
+    monkeypatch.setattr(quad_fmu.plant, "rates", broken)
     monkeypatch.setattr(quad_fmu.controller.RecedingHorizonController, "step", broken)
     with running(fmus["plant"], "plant") as p, running(fmus["controller"], "ctrl") as c:
         got = jacobi(p, c, sc.ref, 100)
