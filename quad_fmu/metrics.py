@@ -8,7 +8,7 @@ import numpy as np
 
 from .names import OUTPUT_NAMES, REFERENCE_NAMES
 from .references import Step
-from .rotor_map import rotor_squares
+from .rotor_map import ENVELOPE_TOLERANCE, rotor_squares
 
 #: A run counts as diverged when the position error ends above this [m] ...
 DIVERGED_POSITION_ERROR = 10.0
@@ -132,12 +132,13 @@ def envelope_violations(result: np.ndarray, params, w_max=None, *, after: float 
     Counted from the command the controller sent, whatever rotor_limits is (with
     rotor limits on, a clipped command is inside by construction; its status
     SATURATED counts the raw command instead). ``after``: count only from that
-    time [s]. A relative tolerance of 1e-9 absorbs rounding at the limit.
+    time [s]. The tolerance of the controller's status
+    (:data:`quad_fmu.rotor_map.ENVELOPE_TOLERANCE`) absorbs rounding at the limit.
     """
     w_max = params.max_rotor_speed if w_max is None else w_max
     top = np.square(np.asarray(w_max, dtype=float)) * np.ones(4)
     u = np.stack([result[n] for n in ("u1", "u2", "u3", "u4")], axis=1)
     w2 = u @ rotor_squares(np.eye(4), params).T
-    tol = 1e-9 * top
+    tol = ENVELOPE_TOLERANCE * top
     outside = np.any((w2 < -tol) | (w2 > top + tol), axis=1) & (result["time"] >= after)
     return int(np.count_nonzero(outside))

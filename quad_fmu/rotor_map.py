@@ -17,6 +17,11 @@ import numpy as np
 from .names import N_INPUTS
 from .params import VehicleParams
 
+#: A squared rotor speed within this fraction of w_max^2 outside [0, w_max^2] counts
+#: as inside: a command the governor puts on the envelope lands there up to rounding,
+#: and which side it falls on depends on the BLAS kernels of the machine.
+ENVELOPE_TOLERANCE = 1e-9
+
 
 @lru_cache(maxsize=32)
 def _rotor_maps(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
@@ -73,8 +78,8 @@ def rotor_speeds_from_u(u: np.ndarray, p: VehicleParams,
     w : (4,) array
         Rotor speeds [rad/s], each in [0, w_max].
     saturated : bool
-        True if some w_i^2 fell outside [0, w_max^2] and was clipped, i.e. the
-        rotors cannot produce u.
+        True if some w_i^2 fell outside [0, w_max^2] (by more than
+        :data:`ENVELOPE_TOLERANCE` w_max^2), i.e. the rotors cannot produce u.
     """
     w_max = p.max_rotor_speed if w_max is None else w_max
     top = np.square(w_max) * np.ones(N_INPUTS)
@@ -83,9 +88,11 @@ def rotor_speeds_from_u(u: np.ndarray, p: VehicleParams,
 
 def clipped_rotor_speeds(w2: np.ndarray, top: np.ndarray) -> tuple[np.ndarray, bool]:
     """Rotor speeds for squared speeds w2 clipped to [0, top] (top = w_max^2, (4,)),
-    and whether any was clipped (:func:`rotor_speeds_from_u`)."""
+    and whether any was outside by more than :data:`ENVELOPE_TOLERANCE`
+    (:func:`rotor_speeds_from_u`)."""
     clipped = np.clip(w2, 0.0, top)
-    saturated = bool(np.any(clipped != w2))
+    tol = ENVELOPE_TOLERANCE * top
+    saturated = not bool(((w2 >= -tol) & (w2 <= top + tol)).all())    # nan: saturated
     return np.sqrt(clipped), saturated
 
 

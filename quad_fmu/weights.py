@@ -55,7 +55,7 @@ from .params import VehicleParams
 
 #: Target closed-loop poles of the tuned weight set (chosen on the vcca2015 bench,
 #: see docs section 12): frequencies [rad/s] and damping ratios per chain.
-TUNED_TARGETS = {"w_xy": 2.5, "zeta_xy": 0.75, "attitude_ratio": 2.0,
+TUNED_TARGETS = {"w_xy": 2.4, "zeta_xy": 0.75, "attitude_ratio": 1.6,
                  "w_z": 5.3, "zeta_z": 0.75, "w_psi": 5.2, "zeta_psi": 0.75}
 
 

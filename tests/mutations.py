@@ -170,7 +170,9 @@ def _eq4_mutations() -> list[Mutation]:
         mutation("rotor speeds: clipped at w_max instead of w_max^2",
                  (ROTOR, "top = np.square(w_max) *", "top = w_max *", 1)),
         mutation("rotor speeds: saturation only if all rotors clip",
-                 (ROTOR, "np.any(clipped != w2)", "np.all(clipped != w2)", 1)),
+                 (ROTOR, "(w2 <= top + tol)).all())", "(w2 <= top + tol)).any())", 1)),
+        mutation("rotor speeds: a tolerance far beyond rounding",
+                 (ROTOR, "ENVELOPE_TOLERANCE = 1e-9", "ENVELOPE_TOLERANCE = 1e-2", 1)),
         mutation("rotor speeds: w_max argument ignored",
                  (ROTOR, "w_max = p.max_rotor_speed if w_max is None else w_max", "w_max = p.max_rotor_speed", 1)),
     ]

@@ -3,7 +3,10 @@ and every fault on hover, against the numbers recorded in tests/data before the
 library and the FMI layer were split: restructuring the code must not move them.
 The rotor-limit cells of the two controllers that use the priority limiter (the
 tuned RHC and the cascaded PID) were recorded again when the limiter was made
-continuous at the envelope (quad_fmu.rotor_map.priority_scales).
+continuous at the envelope (quad_fmu.rotor_map.priority_scales); every cell of the
+tuned RHC again when its target poles and observer gain were chosen from the sweep of
+docs section 12 and a command within rounding of the envelope stopped counting as
+saturated (quad_fmu.rotor_map.ENVELOPE_TOLERANCE).
 
 The recorded runs are in-process; the FMU path is checked against the in-process
 one trajectory by trajectory in the integration tier (test_cosim.py).
@@ -33,13 +36,19 @@ def check(sc, result, expected: dict) -> None:
     assert int(result["held_steps"][-1]) == expected["held"], "held steps"
     assert int(np.count_nonzero(result["status"] == Status.SATURATED)) == expected["saturated"]
     assert m.diverged == expected["diverged"]
+    # A run that is lost tumbles for seconds before the loss is declared and amplifies
+    # rounding, so the BLAS kernels of the machine show there (yaw180 with the hover
+    # LQR, recorded on a machine with other kernels: final state 2e-9 and final
+    # control, which cancels large terms, 1.2e-6 apart, relative). The end of a lost
+    # run is pinned to 1e-5; a run that is not lost, to 1e-9.
+    rtol = 1e-5 if expected["diverged"] else 1e-9
     np.testing.assert_allclose([last[n] for n in STATE_NAMES], expected["final_state"],
-                               rtol=1e-9, atol=1e-12, err_msg="final state")
+                               rtol=rtol, atol=1e-12, err_msg="final state")
     np.testing.assert_allclose([last[n] for n in INPUT_NAMES], expected["final_u"],
-                               rtol=1e-9, atol=1e-12, err_msg="final control")
+                               rtol=rtol, atol=1e-12, err_msg="final control")
     for name, value in expected["rmse"].items():
-        assert m.rmse[name] == pytest.approx(value, rel=1e-9, abs=1e-12), f"RMSE of {name}"
-    assert m.max_position_error == pytest.approx(expected["max_position_error"], rel=1e-9)
+        assert m.rmse[name] == pytest.approx(value, rel=rtol, abs=1e-12), f"RMSE of {name}"
+    assert m.max_position_error == pytest.approx(expected["max_position_error"], rel=rtol)
 
 
 @pytest.mark.parametrize("scenario_name", list(SCENARIOS))

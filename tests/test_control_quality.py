@@ -283,9 +283,9 @@ def _tuned(name):
 
 
 def test_tuned_variant_targets_on_smooth_references():
-    """Measured (docs section 12): helix 0.026, yaw180 0.013, circle 0.109 (steady
-    2.6 mm), figure8 0.115, hover 0.144, gust 0.138; the PID: 0.241, 0.231, 0.278,
-    0.333, 0.195, 0.258. (vcca2015-fig3, 0.429 against the PID's 0.317, misses its
+    """Measured (docs section 12): helix 0.0296, yaw180 0.0192, circle 0.111 (steady
+    4.0 mm), figure8 0.1195, hover 0.144, gust 0.1455; the PID: 0.241, 0.231, 0.278,
+    0.333, 0.195, 0.258. (vcca2015-fig3, 0.397 against the PID's 0.317, misses its
     target and is not asserted.)"""
     limits = {"helix": 0.03, "yaw180": 0.02, "circle": 0.12, "figure8": 0.12, "hover": 0.15,
               "gust": 0.15}
@@ -312,10 +312,12 @@ def test_rotor_limits_with_the_papers_weights_and_the_additions():
     assert envelope_violations(res, sc.controller_params) == 0
 
 
-def test_tuned_variant_under_rotor_limits_is_never_lost():
-    """Measured 0.431 m: the target 0.40 m is not met, so only what is met is asserted."""
+def test_tuned_variant_under_rotor_limits():
+    """Measured 0.397 m (target 0.40 m), never lost, no held step, every command
+    inside the envelope."""
     sc, res, m = _tuned("rotor-limits")
     assert not m.diverged and m.held == 0
+    assert position_rmse(m.rmse) <= 0.40
     assert envelope_violations(res, sc.controller_params) == 0
 
 

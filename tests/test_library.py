@@ -10,7 +10,7 @@ from quad_fmu import (HoverLQR, InputError, ParameterError, RecedingHorizonContr
                       VCCA2015, LUUKKONEN2011, VehicleParams, f, hover_input, reference,
                       rotor_speeds_from_u, simulate, tracking_metrics, u_from_rotor_speeds)
 from quad_fmu.dynamics import hover_state
-from quad_fmu.rotor_map import rotor_squares
+from quad_fmu.rotor_map import mixer, rotor_squares
 from quad_fmu.linear_models import MODELS, bl1, bl2, output_matrix, sdc
 from quad_fmu.names import N_STATES, STATE_NAMES, State
 from quad_fmu.plant import Actuator, Plant
@@ -103,6 +103,23 @@ def test_rotor_map_clips_and_reports_saturation():
     assert saturated and np.all(w >= 0.0) and np.all(w <= P.max_rotor_speed)
     w, saturated = rotor_speeds_from_u(np.array([10 * P.m * P.g, 0, 0, 0]), P)
     assert saturated and np.allclose(w, P.max_rotor_speed)
+
+
+def test_a_command_on_the_envelope_is_saturated_only_beyond_rounding():
+    """Four rotors at w_max^2 (1 + eps): inside for eps within the status' tolerance
+    (where the governor puts commands, and the last bit would decide), saturated beyond
+    (the C port's tolerance: test_native.py)."""
+    top = P.max_rotor_speed ** 2
+    M = mixer(P)
+    for eps, expected in ((0.0, False), (1e-12, False), (-1e-12, False), (1e-7, True)):
+        _, saturated = rotor_speeds_from_u(M @ np.full(4, top * (1.0 + eps)), P)
+        assert saturated is expected, eps
+    _, saturated = rotor_speeds_from_u(M @ np.array([-1e-12 * top, top, top, top]), P)
+    assert not saturated
+    _, saturated = rotor_speeds_from_u(M @ np.array([-1e-7 * top, top, top, top]), P)
+    assert saturated
+    _, saturated = rotor_speeds_from_u(np.array([math.nan, 0.0, 0.0, 0.0]), P)
+    assert saturated
 
 
 # --- linear models --------------------------------------------------------------------

@@ -324,6 +324,26 @@ def test_dynamics_rotor_map_and_linear_models_match(lib, p):
     assert worst <= 1e-14, worst
 
 
+def test_rotor_speeds_saturate_beyond_the_same_tolerance(lib):
+    """Commands on the envelope, a rounding error or 1e-7 w_max^2 off it: the C status
+    is the library's (rotor_map.ENVELOPE_TOLERANCE), inside within rounding, saturated
+    beyond, saturated for a NaN."""
+    p = VCCA2015
+    v, M_ref = vehicle(p), mixer(p)
+    top = p.max_rotor_speed ** 2
+    w_max = np.full(4, p.max_rotor_speed)
+    cases = [(np.full(4, top * (1.0 + eps)), eps > 1e-9) for eps in (0.0, 1e-12, -1e-12, 1e-7)]
+    cases += [(np.array([-eps * top, top, top, top]), eps > 1e-9) for eps in (1e-12, 1e-7)]
+    for w2, expected in cases:
+        u = M_ref @ w2
+        w, M = np.zeros(4), np.zeros(16)
+        sat = lib.shim_rotor_speeds(ctypes.byref(v), ptr(w_max), ptr(u), ptr(w), ptr(M))
+        assert bool(sat) is expected is rotor_speeds_from_u(u, p)[1], w2 / top
+    w, M = np.zeros(4), np.zeros(16)
+    u = np.array([np.nan, 0.0, 0.0, 0.0])
+    assert lib.shim_rotor_speeds(ctypes.byref(v), ptr(w_max), ptr(u), ptr(w), ptr(M))
+
+
 # --- plant --------------------------------------------------------------------------------
 
 class CPlant:

@@ -81,19 +81,6 @@ def _state_error(res, ref) -> float:
                for s in STATE_NAMES)
 
 
-def _status_ties(res, ref, w_max, rel=1e-9) -> int:
-    """Steps whose statuses differ: each must be OK against SATURATED with a rotor
-    square of the reference command within rel w_max^2 of 0 or w_max^2 (the governor
-    puts the command on the envelope, where the flag is decided by the last bit)."""
-    differ = np.flatnonzero(res["status"] != ref["status"])
-    top = w_max ** 2
-    for k in differ:
-        assert {int(res["status"][k]), int(ref["status"][k])} == {0, 1}, k
-        w2 = np.array([ref[f"ctrl.w{i}"][k] for i in range(1, 5)]) ** 2
-        assert np.min(np.minimum(w2, np.abs(top - w2))) <= rel * top, k
-    return len(differ)
-
-
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_native_cosimulation_equals_the_library(native_fmus, algorithm):
     worst = {}
@@ -133,25 +120,22 @@ def test_native_cosimulation_equals_the_library_under_every_fault(native_fmus, a
     print(f"{algorithm}: " + ", ".join(f"{k} {e:.1e}" for k, e in worst.items()))
 
 
-#: The "tuned" variant where the closed loops part by more than rounding, with the
-#: bounds a few times the measured worst state difference, and why: on mass-mismatch (no rotor
-#: limits in the plant) the reference governor's ratio test is active for most of
-#: the first seconds, and through the governed reference the loop amplifies a
-#: difference of 1e-12 (numpy/OpenBLAS against C rounding) about tenfold every ten
-#: steps from 2.8 s until the governor lets go. Both runs are valid: the library's
-#: own run, started 1e-14 m off, parts from itself in the same way (by 4e-5).
-TUNED_TIE_BOUNDS = {
-    ("mass-mismatch", "jacobi"): 4e-4, ("mass-mismatch", "gauss-seidel"): 4e-6,
-}
+#: Where the "tuned" loops part by more than rounding, the bound (a few times the
+#: measured 1.2e-9), and why: on mass-mismatch under gauss-seidel the governor's
+#: ratio test is active from about 3 s, and through the governed reference the loop
+#: amplifies rounding about a millionfold in 2 s. Both runs are valid: the library's
+#: own run, started 1e-14 m off, parts from itself by 1.3e-8 in the same 5 s.
+TUNED_TIE_BOUNDS = {("mass-mismatch", "gauss-seidel"): 1e-8}
 
 
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_native_cosimulation_equals_the_library_tuned(native_fmus, algorithm):
     """The "tuned" variant (scenarios.VARIANTS: tuned weights, feedforward, observer,
     thrust floor, limiter, governor) of every named scenario, stop = 5 s (the first
-    steps and the transients; the full 20 s only add time): every state within 1e-9,
-    statuses equal but for envelope ties (_status_ties), except where a tie makes the
-    loops part (TUNED_TIE_BOUNDS, printed)."""
+    steps and the transients; the full 20 s only add time): every state within 1e-9
+    (but TUNED_TIE_BOUNDS) and every status equal. The governor puts commands on the envelope, where the
+    last bit would decide OK against SATURATED; the tolerance of the status
+    (rotor_map.ENVELOPE_TOLERANCE, QF_ENVELOPE_TOLERANCE) keeps the two equal."""
     worst = {}
     with CoSimulation(native_fmus["plant"], native_fmus["controller"]) as cs:
         for name in NAMED:
@@ -160,13 +144,10 @@ def test_native_cosimulation_equals_the_library_tuned(native_fmus, algorithm):
             res, ref = cs.run(sc).result, sc.simulate()
             assert len(res) == len(ref), name
             err = _state_error(res, ref)
-            bound = TUNED_TIE_BOUNDS.get((name, algorithm), 1e-9)
-            assert err <= bound, (name, err)
-            ties = _status_ties(res, ref, sc.controller_params.max_rotor_speed) \
-                if bound == 1e-9 else -1
-            worst[name] = (err, ties)
-    print(f"{algorithm}: " + ", ".join(f"{k} {e:.1e} (status ties {t})"
-                                       for k, (e, t) in worst.items()))
+            assert err <= TUNED_TIE_BOUNDS.get((name, algorithm), 1e-9), (name, err)
+            assert np.array_equal(res["status"], ref["status"]), name
+            worst[name] = err
+    print(f"{algorithm}: " + ", ".join(f"{k} {e:.1e}" for k, e in worst.items()))
 
 
 def test_native_controller_state_restored_mid_run_reproduces_it(native_fmus):

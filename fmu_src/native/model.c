@@ -115,7 +115,8 @@ int qf_rotor_speeds(const double *Minv, const double *w_max, const double *u, do
         double top = w_max[i] * w_max[i], c = w2[i];
         if (c < 0.0) c = 0.0;
         else if (c > top) c = top;
-        if (c != w2[i]) saturated = 1;       /* also nan */
+        double tol = QF_ENVELOPE_TOLERANCE * top;
+        if (!(w2[i] >= -tol && w2[i] <= top + tol)) saturated = 1;    /* also nan */
         w[i] = sqrt(c);
     }
     return saturated;

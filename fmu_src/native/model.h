@@ -60,6 +60,9 @@ void qf_sdc(const double *x, const double *u, const qf_vehicle *p, double *A, do
 /* ---- plant: quad_fmu.plant ---------------------------------------------------------- */
 #define QF_DEFAULT_MAX_STEP 0.005
 #define QF_MAX_INNER_STEPS 100000
+/* A rotor square within this fraction of w_max^2 outside [0, w_max^2] counts as inside
+ * (quad_fmu.rotor_map.ENVELOPE_TOLERANCE). */
+#define QF_ENVELOPE_TOLERANCE 1e-9
 
 typedef struct {
     /* parameters */
