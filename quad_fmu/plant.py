@@ -68,8 +68,11 @@ class Actuator:
         self._u_cmd = self._M @ (self.w * self.w) if self.rotor_limits else np.array(u, float)
 
     def _target(self, u: np.ndarray) -> np.ndarray:
-        """Rotor speeds for u: clipped to [0, w_max] with rotor limits, else to >= 0."""
-        w2 = rotor_squares(u, self.params)
+        """Rotor speeds for u: clipped to [0, w_max] with rotor limits, else to >= 0.
+        A finite u whose w^2 overflows gives infinite speeds (the ideal actuator's
+        step then refuses it), without a warning."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            w2 = rotor_squares(u, self.params)
         top = np.square(self.w_max) if self.rotor_limits else np.inf
         return np.sqrt(np.clip(w2, 0.0, top))
 
