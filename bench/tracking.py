@@ -37,6 +37,8 @@ from quad_fmu.metrics import envelope_violations, tracking_metrics
 from quad_fmu.names import OUTPUT_NAMES, REFERENCE_NAMES
 from quad_fmu.scenarios import SCENARIOS, Scenario, with_variant
 
+from .envelope_bound import envelope_bound
+
 
 def _rhc(model: str, literal: bool = False) -> Callable[[Scenario], object]:
     def make(sc: Scenario):
@@ -191,6 +193,17 @@ def quality_summary(tracking: dict) -> dict:
         ratio = position_rmse(mm) / position_rmse(fig3)
         rows.append({"name": "mass-mismatch / vcca2015-fig3", "value": ratio,
                      "target": "within 5 %", "met": abs(ratio - 1.0) <= 0.05})
+    for name in ("vcca2015-fig3", "mass-mismatch", "rotor-limits-tuned"):
+        c, pid = tuned(name), cells.get(name, {}).get("CascadedPID")
+        if c is None:
+            continue
+        bound = envelope_bound(SCENARIOS[name])["rmse_bound_m"]
+        note = f"RHC tuned {position_rmse(c):.3g} ({c['outside_envelope']} commands outside)"
+        if pid is not None:
+            note += ("; PID diverged" if pid["diverged"] else
+                     f"; PID {position_rmse(pid):.3g} ({pid['outside_envelope']} outside)")
+        rows.append({"name": f"{name}: position RMSE bound inside the rotor envelope [m]",
+                     "value": bound, "target": "report", "met": None, "note": note})
     c = tuned("circle")
     if c is not None:
         steady = float(np.sqrt(sum(c["rmse_steady"][k] ** 2 for k in ("x", "y", "z"))))

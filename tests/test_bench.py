@@ -182,3 +182,90 @@ def test_quality_summary_judges_the_tuned_cells_against_the_targets():
     assert "rotor-limits" not in " ".join(rows)                       # not in the table
     text = "\n".join(report.quality_table({"rows": list(rows.values())}))
     assert "| hover: position RMSE [m] | 0.16 | <= 0.15 | **NOT met** |" in text
+
+
+# --- what the rotor envelope allows on steps (bench/envelope_bound.py) ------------------
+
+def test_chain_response_is_the_integrated_chain():
+    """The samples of G s equal an integrator chain driven by the held s, integrated by
+    solve_ivp (DOP853, rtol 1e-12) interval by interval."""
+    from scipy.integrate import solve_ivp
+
+    from bench.envelope_bound import chain_response
+
+    rng = np.random.default_rng(4)
+    order, dt, n = 4, 0.1, 10
+    G, h = chain_response(order, n * dt, dt, samples=2)
+    s = rng.uniform(-1.0, 1.0, n)
+    t_samples = (np.arange(2 * n) + 0.5) * h
+    z, got = np.zeros(order), []
+    for j in range(n):
+        def rhs(t, z, u=s[j]):
+            return np.append(z[1:], u)
+        inside = t_samples[(t_samples >= j * dt) & (t_samples < (j + 1) * dt)]
+        sol = solve_ivp(rhs, (j * dt, (j + 1) * dt), z, method="DOP853", rtol=1e-12,
+                        atol=1e-15, t_eval=inside, dense_output=True)
+        got += list(sol.y[0])
+        z = sol.sol((j + 1) * dt)
+    np.testing.assert_allclose(G @ s, got, rtol=1e-9, atol=1e-14)
+    assert h == pytest.approx(dt / 2)
+
+
+def test_least_step_error_single_integrator_by_hand():
+    """y' in [-a, a], from 0 to 1: go at full speed, then stop; the error integral is
+    the integral of (1 - a t)^2 over [0, 1/a] = 1 / (3 a)."""
+    from bench.envelope_bound import least_step_error
+
+    for a in (1.0, 2.0, 5.0):
+        r = least_step_error(1, -a, a, window=3.0)
+        assert r["integral"] == pytest.approx(1.0 / (3.0 * a), rel=1e-3)
+    # A wider envelope never does worse, an asymmetric one on the side not used is free.
+    assert least_step_error(2, -4.0, 4.0, window=3.0)["integral"] < \
+        least_step_error(2, -2.0, 2.0, window=3.0)["integral"]
+    assert least_step_error(2, -2.0, 4.0, window=3.0)["integral"] <= \
+        least_step_error(2, -2.0, 2.0, window=3.0)["integral"] + 1e-12
+
+
+def test_least_step_error_beats_the_time_optimal_move():
+    """The bang-bang rest-to-rest move of a double integrator (a for 1/sqrt(a), then -a)
+    is feasible, so its error integral bounds the least one from above; the least one
+    stays within 20 % of it (the time-optimal move is nearly the least-squares one)."""
+    from scipy.integrate import quad
+
+    from bench.envelope_bound import least_step_error
+
+    a = 4.0
+    t1 = 1.0 / np.sqrt(a)
+
+    def y(t):
+        if t < t1:
+            return 0.5 * a * t * t
+        if t < 2 * t1:
+            return 1.0 - 0.5 * a * (2 * t1 - t) ** 2
+        return 1.0
+    bang = quad(lambda t: (y(t) - 1.0) ** 2, 0.0, 2 * t1, points=[t1])[0]
+    least = least_step_error(2, -a, a, window=3.0)["integral"]
+    assert 0.8 * bang <= least <= bang
+
+
+def test_envelope_bound_of_the_step_scenarios_and_runs_inside_it():
+    """vcca2015: snap of x and y at most g^2 l m / I (with w_max = 2 w_hover,
+    b w_max^2 = m g), z_ddot in [-g, 3 g]; the bound on vcca2015-fig3 is about 0.31 m.
+    The tuned run under rotor limits, where the plant enforces the envelope, stays
+    above it channel by channel."""
+    from bench.envelope_bound import envelope_bound
+    from quad_fmu.scenarios import with_variant
+
+    p = VCCA2015
+    b = envelope_bound(SCENARIOS["rotor-limits-tuned"])
+    assert b["snap_bound_x"] == pytest.approx(p.g ** 2 * p.l * p.m / p.Iy, rel=1e-12)
+    assert b["z_accel_bounds"] == pytest.approx((-p.g, 3.0 * p.g), rel=1e-12)
+    assert 0.30 <= b["rmse_bound_m"] <= 0.32
+    assert [s["output"] for s in b["steps"]] == ["x", "y", "z"]
+    sc = with_variant(SCENARIOS["rotor-limits-tuned"], "tuned")
+    res = sc.simulate()
+    for s in b["steps"]:
+        e = res[s["output"]] - res[f"{s['output']}_ref"]
+        assert float(np.sum(e[1:] ** 2) * sc.delta) >= s["integral_m2s"], s["output"]
+    m = tracking_metrics(res, sc.ref.steps, stop=sc.stop)
+    assert np.sqrt(sum(m.rmse[k] ** 2 for k in "xyz")) >= b["rmse_bound_m"]
