@@ -211,7 +211,7 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in _SCENARIOS}
 
 
 #: The controller's additions at the settings of the bench (docs section 12).
-ADDITIONS = {"feedforward": True, "observer_gain": 0.2, "thrust_floor": 0.2,
+ADDITIONS = {"feedforward": True, "observer_gain": 0.15, "thrust_floor": 0.2,
              "limiter": True, "governor": True}
 
 #: Named controller variants: scenario changes that switch the additions on.

@@ -284,7 +284,7 @@ def _tuned(name):
 
 def test_tuned_variant_targets_on_smooth_references():
     """Measured (docs section 12): helix 0.0296, yaw180 0.0192, circle 0.111 (steady
-    4.0 mm), figure8 0.1195, hover 0.144, gust 0.1455; the PID: 0.241, 0.231, 0.278,
+    4.0 mm), figure8 0.1195, hover 0.144, gust 0.1484; the PID: 0.241, 0.231, 0.278,
     0.333, 0.195, 0.258. (vcca2015-fig3, 0.397 against the PID's 0.317, misses its
     target and is not asserted.)"""
     limits = {"helix": 0.03, "yaw180": 0.02, "circle": 0.12, "figure8": 0.12, "hover": 0.15,

@@ -121,10 +121,10 @@ def test_native_cosimulation_equals_the_library_under_every_fault(native_fmus, a
 
 
 #: Where the "tuned" loops part by more than rounding, the bound (a few times the
-#: measured 1.2e-9), and why: on mass-mismatch under gauss-seidel the governor's
+#: measured 3.4e-9), and why: on mass-mismatch under gauss-seidel the governor's
 #: ratio test is active from about 3 s, and through the governed reference the loop
-#: amplifies rounding about a millionfold in 2 s. Both runs are valid: the library's
-#: own run, started 1e-14 m off, parts from itself by 1.3e-8 in the same 5 s.
+#: amplifies rounding about a hundred-thousandfold in 2 s. Both runs are valid: the
+#: library's own run, started 1e-14 m off, parts from itself by 2.9e-9 in the same 5 s.
 TUNED_TIE_BOUNDS = {("mass-mismatch", "gauss-seidel"): 1e-8}
 
 
