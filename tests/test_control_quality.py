@@ -18,7 +18,8 @@ from quad_fmu.metrics import envelope_violations, tracking_metrics
 from quad_fmu.params import LUUKKONEN2011, VCCA2015
 from quad_fmu.reference_rates import ReferenceDifferentiator
 from quad_fmu.rotor_map import desaturate, mixer, rotor_squares
-from quad_fmu.scenarios import SCENARIOS, with_variant
+from quad_fmu.names import INPUT_NAMES, STATE_NAMES
+from quad_fmu.scenarios import FAULTS, SCENARIOS, with_fault, with_variant
 from quad_fmu.weights import chain_weights, even_part, pair, tuned_weights
 
 
@@ -359,3 +360,23 @@ def test_tuned_controller_through_the_fmu_is_the_in_process_one(built_fmus, name
     assert len(run.result) == len(ref)
     for col in ("x", "y", "z", "psi", "u1", "u2", "u3", "u4"):
         np.testing.assert_allclose(run.result[col], ref[col], rtol=0, atol=1e-9, err_msg=col)
+
+
+@pytest.mark.parametrize("base", ["hover", "vcca2015-fig3"])
+def test_tuned_variant_through_every_fault(base):
+    """The tuned variant with each named fault: no run raises (a plant that overflows
+    refuses its step, which an observer winding up on a frozen measurement did on
+    vcca2015-fig3 + sensor-dropout at observer gain 0.2), none records a non-finite
+    value, none holds a step. Lost are only the actuator faults that the step
+    scenario cannot fly with the additions either (motor-lag, weak-rotor)."""
+    lost = set()
+    for name in FAULTS:
+        sc = with_fault(with_variant(SCENARIOS[base], "tuned"), name)
+        res = sc.simulate()
+        m = tracking_metrics(res, sc.ref.steps, stop=sc.stop)
+        values = np.column_stack([res[n] for n in STATE_NAMES + INPUT_NAMES])
+        assert np.isfinite(values).all(), name
+        assert int(res["held_steps"][-1]) == 0, name
+        if m.diverged:
+            lost.add(name)
+    assert lost == (set() if base == "hover" else {"motor-lag", "weak-rotor"})
