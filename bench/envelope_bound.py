@@ -87,8 +87,7 @@ def envelope_bound(sc: Scenario, window: float = 6.0) -> dict:
 @lru_cache(maxsize=16)
 def _bound(plant: VehicleParams, ref: Reference, stop: float, window: float) -> dict:
     bounds = channel_bounds(plant)                    # the vehicle that flies
-    start = dict(zip(("x", "y", "z", "psi"), ref(0.0).tolist()))
-    level = dict(start)
+    level = dict(zip(("x", "y", "z", "psi"), ref(0.0).tolist()))   # before each step
     per_step, total = [], 0.0
     for s in ref.steps:
         if s.output not in bounds:
