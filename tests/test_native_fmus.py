@@ -133,9 +133,10 @@ def test_native_cosimulation_equals_the_library_tuned(native_fmus, algorithm):
     """The "tuned" variant (scenarios.VARIANTS: tuned weights, feedforward, observer,
     thrust floor, limiter, governor) of every named scenario, stop = 5 s (the first
     steps and the transients; the full 20 s only add time): every state within 1e-9
-    (but TUNED_TIE_BOUNDS) and every status equal. The governor puts commands on the envelope, where the
-    last bit would decide OK against SATURATED; the tolerance of the status
-    (rotor_map.ENVELOPE_TOLERANCE, QF_ENVELOPE_TOLERANCE) keeps the two equal."""
+    (but TUNED_TIE_BOUNDS) and every status equal. The governor puts commands on the
+    envelope, where the last bit would decide OK against SATURATED; the tolerance of
+    the status (rotor_map.ENVELOPE_TOLERANCE, QF_ENVELOPE_TOLERANCE) keeps the two
+    equal."""
     worst = {}
     with CoSimulation(native_fmus["plant"], native_fmus["controller"]) as cs:
         for name in NAMED:
