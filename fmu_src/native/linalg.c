@@ -135,33 +135,60 @@ int qf_cholesky_ok(int n, const double *a)
 }
 
 /* The products below accumulate each entry over l in ascending order, row by row
- * (c[i][:] += a[i][l] b[l][:]), so that the inner loops run over contiguous rows. */
+ * (c[i][:] += a[i][l] b[l][:]), so that the inner loops run over contiguous rows.
+ * The _sparse variants skip the terms whose a[i][l] is exactly zero: for a model
+ * matrix (A, B, R: mostly structural zeros) times a finite b, a skipped term would
+ * add +-0.0 to a sum that starts at +0.0, so every entry is the same bit for bit. */
 
-/* c = a b with a (r x k), b (k x s) */
-static void matmul(int r, int k, int s, const double *a, const double *b, double *c)
+static void product(int r, int k, int s, const double *a, const double *b, double *c,
+                    int skip_zeros)
 {
     for (int i = 0; i < r; ++i) {
         double *ci = c + i * s;
         for (int j = 0; j < s; ++j) ci[j] = 0.0;
         for (int l = 0; l < k; ++l) {
             double f = a[i * k + l];
+            if (skip_zeros && f == 0.0) continue;
             const double *bl = b + l * s;
             for (int j = 0; j < s; ++j) ci[j] += f * bl[j];
         }
     }
 }
 
-/* c = a' b with a (k x r), b (k x s) */
-static void matmul_tn(int r, int k, int s, const double *a, const double *b, double *c)
+static void product_tn(int r, int k, int s, const double *a, const double *b, double *c,
+                       int skip_zeros)
 {
     for (int i = 0; i < r * s; ++i) c[i] = 0.0;
     for (int l = 0; l < k; ++l) {
         const double *bl = b + l * s;
         for (int i = 0; i < r; ++i) {
             double f = a[l * r + i], *ci = c + i * s;
+            if (skip_zeros && f == 0.0) continue;
             for (int j = 0; j < s; ++j) ci[j] += f * bl[j];
         }
     }
+}
+
+/* c = a b with a (r x k), b (k x s) */
+static void matmul(int r, int k, int s, const double *a, const double *b, double *c)
+{
+    product(r, k, s, a, b, c, 0);
+}
+
+static void matmul_sparse(int r, int k, int s, const double *a, const double *b, double *c)
+{
+    product(r, k, s, a, b, c, 1);
+}
+
+/* c = a' b with a (k x r), b (k x s) */
+static void matmul_tn(int r, int k, int s, const double *a, const double *b, double *c)
+{
+    product_tn(r, k, s, a, b, c, 0);
+}
+
+static void matmul_tn_sparse(int r, int k, int s, const double *a, const double *b, double *c)
+{
+    product_tn(r, k, s, a, b, c, 1);
 }
 
 /* c = a b' with a (r x k), b (s x k) */
@@ -465,7 +492,7 @@ double qf_care_residual(int n, int m, const double *A, const double *B, const do
 {
     double AL[QF_NMAX * QF_NMAX], LB[QF_NMAX * QF_MMAX], LBR[QF_NMAX * QF_MMAX];
     double quad[QF_NMAX * QF_NMAX], res[QF_NMAX * QF_NMAX];
-    matmul_tn(n, n, n, A, L, AL);
+    matmul_tn_sparse(n, n, n, A, L, AL);
     matmul(n, n, m, L, B, LB);
     matmul(n, m, m, LB, Rinv, LBR);
     matmul_nt(n, m, n, LBR, LB, quad);
@@ -482,11 +509,11 @@ static int newton_step(int n, int m, const double *A, const double *B, const dou
 {
     double BR[QF_NMAX * QF_MMAX], K[QF_MMAX * QF_NMAX], RK[QF_MMAX * QF_NMAX];
     double Acl[QF_NMAX * QF_NMAX], W[QF_NMAX * QF_NMAX];
-    matmul(n, m, m, B, Rinv, BR);
-    matmul_tn(m, n, n, BR, L, K);
-    matmul(n, m, n, B, K, Acl);
+    matmul_sparse(n, m, m, B, Rinv, BR);
+    matmul_tn_sparse(m, n, n, BR, L, K);
+    matmul_sparse(n, m, n, B, K, Acl);
     for (int i = 0; i < n * n; ++i) Acl[i] = A[i] - Acl[i];
-    matmul(m, m, n, R, K, RK);
+    matmul_sparse(m, m, n, R, K, RK);
     matmul_tn(n, m, n, K, RK, W);
     for (int i = 0; i < n * n; ++i) W[i] += Q[i];
     if (qf_lyapunov(n, Acl, W, X) != 0) return -1;
@@ -650,8 +677,8 @@ int qf_riccati_solve(qf_riccati *s, const double *A, const double *B, double *L,
         if (method) *method = QF_METHOD_SCRATCH;
     }
     double BR[QF_NMAX * QF_MMAX];
-    matmul(n, m, m, B, s->Rinv, BR);
-    matmul_tn(m, n, n, BR, L, K);
+    matmul_sparse(n, m, m, B, s->Rinv, BR);
+    matmul_tn_sparse(m, n, n, BR, L, K);
     memcpy(s->L_prev, s->L, sizeof(double) * (size_t)(n * n));
     memcpy(s->L, L, sizeof(double) * (size_t)(n * n));
     if (s->have < 2) ++s->have;

@@ -533,12 +533,18 @@ double qf_largest_fraction(int count, const double *a, const double *b, const do
 
 static void matmul(int n, const double *a, const double *b, double *c)
 {
-    for (int i = 0; i < n; ++i)
-        for (int j = 0; j < n; ++j) {
-            double t = 0.0;
-            for (int k = 0; k < n; ++k) t += a[i * n + k] * b[k * n + j];
-            c[i * n + j] = t;
+    /* Each entry sums over k in ascending order from 0.0, as a dot product would,
+     * but a row of c at a time (c[i][:] += a[i][k] b[k][:]): contiguous inner loops
+     * that the compiler vectorizes, and the same sums bit for bit. */
+    for (int i = 0; i < n; ++i) {
+        double *ci = c + i * n;
+        for (int j = 0; j < n; ++j) ci[j] = 0.0;
+        for (int k = 0; k < n; ++k) {
+            double f = a[i * n + k];
+            const double *bk = b + k * n;
+            for (int j = 0; j < n; ++j) ci[j] += f * bk[j];
         }
+    }
 }
 
 void qf_closed_loop_transition(int n, int m, const double *A, const double *B,
