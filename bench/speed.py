@@ -18,6 +18,7 @@ spread, and every comparison is a ratio of runs interleaved in one process.
 """
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import gc
 import time
@@ -387,7 +388,8 @@ def controller_fmu_step(controller_fmu, scenario: str = SCENARIO, steps: int | N
     per_step = []
     with FmuInstance(controller_fmu, instance_name="timed") as fmu:
         write = fmu.writer(STATE_NAMES + REFERENCE_NAMES)
-        do_step, component = fmu.raw("fmi2DoStep"), fmu.fmu.component
+        do_step, component = fmu.raw("fmi2DoStep"), fmu.component
+        h = ctypes.c_double(sc.delta)
         inputs = [list(x) + list(y) for x, y in zip(X, Y)]
         for _ in range(repeats):
             fmu.initialize(0.0, scenario_controller_parameters(sc))
@@ -395,7 +397,7 @@ def controller_fmu_step(controller_fmu, scenario: str = SCENARIO, steps: int | N
             for k, values in enumerate(inputs):
                 start = time.perf_counter()
                 write(values)
-                do_step(component, k * sc.delta, sc.delta, 1)
+                do_step(component, ctypes.c_double(k * sc.delta), h, 1)
                 times[k] = time.perf_counter() - start
             per_step.append(float(np.median(times)) * 1e6)
     return {"scenario": scenario, "steps": len(inputs), "us": spread(per_step)}

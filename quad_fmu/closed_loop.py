@@ -28,7 +28,7 @@ from .names import State
 ALGORITHMS: tuple[str, ...] = ("jacobi", "gauss-seidel")
 DEFAULT_ALGORITHM = "jacobi"
 
-_POSITION = [State.x, State.y, State.z]
+_X, _Y, _Z = int(State.x), int(State.y), int(State.z)
 
 
 class PlantUnit(Protocol):
@@ -82,8 +82,17 @@ def lost(x, r, abort_distance: float) -> bool:
     # overflows otherwise only with a value beyond 1e307, a state as lost as that.
     if not math.isfinite(sum(values)):
         return True
-    distance = math.dist([values[i] for i in _POSITION], [float(v) for v in r[:3]])
+    distance = math.dist((values[_X], values[_Y], values[_Z]),
+                         (float(r[0]), float(r[1]), float(r[2])))
     return distance > abort_distance
+
+
+def _floats(values) -> list:
+    """A signal's value (a float array, as the references and forces give, or any
+    sequence of numbers) as a list of Python floats."""
+    if isinstance(values, np.ndarray) and values.dtype == np.float64:
+        return values.tolist()
+    return [float(v) for v in values]
 
 
 def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
@@ -111,8 +120,8 @@ def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
         if interrupted is not None and interrupted():
             raise KeyboardInterrupt
         t = t0 + k * delta
-        r = [float(v) for v in reference(t)]
-        f = no_force if force is None else [float(v) for v in force(t)]
+        r = _floats(reference(t))
+        f = no_force if force is None else _floats(force(t))
         x, plant_outputs = plant.read()
         stop_now = lost(x, r, abort_distance)
         y = x if measure is None or stop_now else measure(t, np.asarray(x, dtype=float))

@@ -109,7 +109,10 @@ class FmuInstance:
             self.close()
             raise CosimError(f"{self.path}: could not instantiate: {exc}; {text}") from None
         self._instantiated = True
+        # The same loaded library, through entries without FMPy's argument types (raw).
+        self._untyped = ctypes.CDLL(self.fmu.dll._name, handle=self.fmu.dll._handle)
         self._do_step = self.raw("fmi2DoStep")
+        self._component = self.component
 
     def _make_callbacks(self):
         from fmpy import calloc, free
@@ -194,18 +197,28 @@ class FmuInstance:
         return self.fmu.getInteger(self.vrs(names))
 
     def raw(self, function: str):
-        """A call of the FMI function ``function`` straight through its ctypes entry in
-        the loaded library (FMPy's method adds two Python calls and a logging check;
-        on the per-step path those are a tenth of a native FMU's period): the status
-        is checked here and a refusal raises FMPy's ``FMICallException``."""
+        """A call of the FMI function ``function`` straight through the loaded library,
+        for the per-step path; the status is checked and a refusal raises FMPy's
+        ``FMICallException``.
+
+        The entry has no ctypes argument types (FMPy's entries do): the caller passes
+        ctypes objects it built once (the instance as ``ctypes.c_void_p``, counts as
+        ``ctypes.c_size_t``, reals as ``ctypes.c_double``, value references and values
+        as ctypes arrays; fmi2Boolean as a Python int), which saves the argument
+        conversion that is most of a call's cost next to a native FMU's work."""
         from fmpy.fmi1 import FMICallException
-        call = getattr(self.fmu.dll, function)   # with FMPy's argtypes and restype
+        call = getattr(self._untyped, function)
 
         def checked(*args) -> None:
             status = call(*args)
             if status > FMI_WARNING:
                 raise FMICallException(function=function, status=status)
         return checked
+
+    @property
+    def component(self) -> ctypes.c_void_p:
+        """The instance pointer, as the argument of a :meth:`raw` call."""
+        return ctypes.c_void_p(self.fmu.component)
 
     def reader(self, names, kind: str = "Real"):
         """A function returning the current values of ``names`` (Real or Integer) as a list."""
@@ -214,10 +227,10 @@ class FmuInstance:
             buf, call = (ctypes.c_double * len(names))(), self.raw("fmi2GetReal")
         else:
             buf, call = (ctypes.c_int * len(names))(), self.raw("fmi2GetInteger")
-        component, n = self.fmu.component, len(names)
+        component, n = self.component, ctypes.c_size_t(len(names))
 
         def read() -> list:
-            if n:
+            if n.value:
                 call(component, vr, n, buf)
             return buf[:]
         return read
@@ -226,7 +239,8 @@ class FmuInstance:
         """A function setting the Real variables ``names`` from a sequence of values."""
         vr = (ctypes.c_uint * len(names))(*self.vrs(names))
         buf = (ctypes.c_double * len(names))()
-        call, component, n = self.raw("fmi2SetReal"), self.fmu.component, len(names)
+        call, component = self.raw("fmi2SetReal"), self.component
+        n = ctypes.c_size_t(len(names))
 
         def write(values) -> None:
             buf[:] = values
@@ -254,7 +268,7 @@ class FmuInstance:
         :meth:`error` (the master's per-step path)."""
         mark = self.logged
         try:
-            self._do_step(self.fmu.component, t, h, 1)
+            self._do_step(self._component, ctypes.c_double(t), ctypes.c_double(h), 1)
         except Exception as exc:
             raise self.error(exc, mark, t) from None
 

@@ -76,13 +76,23 @@ def scenario_controller_parameters(sc: Scenario, algorithm: str | None = None) -
         limiter=sc.limiter, governor=sc.governor)
 
 
+def _picker(indices: list[int]):
+    """A function taking the entries ``indices`` of a list: a slice where they are
+    consecutive (the variable table's order), else an index list."""
+    first = indices[0] if indices else 0
+    if indices == list(range(first, first + len(indices))):
+        part = slice(first, first + len(indices))
+        return lambda values: values[part]
+    return lambda values: [values[i] for i in indices]
+
+
 class _PlantUnit:
     """The plant FMU as a unit of the closed loop (:class:`quad_fmu.closed_loop.PlantUnit`)."""
 
     def __init__(self, fmu: FmuInstance, with_force: bool) -> None:
         self.fmu = fmu
         self._read = fmu.reader(fmu.outputs)
-        self._state = [fmu.outputs.index(n) for n in STATE_NAMES]
+        self._state = _picker([fmu.outputs.index(n) for n in STATE_NAMES])
         self._write = fmu.writer(INPUT_NAMES + (FORCE_NAMES if with_force else ()))
         self._with_force = with_force
 
@@ -92,7 +102,7 @@ class _PlantUnit:
             y = self._read()
         except Exception as exc:
             raise self.fmu.error(exc, mark) from None
-        return [y[i] for i in self._state], y
+        return self._state(y), y
 
     def set_inputs(self, u, force) -> None:
         mark = self.fmu.logged
@@ -114,9 +124,12 @@ class _ControllerUnit:
         integer = [n for n in fmu.outputs if fmu.vars[n].type != "Real"]
         self._read_real = fmu.reader(real)
         self._read_integer = fmu.reader(integer, "Integer")
+        # The outputs in the FMU's order: the Real ones then the Integer ones when the
+        # variable table lists them so, else picked one by one.
+        self._in_order = list(fmu.outputs) == real + integer
         self._order = [(0, real.index(n)) if n in real else (1, integer.index(n))
                        for n in fmu.outputs]
-        self._u = [real.index(n) for n in INPUT_NAMES]
+        self._u = _picker([real.index(n) for n in INPUT_NAMES])
         self._write = fmu.writer(STATE_NAMES + REFERENCE_NAMES)
 
     def read(self, record: bool):
@@ -126,11 +139,13 @@ class _ControllerUnit:
         try:
             real = self._read_real()
             if not record:
-                return [real[i] for i in self._u], None
+                return self._u(real), None
             values = (real, self._read_integer())
         except Exception as exc:
             raise self.fmu.error(exc, mark) from None
-        return [real[i] for i in self._u], [values[kind][i] for kind, i in self._order]
+        if self._in_order:
+            return self._u(real), real + values[1]
+        return self._u(real), [values[kind][i] for kind, i in self._order]
 
     def step(self, t: float, h: float, x, y_ref) -> None:
         mark = self.fmu.logged
