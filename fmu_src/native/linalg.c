@@ -140,55 +140,58 @@ int qf_cholesky_ok(int n, const double *a)
  * matrix (A, B, R: mostly structural zeros) times a finite b, a skipped term would
  * add +-0.0 to a sum that starts at +0.0, so every entry is the same bit for bit. */
 
+/* c = op(a) b, op(a)[i][l] = a[i * k + l] (trans 0) or a[l * r + i] (trans 1): the
+ * row c[i][:] is summed in a local accumulator. Rows of QF_NX_ROW entries (the
+ * quadrotor's 12 states, the size of nearly every product here) take a loop of
+ * constant length, which the compiler unrolls into registers. */
+#define QF_NX_ROW 12
 static void product(int r, int k, int s, const double *a, const double *b, double *c,
-                    int skip_zeros)
+                    int trans, int skip_zeros)
 {
+    int stride_i = trans ? 1 : k, stride_l = trans ? r : 1;
     for (int i = 0; i < r; ++i) {
-        double *ci = c + i * s;
-        for (int j = 0; j < s; ++j) ci[j] = 0.0;
-        for (int l = 0; l < k; ++l) {
-            double f = a[i * k + l];
-            if (skip_zeros && f == 0.0) continue;
-            const double *bl = b + l * s;
-            for (int j = 0; j < s; ++j) ci[j] += f * bl[j];
+        double acc[N2MAX];
+        if (s == QF_NX_ROW) {
+            for (int j = 0; j < QF_NX_ROW; ++j) acc[j] = 0.0;
+            for (int l = 0; l < k; ++l) {
+                double f = a[i * stride_i + l * stride_l];
+                if (skip_zeros && f == 0.0) continue;
+                const double *bl = b + l * QF_NX_ROW;
+                for (int j = 0; j < QF_NX_ROW; ++j) acc[j] += f * bl[j];
+            }
+        } else {
+            for (int j = 0; j < s; ++j) acc[j] = 0.0;
+            for (int l = 0; l < k; ++l) {
+                double f = a[i * stride_i + l * stride_l];
+                if (skip_zeros && f == 0.0) continue;
+                const double *bl = b + l * s;
+                for (int j = 0; j < s; ++j) acc[j] += f * bl[j];
+            }
         }
-    }
-}
-
-static void product_tn(int r, int k, int s, const double *a, const double *b, double *c,
-                       int skip_zeros)
-{
-    for (int i = 0; i < r * s; ++i) c[i] = 0.0;
-    for (int l = 0; l < k; ++l) {
-        const double *bl = b + l * s;
-        for (int i = 0; i < r; ++i) {
-            double f = a[l * r + i], *ci = c + i * s;
-            if (skip_zeros && f == 0.0) continue;
-            for (int j = 0; j < s; ++j) ci[j] += f * bl[j];
-        }
+        memcpy(c + i * s, acc, sizeof(double) * (size_t)s);
     }
 }
 
 /* c = a b with a (r x k), b (k x s) */
 static void matmul(int r, int k, int s, const double *a, const double *b, double *c)
 {
-    product(r, k, s, a, b, c, 0);
+    product(r, k, s, a, b, c, 0, 0);
 }
 
 static void matmul_sparse(int r, int k, int s, const double *a, const double *b, double *c)
 {
-    product(r, k, s, a, b, c, 1);
+    product(r, k, s, a, b, c, 0, 1);
 }
 
 /* c = a' b with a (k x r), b (k x s) */
 static void matmul_tn(int r, int k, int s, const double *a, const double *b, double *c)
 {
-    product_tn(r, k, s, a, b, c, 0);
+    product(r, k, s, a, b, c, 1, 0);
 }
 
 static void matmul_tn_sparse(int r, int k, int s, const double *a, const double *b, double *c)
 {
-    product_tn(r, k, s, a, b, c, 1);
+    product(r, k, s, a, b, c, 1, 1);
 }
 
 /* c = a b' with a (r x k), b (s x k) */
@@ -276,10 +279,14 @@ static int sign_iterate(int n, double *z)
  * 2 x 2 blocks, the latter not standardized), and u receives U. Returns 0, or -1
  * if a block needs more than SCHUR_MAX_ITER sweeps. */
 #define A_(i, j) a[(i) * n + (j)]
+/* U is accumulated transposed (ut = U'), so that applying a reflector to its columns
+ * is a row update, which vectorizes; every entry gets the same operations, in the
+ * same order, as in the column form. */
 static int real_schur(int n, double *a, double *u)
 {
-    for (int i = 0; i < n * n; ++i) u[i] = 0.0;
-    for (int i = 0; i < n; ++i) u[i * n + i] = 1.0;
+    double ut[QF_NMAX * QF_NMAX];
+    for (int i = 0; i < n * n; ++i) ut[i] = 0.0;
+    for (int i = 0; i < n; ++i) ut[i * n + i] = 1.0;
     for (int k = 0; k + 2 < n; ++k) {
         int len = n - k - 1;
         double v[QF_NMAX], norm = 0.0;
@@ -291,23 +298,33 @@ static int real_schur(int n, double *a, double *u)
         double vv = 0.0;
         for (int i = 0; i < len; ++i) vv += v[i] * v[i];
         double beta = 2.0 / vv;
-        for (int j = k; j < n; ++j) {              /* P a, rows k+1 .. n-1 */
-            double s = 0.0;
-            for (int i = 0; i < len; ++i) s += v[i] * A_(k + 1 + i, j);
-            s *= beta;
-            for (int i = 0; i < len; ++i) A_(k + 1 + i, j) -= s * v[i];
+        double sj[QF_NMAX];                        /* P a, rows k+1 .. n-1: */
+        for (int j = k; j < n; ++j) sj[j] = 0.0;   /* s_j = beta sum_i v_i a_(k+1+i, j) */
+        for (int i = 0; i < len; ++i) {
+            const double *ai = a + (k + 1 + i) * n;
+            for (int j = k; j < n; ++j) sj[j] += v[i] * ai[j];
         }
-        for (int r = 0; r < n; ++r) {              /* a P and u P, columns k+1 .. n-1 */
-            double s = 0.0, t = 0.0;
-            for (int i = 0; i < len; ++i) {
-                s += A_(r, k + 1 + i) * v[i];
-                t += u[r * n + k + 1 + i] * v[i];
-            }
-            s *= beta; t *= beta;
-            for (int i = 0; i < len; ++i) {
-                A_(r, k + 1 + i) -= s * v[i];
-                u[r * n + k + 1 + i] -= t * v[i];
-            }
+        for (int j = k; j < n; ++j) sj[j] *= beta;
+        for (int i = 0; i < len; ++i) {
+            double *ai = a + (k + 1 + i) * n;
+            for (int j = k; j < n; ++j) ai[j] -= sj[j] * v[i];
+        }
+        for (int r = 0; r < n; ++r) {              /* a P, columns k+1 .. n-1 */
+            double s = 0.0;
+            for (int i = 0; i < len; ++i) s += A_(r, k + 1 + i) * v[i];
+            s *= beta;
+            for (int i = 0; i < len; ++i) A_(r, k + 1 + i) -= s * v[i];
+        }
+        double tr[QF_NMAX];                        /* u P: rows k+1 .. n-1 of ut */
+        for (int r = 0; r < n; ++r) tr[r] = 0.0;
+        for (int i = 0; i < len; ++i) {
+            const double *ui = ut + (k + 1 + i) * n;
+            for (int r = 0; r < n; ++r) tr[r] += ui[r] * v[i];
+        }
+        for (int r = 0; r < n; ++r) tr[r] *= beta;
+        for (int i = 0; i < len; ++i) {
+            double *ui = ut + (k + 1 + i) * n;
+            for (int r = 0; r < n; ++r) ui[r] -= tr[r] * v[i];
         }
         A_(k + 1, k) = alpha;
         for (int i = 1; i < len; ++i) A_(k + 1 + i, k) = 0.0;
@@ -349,36 +366,38 @@ static int real_schur(int n, double *a, double *u)
                 int first = k > l ? k - 1 : l, last = k + 3 < hi ? k + 3 : hi;
                 double v0 = v[0], v1 = v[1], v2 = v[2];
                 if (len == 3) {
+                    double *restrict a0 = a + k * n, *restrict a1 = a0 + n,
+                           *restrict a2 = a1 + n;
                     for (int j = first; j < n; ++j) {  /* from the left, rows k .. k+2 */
-                        double *r0 = a + k * n + j;
-                        double s = beta * (v0 * r0[0] + v1 * r0[n] + v2 * r0[2 * n]);
-                        r0[0] -= s * v0; r0[n] -= s * v1; r0[2 * n] -= s * v2;
+                        double s = beta * (v0 * a0[j] + v1 * a1[j] + v2 * a2[j]);
+                        a0[j] -= s * v0; a1[j] -= s * v1; a2[j] -= s * v2;
                     }
                     for (int r = 0; r <= last; ++r) {  /* from the right, columns k .. k+2 */
                         double *c0 = a + r * n + k;
                         double s = beta * (c0[0] * v0 + c0[1] * v1 + c0[2] * v2);
                         c0[0] -= s * v0; c0[1] -= s * v1; c0[2] -= s * v2;
                     }
+                    double *restrict u0 = ut + k * n, *restrict u1 = u0 + n,
+                           *restrict u2 = u1 + n;
                     for (int r = 0; r < n; ++r) {
-                        double *c0 = u + r * n + k;
-                        double s = beta * (c0[0] * v0 + c0[1] * v1 + c0[2] * v2);
-                        c0[0] -= s * v0; c0[1] -= s * v1; c0[2] -= s * v2;
+                        double s = beta * (u0[r] * v0 + u1[r] * v1 + u2[r] * v2);
+                        u0[r] -= s * v0; u1[r] -= s * v1; u2[r] -= s * v2;
                     }
                 } else {
+                    double *restrict a0 = a + k * n, *restrict a1 = a0 + n;
                     for (int j = first; j < n; ++j) {
-                        double *r0 = a + k * n + j;
-                        double s = beta * (v0 * r0[0] + v1 * r0[n]);
-                        r0[0] -= s * v0; r0[n] -= s * v1;
+                        double s = beta * (v0 * a0[j] + v1 * a1[j]);
+                        a0[j] -= s * v0; a1[j] -= s * v1;
                     }
                     for (int r = 0; r <= last; ++r) {
                         double *c0 = a + r * n + k;
                         double s = beta * (c0[0] * v0 + c0[1] * v1);
                         c0[0] -= s * v0; c0[1] -= s * v1;
                     }
+                    double *restrict u0 = ut + k * n, *restrict u1 = u0 + n;
                     for (int r = 0; r < n; ++r) {
-                        double *c0 = u + r * n + k;
-                        double s = beta * (c0[0] * v0 + c0[1] * v1);
-                        c0[0] -= s * v0; c0[1] -= s * v1;
+                        double s = beta * (u0[r] * v0 + u1[r] * v1);
+                        u0[r] -= s * v0; u1[r] -= s * v1;
                     }
                 }
                 if (k > l) {                       /* the bulge's column is now (alpha, 0, 0) */
@@ -393,6 +412,8 @@ static int real_schur(int n, double *a, double *u)
             }
         }
     }
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) u[i * n + j] = ut[j * n + i];
     return 0;
 }
 
