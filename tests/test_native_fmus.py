@@ -5,9 +5,12 @@ darwin64 with zig cc): fmpy's validator, the same variables as the pythonfmu FMU
 the closed loop through quad_fmu.fmi.master.CoSimulation against the in-process
 library run, a C host with no Python (and under valgrind), bad inputs and parameters.
 """
+import ctypes
 import os
+import re
 import shutil
 import subprocess
+import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -26,6 +29,8 @@ from quad_fmu.fmi.native import MODEL_IDENTIFIERS, NATIVE_SOURCES, PLATFORMS, co
 from quad_fmu.fmi.slaves.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES  # noqa: E402
 from quad_fmu.names import STATE_NAMES  # noqa: E402
 from quad_fmu.scenarios import FAULTS, SCENARIOS, scenario, with_fault, with_variant  # noqa
+
+from binaries import read_macho, read_pe  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
@@ -278,6 +283,93 @@ def _wine():
         if shutil.which(name):
             return shutil.which(name)
     return "/usr/lib/wine/wine64" if Path("/usr/lib/wine/wine64").is_file() else None
+
+
+#: FMI 2.0 functions for model exchange only; a co-simulation FMU need not export them.
+ME_ONLY = {"fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode",
+           "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates",
+           "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2GetContinuousStates",
+           "fmi2GetNominalsOfContinuousStates"}
+
+
+def _cosimulation_functions(fmu) -> set[str]:
+    """The functions the standard's header (the FMU's sources/fmi2Functions.h) declares
+    for export, but those of model exchange only."""
+    header = zipfile.ZipFile(fmu).read("sources/fmi2Functions.h").decode()
+    declared = set(re.findall(r"FMI2_Export\s+fmi2\w+TYPE\s+(fmi2\w+)\s*;", header))
+    assert len(declared) == 44, sorted(declared)        # FMI 2.0.x declares 44
+    return declared - ME_ONLY
+
+
+@pytest.mark.parametrize("role", ["plant", "controller"])
+def test_darwin64_and_win64_binaries_export_fmi2_and_need_only_the_system(native_fmus, role,
+                                                                          tmp_path):
+    """The binaries no test here can load, read from the files (tests/binaries.py):
+    x86_64 Mach-O dylib and PE32+ DLL; each exports every FMI 2.0 co-simulation
+    function and no other fmi2 symbol; the dylib needs only libSystem, the DLL only
+    KERNEL32 and the Universal C runtime (api-ms-win-crt-*), both part of the OS.
+    The linux64 binary, which the C host runs, gives the same functions to dlsym."""
+    fmu = native_fmus[role]
+    wanted = _cosimulation_functions(fmu)
+    with zipfile.ZipFile(fmu) as zf:
+        mac = read_macho(zf.read(f"binaries/darwin64/{fmu.stem}.dylib"))
+        win = read_pe(zf.read(f"binaries/win64/{fmu.stem}.dll"))
+        linux = zf.extract(f"binaries/linux64/{fmu.stem}.so", tmp_path)
+    assert (mac.format, mac.machine, mac.kind) == ("Mach-O", "x86_64", "dylib")
+    assert {n for n in mac.exports if n.startswith("fmi2")} == wanted
+    assert mac.needs == ["/usr/lib/libSystem.B.dylib"]
+    assert (win.format, win.machine, win.kind) == ("PE", "x86_64", "dll")
+    assert {n for n in win.exports if n.startswith("fmi2")} == wanted
+    assert all(n.lower() == "kernel32.dll" or n.lower().startswith("api-ms-win-crt-")
+               for n in win.needs), win.needs
+    lib = ctypes.CDLL(linux)
+    assert all(hasattr(lib, name) for name in wanted)
+
+
+def _zig_wrapper(path: Path, tool: str) -> str:
+    """An executable that runs ``python -m ziglang <tool>``: the compiler CMake is given."""
+    path.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m ziglang {tool} "$@"\n')
+    path.chmod(0o755)
+    return str(path)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="builds the linux64 binary")
+def test_sources_alone_build_with_fmpy_and_fly_the_shipped_trajectory(native_fmus, tmp_path,
+                                                                      monkeypatch):
+    """What a host does on a platform without a shipped binary: the FMU's sources/ folder,
+    listed in the model description, compiled by FMPy's own CMake project
+    (fmpy.build.build_platform_binary) with the binaries removed first. The FMUs
+    rebuilt so fly the shipped ones' trajectories (the paper's steps, and the tuned
+    variant on circle) to 1e-9 with the same statuses."""
+    build = pytest.importorskip("fmpy.build")
+    monkeypatch.setenv("CC", _zig_wrapper(tmp_path / "cc", "cc"))
+    monkeypatch.setenv("CXX", _zig_wrapper(tmp_path / "cxx", "c++"))
+    monkeypatch.setenv("PATH", f"{Path(sys.executable).parent}{os.pathsep}"
+                       f"{os.environ.get('PATH', '')}")     # FMPy's cmake
+    rebuilt = {}
+    for role, fmu in native_fmus.items():
+        unzipdir = tmp_path / role
+        with zipfile.ZipFile(fmu) as zf:
+            zf.extractall(unzipdir)
+        shutil.rmtree(unzipdir / "binaries")
+        (tmp_path / f"cmake-{role}").mkdir()
+        build.build_platform_binary(unzipdir, tmp_path / f"cmake-{role}")
+        assert (unzipdir / "binaries" / "linux64" / f"{fmu.stem}.so").is_file()
+        rebuilt[role] = tmp_path / fmu.name
+        with zipfile.ZipFile(rebuilt[role], "w") as zf:
+            for f in sorted(unzipdir.rglob("*")):
+                if f.is_file():
+                    zf.write(f, f.relative_to(unzipdir).as_posix())
+    with CoSimulation(rebuilt["plant"], rebuilt["controller"]) as ours, \
+            CoSimulation(native_fmus["plant"], native_fmus["controller"]) as shipped:
+        for sc in (scenario("vcca2015-fig3"),
+                   with_variant(scenario("circle"), "tuned").with_overrides(stop=5.0)):
+            res, ref = ours.run(sc).result, shipped.run(sc).result
+            assert len(res) == len(ref), sc.name
+            err = _state_error(res, ref)
+            assert err <= 1e-9, (sc.name, err)
+            assert np.array_equal(res["status"], ref["status"]), sc.name
+            print(f"{sc.name}: {err:.1e}")
 
 
 def test_c_host_runs_the_closed_loop_without_python(native_fmus, tmp_path):
