@@ -134,40 +134,40 @@ int qf_cholesky_ok(int n, const double *a)
     return 0;
 }
 
-/* The products below accumulate each entry over l in ascending order, row by row
- * (c[i][:] += a[i][l] b[l][:]), so that the inner loops run over contiguous rows.
+/* The products below accumulate each entry over l in ascending order from +0.0, a row
+ * of c at a time in a local accumulator (acc[:] += op(a)[i][l] b[l][:]), so that the
+ * inner loops run over contiguous rows. Rows of QF_NX_ROW entries (the quadrotor's 12
+ * states, the length of nearly every row here) get the loop at that constant length,
+ * which the compiler unrolls into registers; the sums are the same at any length.
  * The _sparse variants skip the terms whose a[i][l] is exactly zero: for a model
  * matrix (A, B, R: mostly structural zeros) times a finite b, a skipped term would
  * add +-0.0 to a sum that starts at +0.0, so every entry is the same bit for bit. */
-
-/* c = op(a) b, op(a)[i][l] = a[i * k + l] (trans 0) or a[l * r + i] (trans 1): the
- * row c[i][:] is summed in a local accumulator. Rows of QF_NX_ROW entries (the
- * quadrotor's 12 states, the size of nearly every product here) take a loop of
- * constant length, which the compiler unrolls into registers. */
 #define QF_NX_ROW 12
+
+/* acc (s) = sum_l a_l b[l][:], a_l = a[l * stride], l = 0 .. k-1 */
+static inline void row_product(int s, int k, const double *a, int stride, const double *b,
+                               double *acc, int skip_zeros)
+{
+    for (int j = 0; j < s; ++j) acc[j] = 0.0;
+    for (int l = 0; l < k; ++l) {
+        double f = a[l * stride];
+        if (skip_zeros && f == 0.0) continue;
+        const double *bl = b + l * s;
+        for (int j = 0; j < s; ++j) acc[j] += f * bl[j];
+    }
+}
+
+/* c = op(a) b, op(a)[i][l] = a[i * k + l] (trans 0) or a[l * r + i] (trans 1) */
 static void product(int r, int k, int s, const double *a, const double *b, double *c,
                     int trans, int skip_zeros)
 {
     int stride_i = trans ? 1 : k, stride_l = trans ? r : 1;
     for (int i = 0; i < r; ++i) {
         double acc[N2MAX];
-        if (s == QF_NX_ROW) {
-            for (int j = 0; j < QF_NX_ROW; ++j) acc[j] = 0.0;
-            for (int l = 0; l < k; ++l) {
-                double f = a[i * stride_i + l * stride_l];
-                if (skip_zeros && f == 0.0) continue;
-                const double *bl = b + l * QF_NX_ROW;
-                for (int j = 0; j < QF_NX_ROW; ++j) acc[j] += f * bl[j];
-            }
-        } else {
-            for (int j = 0; j < s; ++j) acc[j] = 0.0;
-            for (int l = 0; l < k; ++l) {
-                double f = a[i * stride_i + l * stride_l];
-                if (skip_zeros && f == 0.0) continue;
-                const double *bl = b + l * s;
-                for (int j = 0; j < s; ++j) acc[j] += f * bl[j];
-            }
-        }
+        if (s == QF_NX_ROW)
+            row_product(QF_NX_ROW, k, a + i * stride_i, stride_l, b, acc, skip_zeros);
+        else
+            row_product(s, k, a + i * stride_i, stride_l, b, acc, skip_zeros);
         memcpy(c + i * s, acc, sizeof(double) * (size_t)s);
     }
 }

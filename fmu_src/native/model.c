@@ -531,29 +531,29 @@ double qf_largest_fraction(int count, const double *a, const double *b, const do
     return fraction_result(&f);
 }
 
+/* acc (n) = sum_k a[k] b[k][:], k ascending from +0.0 */
+static inline void row_times(int n, const double *a, const double *b, double *acc)
+{
+    for (int j = 0; j < n; ++j) acc[j] = 0.0;
+    for (int k = 0; k < n; ++k) {
+        double f = a[k];
+        const double *bk = b + k * n;
+        for (int j = 0; j < n; ++j) acc[j] += f * bk[j];
+    }
+}
+
 static void matmul(int n, const double *a, const double *b, double *c)
 {
     /* Each entry sums over k in ascending order from 0.0, as a dot product would,
-     * but a row of c at a time (c[i][:] += a[i][k] b[k][:]), with the row in a local
-     * accumulator: at the model's order QF_NX the compiler unrolls it into
-     * registers. The same sums bit for bit at any order. */
+     * but a row of c at a time in a local accumulator: contiguous inner loops, and at
+     * the model's order QF_NX a constant length the compiler unrolls into registers.
+     * The same sums bit for bit at any order. */
     for (int i = 0; i < n; ++i) {
         double acc[QF_NMAX];
-        if (n == QF_NX) {
-            for (int j = 0; j < QF_NX; ++j) acc[j] = 0.0;
-            for (int k = 0; k < QF_NX; ++k) {
-                double f = a[i * QF_NX + k];
-                const double *bk = b + k * QF_NX;
-                for (int j = 0; j < QF_NX; ++j) acc[j] += f * bk[j];
-            }
-        } else {
-            for (int j = 0; j < n; ++j) acc[j] = 0.0;
-            for (int k = 0; k < n; ++k) {
-                double f = a[i * n + k];
-                const double *bk = b + k * n;
-                for (int j = 0; j < n; ++j) acc[j] += f * bk[j];
-            }
-        }
+        if (n == QF_NX)
+            row_times(QF_NX, a + i * QF_NX, b, acc);
+        else
+            row_times(n, a + i * n, b, acc);
         memcpy(c + i * n, acc, sizeof(double) * (size_t)n);
     }
 }
