@@ -227,7 +227,7 @@ class FmuInstance:
             buf, call = (ctypes.c_double * len(names))(), self.raw("fmi2GetReal")
         else:
             buf, call = (ctypes.c_int * len(names))(), self.raw("fmi2GetInteger")
-        component, n = self.component, ctypes.c_size_t(len(names))
+        component, n = self._component, ctypes.c_size_t(len(names))
 
         def read() -> list:
             if n.value:
@@ -239,7 +239,7 @@ class FmuInstance:
         """A function setting the Real variables ``names`` from a sequence of values."""
         vr = (ctypes.c_uint * len(names))(*self.vrs(names))
         buf = (ctypes.c_double * len(names))()
-        call, component = self.raw("fmi2SetReal"), self.component
+        call, component = self.raw("fmi2SetReal"), self._component
         n = ctypes.c_size_t(len(names))
 
         def write(values) -> None:
