@@ -547,7 +547,9 @@ static void matmul(int n, const double *a, const double *b, double *c)
     /* Each entry sums over k in ascending order from 0.0, as a dot product would,
      * but a row of c at a time in a local accumulator: contiguous inner loops, and at
      * the model's order QF_NX a constant length the compiler unrolls into registers.
-     * The same sums bit for bit at any order. */
+     * The same sums bit for bit at any order. (linalg.c's products have runtime
+     * inner sizes and strides; through them this governor's transition, ten of these
+     * products a step, takes 5 % more instructions of a tuned step.) */
     for (int i = 0; i < n; ++i) {
         double acc[QF_NMAX];
         if (n == QF_NX)
