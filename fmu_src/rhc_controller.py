@@ -25,13 +25,19 @@ parallel (Jacobi) gives the paper's one-period computation delay (its Fig. 2);
 one that steps the controller first and passes its output to the plant within
 the same step (Gauss-Seidel) models an instantaneous controller.
 
+With feedforward and reference_derivatives true, the inputs x_ref_dot ..
+psi_ref_dot and x_ref_ddot .. psi_ref_ddot are the reference's velocity and
+acceleration (a host that has them); otherwise the controller differences the
+sampled reference and those inputs are not used.
+
 A thin adapter over quad_fmu.controller.RecedingHorizonController; its
 variables are quad_fmu.fmi.slaves.variables.CONTROLLER_VARIABLES.
 """
 from __future__ import annotations
 
 from quad_fmu.controller import RecedingHorizonController
-from quad_fmu.names import REFERENCE_NAMES, STATE_NAMES
+from quad_fmu.names import (REFERENCE_ACCEL_NAMES, REFERENCE_NAMES, REFERENCE_RATE_NAMES,
+                            STATE_NAMES)
 
 from .slave_base import SlaveBase
 from .variables import CONTROLLER_VARIABLES, build_controller, controller_outputs
@@ -50,7 +56,14 @@ class RHCController(SlaveBase):
         return build_controller(values)
 
     def step(self, controller: RecedingHorizonController, values, t: float, h: float) -> None:
-        controller.step([values[n] for n in STATE_NAMES], [values[n] for n in REFERENCE_NAMES])
+        if values["reference_derivatives"]:
+            controller.step([values[n] for n in STATE_NAMES],
+                            [values[n] for n in REFERENCE_NAMES],
+                            [values[n] for n in REFERENCE_RATE_NAMES],
+                            [values[n] for n in REFERENCE_ACCEL_NAMES])
+        else:
+            controller.step([values[n] for n in STATE_NAMES],
+                            [values[n] for n in REFERENCE_NAMES])
 
     def outputs(self, controller: RecedingHorizonController) -> dict:
         return controller_outputs(controller)

@@ -25,12 +25,14 @@ from quad_fmu.controller import RecedingHorizonController, Status
 from quad_fmu.dynamics import hover_input
 from quad_fmu.errors import ParameterError
 from quad_fmu.names import (FORCE_NAMES, FORCE_UNIT, INPUT_DESCRIPTIONS, INPUT_NAMES,
-                            INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS, REFERENCE_NAMES,
-                            ROTOR_NAMES, ROTOR_UNIT, STATE_DESCRIPTIONS, STATE_NAMES,
-                            STATE_UNITS)
+                            INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS, REFERENCE_ACCEL_NAMES,
+                            REFERENCE_ACCEL_UNITS, REFERENCE_NAMES, REFERENCE_RATE_NAMES,
+                            REFERENCE_RATE_UNITS, ROTOR_NAMES, ROTOR_UNIT, STATE_DESCRIPTIONS,
+                            STATE_NAMES, STATE_UNITS)
 from quad_fmu.params import PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, VCCA2015, VehicleParams
 from quad_fmu.plant import DEFAULT_MAX_STEP, Actuator, Plant
-from quad_fmu.records import CONTROLLER_INPUTS, CONTROLLER_OUTPUTS, PLANT_OUTPUTS
+from quad_fmu.records import (CONTROLLER_INPUTS, CONTROLLER_OPTIONAL_INPUTS,
+                              CONTROLLER_OUTPUTS, PLANT_OUTPUTS)
 
 
 @dataclass(frozen=True)
@@ -166,6 +168,22 @@ ADDITION_VARIABLES: tuple[Var, ...] = (
     Var("governor_points", "parameter", type="Integer", start=20, min=1,
         description="sampled times of the governor's prediction over its horizon"),
 )
+#: The reference's derivatives as inputs, for a host that has them (docs section 12).
+REFERENCE_DERIVATIVE_VARIABLES: tuple[Var, ...] = (
+    Var("reference_derivatives", "parameter", type="Boolean", start=False,
+        description="with feedforward: true takes the reference's velocity and acceleration "
+                    "from the inputs x_ref_dot .. psi_ref_ddot; false: backward differences "
+                    "of the sampled reference, and those inputs are not used"),
+    *(Var(name, "input", unit=unit, start=0.0,
+          description=f"velocity of the reference {ref} (used with feedforward and "
+                      f"reference_derivatives true)")
+      for name, unit, ref in zip(REFERENCE_RATE_NAMES, REFERENCE_RATE_UNITS, REFERENCE_NAMES)),
+    *(Var(name, "input", unit=unit, start=0.0,
+          description=f"acceleration of the reference {ref} (used with feedforward and "
+                      f"reference_derivatives true)")
+      for name, unit, ref in zip(REFERENCE_ACCEL_NAMES, REFERENCE_ACCEL_UNITS,
+                                 REFERENCE_NAMES)),
+)
 ADDITION_NAMES = tuple(v.name for v in ADDITION_VARIABLES)
 _ADDITION_DEFAULTS = {v.name: v.start for v in ADDITION_VARIABLES}
 
@@ -204,6 +222,8 @@ CONTROLLER_VARIABLES: tuple[Var, ...] = (
         description="BL1 only: drop the affine term e, as the paper prints BL1"),
     *ADDITION_VARIABLES,
     *_vehicle("controller's model: "),
+    # Declared last, so that every other variable keeps its value reference.
+    *REFERENCE_DERIVATIVE_VARIABLES,
 )
 
 #: Variable tables by FMU role.
@@ -213,7 +233,8 @@ VARIABLES: dict[str, tuple[Var, ...]] = {"plant": PLANT_VARIABLES,
 # The master connects the FMUs by these names (quad_fmu.records): the tables must agree.
 for _role, _variables, _inputs, _outputs in (
         ("plant", PLANT_VARIABLES, INPUT_NAMES + FORCE_NAMES, PLANT_OUTPUTS),
-        ("controller", CONTROLLER_VARIABLES, CONTROLLER_INPUTS, CONTROLLER_OUTPUTS)):
+        ("controller", CONTROLLER_VARIABLES, CONTROLLER_INPUTS + CONTROLLER_OPTIONAL_INPUTS,
+         CONTROLLER_OUTPUTS)):
     for _causality, _expected in (("input", _inputs), ("output", _outputs)):
         if names(_variables, _causality) != tuple(_expected):
             raise ImportError(f"the {_role} FMU's {_causality}s must be {_expected}, "

@@ -70,6 +70,12 @@ OUTPUT_STATES: tuple[State, ...] = (State.x, State.y, State.z, State.psi)
 OUTPUT_NAMES: tuple[str, ...] = tuple(s.name for s in OUTPUT_STATES)
 OUTPUT_UNITS: tuple[str, ...] = tuple(STATE_UNITS[s] for s in OUTPUT_STATES)
 REFERENCE_NAMES: tuple[str, ...] = tuple(f"{n}_ref" for n in OUTPUT_NAMES)
+#: The reference's first and second time derivatives, where a host has them
+#: (the controller's reference feedforward): ``x_ref_dot`` .. and ``x_ref_ddot`` ..
+REFERENCE_RATE_NAMES: tuple[str, ...] = tuple(f"{n}_dot" for n in REFERENCE_NAMES)
+REFERENCE_ACCEL_NAMES: tuple[str, ...] = tuple(f"{n}_ddot" for n in REFERENCE_NAMES)
+REFERENCE_RATE_UNITS: tuple[str, ...] = tuple(f"{u}/s" for u in OUTPUT_UNITS)
+REFERENCE_ACCEL_UNITS: tuple[str, ...] = tuple(f"{u}/s2" for u in OUTPUT_UNITS)
 
 N_STATES = len(STATE_NAMES)
 N_INPUTS = len(INPUT_NAMES)

@@ -1,8 +1,11 @@
 """Reference trajectories y_ref(t) = (x, y, z, psi) [m, m, m, rad], each with a name.
 
-A :class:`Reference` is a function of time plus what the metrics need to know
-about it: the steps it makes (for settling times). ``REFERENCES`` holds the
-named ones; :func:`reference` looks one up.
+A :class:`Reference` is a function of time plus what the metrics and the
+controller's feedforward need to know about it: the steps it makes (for
+settling times) and, where known, its velocity and acceleration in closed form
+(what a host with the reference's derivatives passes the controller; without
+them the controller differences the samples). ``REFERENCES`` holds the named
+ones; :func:`reference` looks one up.
 """
 from __future__ import annotations
 
@@ -36,15 +39,26 @@ class Reference:
         t [s] -> (4,) array (x, y, z, psi).
     steps : tuple of Step
         The steps of a piecewise-constant reference (empty for smooth ones).
+    derivatives : callable or None
+        t [s] -> ((4,) velocity, (4,) acceleration) of fn, in closed form; None
+        if unknown. A step counts as a step, not a velocity: a piecewise-constant
+        reference has zero derivatives.
     """
 
     name: str
     description: str
     fn: Callable[[float], np.ndarray]
     steps: tuple[Step, ...] = ()
+    derivatives: Callable[[float], tuple[np.ndarray, np.ndarray]] | None = None
 
     def __call__(self, t: float) -> np.ndarray:
         return self.fn(t)
+
+    def rates(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        """(velocity, acceleration) at t, each (4,); ScenarioError if not known."""
+        if self.derivatives is None:
+            raise ScenarioError(f"reference {self.name!r} has no derivatives in closed form")
+        return self.derivatives(t)
 
     def sample(self, times: np.ndarray) -> np.ndarray:
         """(len(times), 4) array of the reference at each time."""
@@ -67,7 +81,11 @@ def steps_reference(name: str, description: str, steps: tuple[Step, ...],
                 y[index[s.output]] = s.value
         return np.array(y)
 
-    return Reference(name, description, fn, ordered)
+    return Reference(name, description, fn, ordered, _at_rest)
+
+
+def _at_rest(t: float) -> tuple[np.ndarray, np.ndarray]:
+    return np.zeros(len(OUTPUT_NAMES)), np.zeros(len(OUTPUT_NAMES))
 
 
 #: The project's reconstruction of the paper's Fig. 3 (its exact signals are not
@@ -87,15 +105,38 @@ def _circle(t: float, radius: float = 1.0, period: float = 20.0) -> np.ndarray:
     return np.array((radius * math.sin(w * t), radius * (1.0 - math.cos(w * t)), 1.0, 0.0))
 
 
+def _circle_derivatives(t: float, radius: float = 1.0, period: float = 20.0):
+    w = 2.0 * math.pi / period
+    s, c = math.sin(w * t), math.cos(w * t)
+    return (np.array((radius * w * c, radius * w * s, 0.0, 0.0)),
+            np.array((-radius * w * w * s, radius * w * w * c, 0.0, 0.0)))
+
+
+_HELIX_CLIMB = 0.05     # [m/s]
+
+
 def _helix(t: float) -> np.ndarray:
     c = _circle(t)
-    c[2] = 0.05 * t
+    c[2] = _HELIX_CLIMB * t
     return c
+
+
+def _helix_derivatives(t: float):
+    rate, accel = _circle_derivatives(t)
+    rate[2] = _HELIX_CLIMB
+    return rate, accel
 
 
 def _figure8(t: float, a: float = 1.0, period: float = 20.0) -> np.ndarray:
     w = 2.0 * math.pi / period
     return np.array((a * math.sin(w * t), 0.5 * a * math.sin(2.0 * w * t), 1.0, 0.0))
+
+
+def _figure8_derivatives(t: float, a: float = 1.0, period: float = 20.0):
+    w = 2.0 * math.pi / period
+    return (np.array((a * w * math.cos(w * t), a * w * math.cos(2.0 * w * t), 0.0, 0.0)),
+            np.array((-a * w * w * math.sin(w * t), -2.0 * a * w * w * math.sin(2.0 * w * t),
+                      0.0, 0.0)))
 
 
 def cosine_ramp(t: float, t0: float, t1: float) -> float:
@@ -107,10 +148,26 @@ def cosine_ramp(t: float, t0: float, t1: float) -> float:
     return 0.5 - 0.5 * math.cos(math.pi * (t - t0) / (t1 - t0))
 
 
+def cosine_ramp_derivatives(t: float, t0: float, t1: float) -> tuple[float, float]:
+    """First and second derivatives of :func:`cosine_ramp` (0 outside (t0, t1))."""
+    if t <= t0 or t >= t1:
+        return 0.0, 0.0
+    k = math.pi / (t1 - t0)
+    phase = k * (t - t0)
+    return 0.5 * k * math.sin(phase), 0.5 * k * k * math.cos(phase)
+
+
+_YAW180_GAINS = np.array((2.0, 0.0, 1.0, math.pi))     # x, y, z, psi at the ramp's end
+
+
 def _yaw180(t: float) -> np.ndarray:
     """Yaw from 0 to pi between 1 s and 6 s while flying 2 m along x, 1 m up."""
-    s = cosine_ramp(t, 1.0, 6.0)
-    return np.array((2.0 * s, 0.0, 1.0 * s, math.pi * s))
+    return _YAW180_GAINS * cosine_ramp(t, 1.0, 6.0)
+
+
+def _yaw180_derivatives(t: float):
+    d1, d2 = cosine_ramp_derivatives(t, 1.0, 6.0)
+    return _YAW180_GAINS * d1, _YAW180_GAINS * d2
 
 
 REFERENCES: dict[str, Reference] = {
@@ -118,12 +175,14 @@ REFERENCES: dict[str, Reference] = {
         steps_reference("steps", "reconstruction of the paper's Fig. 3: x 1 m at 1 s, "
                         "y 1 m at 2 s, z 1 m at 3 s, psi 0.8 rad at 4 s", FIG3_STEPS),
         steps_reference("hover", "climb to 1 m at 1 s and hold", (Step(1.0, "z", 1.0),)),
-        Reference("circle", "circle of radius 1 m at 1 m altitude, 20 s per turn", _circle),
-        Reference("helix", "the circle, climbing at 0.05 m/s", _helix),
+        Reference("circle", "circle of radius 1 m at 1 m altitude, 20 s per turn", _circle,
+                  derivatives=_circle_derivatives),
+        Reference("helix", "the circle, climbing at 0.05 m/s", _helix,
+                  derivatives=_helix_derivatives),
         Reference("figure8", "figure-eight 2 m by 1 m at 1 m altitude, 20 s per loop",
-                  _figure8),
+                  _figure8, derivatives=_figure8_derivatives),
         Reference("yaw180", "yaw through 180 degrees (1 s to 6 s) while moving 2 m in x "
-                  "and climbing 1 m", _yaw180),
+                  "and climbing 1 m", _yaw180, derivatives=_yaw180_derivatives),
     )
 }
 

@@ -77,6 +77,11 @@ class Scenario:
         :class:`~quad_fmu.controller.RecedingHorizonController`). The
         variants of :data:`VARIANTS` switch them on together
         (:func:`with_variant`).
+    reference_derivatives : bool
+        With feedforward: the controller takes the reference's velocity and
+        acceleration in closed form (:meth:`Reference.rates`), as a host that
+        has them passes them to the controller FMU's inputs ``x_ref_dot`` ..
+        ``psi_ref_ddot``; False (default): it differences the sampled reference.
     """
 
     name: str
@@ -106,6 +111,7 @@ class Scenario:
     thrust_floor: float = 0.0
     limiter: bool = False
     governor: bool = False
+    reference_derivatives: bool = False
 
     def __post_init__(self) -> None:
         if self.weights not in ("paper", "tuned"):
@@ -118,6 +124,9 @@ class Scenario:
                                  f"got {self.preset!r}")
         if not isinstance(self.reference, Reference):
             reference(self.reference)        # raises ScenarioError listing the names
+        if self.reference_derivatives and self.ref.derivatives is None:
+            raise ScenarioError(f"reference_derivatives: the reference {self.ref.name!r} "
+                                f"has no derivatives in closed form")
         check_timing(self.delta, self.stop)
         if len(self.q) != N_STATES or len(self.r) != N_INPUTS:
             raise ParameterError(f"q must have {N_STATES} and r {N_INPUTS} entries")
@@ -184,9 +193,13 @@ class Scenario:
         """Run this scenario in process (no FMU); ``controller`` replaces the RHC."""
         controller = self.make_controller() if controller is None else controller
         measure = None if self.sensor is None else self.sensor.make()
+        # The baselines (PID, hover LQR) take no reference derivatives.
+        rates = (self.ref.rates if self.reference_derivatives
+                 and isinstance(controller, RecedingHorizonController) else None)
         return simulate(controller, self.ref, plant=self.make_plant(), delta=self.delta,
                         stop=self.stop, algorithm=self.algorithm, force=self.force,
-                        measure=measure, record_every=record_every, **kwargs)
+                        measure=measure, record_every=record_every,
+                        reference_derivatives=rates, **kwargs)
 
 
 _SCENARIOS = (

@@ -50,8 +50,9 @@ class _PlantUnit:
 
 
 class _ControllerUnit:
-    def __init__(self, controller: Controller) -> None:
+    def __init__(self, controller: Controller, derivatives=None) -> None:
         self.controller = controller
+        self.derivatives = derivatives
 
     def read(self, record: bool):
         c = self.controller.last
@@ -60,7 +61,10 @@ class _ControllerUnit:
         return c.u, (*c.u.tolist(), *c.w.tolist(), int(c.status), held_steps(self.controller))
 
     def step(self, t: float, h: float, x, y_ref) -> None:
-        self.controller.step(x, y_ref)
+        if self.derivatives is None:
+            self.controller.step(x, y_ref)
+        else:
+            self.controller.step(x, y_ref, *self.derivatives(t))
 
 
 def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *,
@@ -68,7 +72,8 @@ def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *
              algorithm: str = DEFAULT_ALGORITHM, t0: float = 0.0,
              force: Callable[[float], np.ndarray] | None = None,
              measure: Callable[[float, np.ndarray], np.ndarray] | None = None,
-             record_every: int = 1, abort_distance: float = 1e3) -> np.ndarray:
+             record_every: int = 1, abort_distance: float = 1e3,
+             reference_derivatives: Callable[[float], tuple] | None = None) -> np.ndarray:
     """Run the closed loop from t0 to t0 + stop.
 
     Parameters
@@ -96,6 +101,10 @@ def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *
     abort_distance : float
         Stop early, keeping what was recorded, once the vehicle is farther than
         this [m] from the reference or its state is no longer finite.
+    reference_derivatives : callable, optional
+        t -> (velocity, acceleration) of the reference, each (4,), passed to the
+        controller's step (a :class:`~quad_fmu.controller.RecedingHorizonController`
+        with feedforward uses them instead of differencing the samples).
 
     Returns
     -------
@@ -115,7 +124,8 @@ def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *
     plant = Plant() if plant is None else plant
     recorder = Recorder(result_dtype(RESULT_COLUMNS), n // record_every + 2)
     try:
-        run_closed_loop(_PlantUnit(plant), _ControllerUnit(controller), reference=reference,
+        run_closed_loop(_PlantUnit(plant), _ControllerUnit(controller, reference_derivatives),
+                        reference=reference,
                         force=force, measure=measure, record=recorder.add, t0=t0, delta=delta,
                         n=n, algorithm=algorithm, record_every=record_every,
                         abort_distance=abort_distance)

@@ -17,6 +17,7 @@ from quad_fmu.linear_models import bl1
 from quad_fmu.metrics import envelope_violations, tracking_metrics
 from quad_fmu.params import LUUKKONEN2011, VCCA2015
 from quad_fmu.reference_rates import ReferenceDifferentiator
+from quad_fmu.references import REFERENCES
 from quad_fmu.rotor_map import desaturate, mixer, rotor_squares
 from quad_fmu.names import INPUT_NAMES, STATE_NAMES
 from quad_fmu.scenarios import FAULTS, SCENARIOS, with_fault, with_variant
@@ -109,6 +110,43 @@ def test_explicit_reference_derivatives_are_used():
                       y_ref_accel=np.array((0, 0, 0.5, 0))).u
     assert u_moving[0] > u_rest[0]                # thrust for the upward acceleration
     assert not np.allclose(u_moving, u_rest)
+
+
+@pytest.mark.parametrize("name", sorted(REFERENCES))
+def test_reference_derivatives_are_those_of_the_reference(name):
+    """The closed-form velocity and acceleration of every named reference against
+    central differences of the reference itself (steps count as steps: zero)."""
+    ref = REFERENCES[name]
+    h = 1e-4
+    for t in np.linspace(0.05, 19.95, 37):
+        if any(abs(t - s.time) < 2 * h for s in ref.steps):
+            continue
+        rate, accel = ref.rates(float(t))
+        np.testing.assert_allclose(rate, (ref(t + h) - ref(t - h)) / (2 * h), atol=1e-8)
+        np.testing.assert_allclose(accel, (ref(t + h) - 2 * ref(t) + ref(t - h)) / h ** 2,
+                                   atol=1e-6)
+
+
+def test_reference_derivatives_need_a_reference_that_has_them():
+    from quad_fmu.errors import ScenarioError
+    from quad_fmu.references import Reference
+    plain = Reference("plain", "no derivatives", lambda t: np.array((t, 0.0, 1.0, 0.0)))
+    with pytest.raises(ScenarioError, match="reference_derivatives: the reference 'plain'"):
+        dataclasses.replace(SCENARIOS["circle"], reference=plain, reference_derivatives=True)
+
+
+@pytest.mark.parametrize("name", ["circle", "figure8"])
+def test_exact_reference_derivatives_remove_the_differencing_lag(name):
+    """Backward differences lag a smooth reference's velocity by delta / 2 and its
+    acceleration by delta; the closed-form derivatives do not, so the steady tracking
+    (after 3 s) of the tuned controller improves."""
+    sc = with_variant(SCENARIOS[name], "tuned").with_overrides(stop=10.0)
+    steady = {}
+    for exact in (False, True):
+        run = sc.with_overrides(reference_derivatives=exact)
+        steady[exact] = position_rmse(tracking_metrics(run.simulate(),
+                                                       stop=run.stop).rmse_steady)
+    assert steady[True] < 0.97 * steady[False], steady
 
 
 # --- 3. disturbance observer and integral action --------------------------------------
@@ -360,6 +398,74 @@ def test_tuned_controller_through_the_fmu_is_the_in_process_one(built_fmus, name
     assert len(run.result) == len(ref)
     for col in ("x", "y", "z", "psi", "u1", "u2", "u3", "u4"):
         np.testing.assert_allclose(run.result[col], ref[col], rtol=0, atol=1e-9, err_msg=col)
+
+
+def _circle_derivatives(t: float, radius: float = 1.0, period: float = 20.0):
+    """The circle reference (sin w t, 1 - cos w t) differentiated by hand."""
+    w = 2.0 * math.pi / period
+    rate = (radius * w * math.cos(w * t), radius * w * math.sin(w * t), 0.0, 0.0)
+    accel = (-radius * w * w * math.sin(w * t), radius * w * w * math.cos(w * t), 0.0, 0.0)
+    return rate, accel
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("kind", ["python", "native"])
+def test_controller_fmu_takes_the_reference_derivatives_from_its_inputs(
+        built_fmus, native_fmus, kind):
+    """With feedforward and reference_derivatives true, both controller FMUs use the
+    inputs x_ref_dot .. psi_ref_ddot (the circle's derivatives by hand) as the library
+    step given them does; with reference_derivatives false they ignore those inputs and
+    difference the sampled reference."""
+    from quad_fmu.fmi.instance import FmuInstance
+    from quad_fmu.fmi.master import scenario_controller_parameters
+    from quad_fmu.names import (REFERENCE_ACCEL_NAMES, REFERENCE_NAMES,
+                                REFERENCE_RATE_NAMES)
+    sc = with_variant(SCENARIOS["circle"], "tuned").with_overrides(stop=2.0)
+    states = sc.simulate()
+    params = scenario_controller_parameters(sc)
+    path = (built_fmus if kind == "python" else native_fmus)["controller"]
+    given, differenced = sc.make_controller(), sc.make_controller()
+    with FmuInstance(path) as on, FmuInstance(path) as off:
+        on.initialize(0.0, {**params, "reference_derivatives": True})
+        off.initialize(0.0, params)
+        gap = 0.0
+        for row in states[:-1]:
+            t = float(row["time"])
+            x = [float(row[n]) for n in STATE_NAMES]
+            y_ref = sc.ref(t)
+            rate, accel = _circle_derivatives(t)
+            inputs = {**dict(zip(STATE_NAMES, x)), **dict(zip(REFERENCE_NAMES, y_ref)),
+                      **dict(zip(REFERENCE_RATE_NAMES, rate)),
+                      **dict(zip(REFERENCE_ACCEL_NAMES, accel))}
+            for fmu in (on, off):
+                fmu.set_values(inputs)
+                fmu.step(t, sc.delta)
+            u_given = given.step(x, y_ref, np.array(rate), np.array(accel)).u
+            u_differenced = differenced.step(x, y_ref).u
+            np.testing.assert_allclose(on.get(INPUT_NAMES), u_given, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(off.get(INPUT_NAMES), u_differenced, rtol=0,
+                                       atol=1e-9)
+            gap = max(gap, float(np.max(np.abs(u_given - u_differenced))))
+    assert gap > 1e-3, gap          # the derivatives change the control
+
+
+@pytest.mark.integration
+@pytest.mark.parametrize("kind", ["python", "native"])
+def test_master_passes_the_reference_derivatives_to_both_controller_fmus(
+        built_fmus, native_fmus, kind):
+    """Scenario reference_derivatives: the master writes the closed-form derivatives
+    into x_ref_dot .. psi_ref_ddot, and the flight is the in-process one given them."""
+    from quad_fmu.fmi.master import CoSimulation
+    fmus = built_fmus if kind == "python" else native_fmus
+    sc = with_variant(SCENARIOS["circle"], "tuned").with_overrides(
+        stop=3.0, reference_derivatives=True)
+    with CoSimulation(fmus["plant"], fmus["controller"]) as cs:
+        run = cs.run(sc)
+    ref = sc.simulate()
+    differenced = sc.with_overrides(reference_derivatives=False).simulate()
+    for col in ("x", "y", "z", "psi", "u1", "u2", "u3", "u4"):
+        np.testing.assert_allclose(run.result[col], ref[col], rtol=0, atol=1e-9, err_msg=col)
+    assert np.max(np.abs(ref["z"] - differenced["z"])) > 0.1
 
 
 @pytest.mark.parametrize("base", ["hover", "vcca2015-fig3"])

@@ -156,8 +156,13 @@ def test_controller_variables_names_units_and_defaults(fmus):
     md = fmus["controller"][1]
     v = {x.name: x for x in md.modelVariables}
     assert md.coSimulation.modelIdentifier == "RHCController"
-    assert by_causality(md, "input") == list(CONTROLLER_INPUTS) == list(STATE_NAMES
-                                                                         + REFERENCE_NAMES)
+    derivatives = [f"{n}_ref_{d}" for d in ("dot", "ddot") for n in ("x", "y", "z", "psi")]
+    assert by_causality(md, "input") == list(CONTROLLER_INPUTS) + derivatives == list(
+        STATE_NAMES + REFERENCE_NAMES) + derivatives
+    assert [v[n].unit for n in derivatives] == ["m/s", "m/s", "m/s", "rad/s",
+                                                "m/s2", "m/s2", "m/s2", "rad/s2"]
+    assert v["reference_derivatives"].start == "false"
+    assert all(float(v[n].start) == 0.0 for n in derivatives)
     assert by_causality(md, "output") == list(CONTROLLER_OUTPUTS)
     q = [f"q{i}" for i in range(1, 13)]
     r = [f"r{i}" for i in range(1, 5)]
@@ -165,7 +170,8 @@ def test_controller_variables_names_units_and_defaults(fmus):
                  "computation_delay", "thrust_floor", "limiter", "governor",
                  "governor_horizon", "governor_points"]
     assert set(by_causality(md, "parameter")) == {"model", *q, *r, "rotor_limits", "w_max",
-                                                  "literal", *VEHICLE, *additions}
+                                                  "literal", *VEHICLE, *additions,
+                                                  "reference_derivatives"}
     # The additions beyond the paper start off (docs section 12).
     assert [v[n].start for n in ("feedforward", "limiter", "governor")] == ["false"] * 3
     assert [float(v[n].start) for n in ("observer_gain", "integral_gain", "thrust_floor")] \

@@ -100,6 +100,32 @@ def test_ssp_round_trip_equals_the_builtin_master_bit_for_bit(ssp, builtin, algo
 
 
 @pytest.mark.integration
+def test_an_ssp_with_reference_derivatives_drives_them_as_system_inputs(native_fmus, tmp_path):
+    """A scenario with reference_derivatives exports the derivatives x_ref_dot ..
+    psi_ref_ddot as schema-valid system inputs connected to the controller; the
+    SSP master drives them from the scenario's reference and flies the in-process
+    run given the same derivatives."""
+    from quad_fmu.scenarios import SCENARIOS, with_variant
+    sc = with_variant(SCENARIOS["circle"], "tuned").with_overrides(
+        stop=2.0, reference_derivatives=True)
+    path = write_quadrotor_ssp(native_fmus, tmp_path / "rates.ssp", scenario=sc)
+    derivatives = [f"{n}_ref_{d}" for d in ("dot", "ddot") for n in ("x", "y", "z", "psi")]
+    with zipfile.ZipFile(path) as zf:
+        assert schema_errors(zf.read(SSD_NAME), "ssd") == []
+    spec = read_ssp(path, tmp_path / "x", validate=True)
+    assert [c.name for c in spec.connectors] == ["x_ref", "y_ref", "z_ref", "psi_ref",
+                                                 *derivatives, "Fx_ext", "Fy_ext", "Fz_ext"]
+    ends = {(c.start(), c.end()) for c in spec.connections}
+    assert {(n, f"RHCController.{n}") for n in derivatives} <= ends
+    ref = sc.simulate()
+    with SystemSimulation(path) as sim:
+        run = sim.run(scenario=sc)
+    assert run.quadrotor
+    for col in ("x", "y", "z", "psi", "u1", "u2", "u3", "u4"):
+        np.testing.assert_allclose(run.result[col], ref[col], rtol=0, atol=1e-9, err_msg=col)
+
+
+@pytest.mark.integration
 def test_replacing_the_plant_by_role_and_by_name(ssp, built_fmus, builtin, tmp_path):
     other = tmp_path / "MyPlant.fmu"
     other.write_bytes(Path(built_fmus["plant"]).read_bytes())

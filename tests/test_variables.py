@@ -33,7 +33,16 @@ def test_readme_variable_tables_are_the_table(role):
 def test_connections_are_by_the_names_of_the_library():
     assert V.names(V.PLANT_VARIABLES, "input") == INPUT_NAMES + FORCE_NAMES
     assert V.names(V.PLANT_VARIABLES, "output") == STATE_NAMES + ROTOR_NAMES
-    assert V.names(V.CONTROLLER_VARIABLES, "input") == STATE_NAMES + REFERENCE_NAMES
+    derivatives = ("x_ref_dot", "y_ref_dot", "z_ref_dot", "psi_ref_dot",
+                   "x_ref_ddot", "y_ref_ddot", "z_ref_ddot", "psi_ref_ddot")
+    assert V.names(V.CONTROLLER_VARIABLES, "input") == (STATE_NAMES + REFERENCE_NAMES
+                                                        + derivatives)
+    # Declared last: every variable before them keeps its value reference.
+    assert [v.name for v in V.CONTROLLER_VARIABLES[-9:]] == ["reference_derivatives",
+                                                             *derivatives]
+    units = {v.name: v.unit for v in V.CONTROLLER_VARIABLES}
+    assert [units[n] for n in derivatives] == ["m/s"] * 3 + ["rad/s"] + ["m/s2"] * 3 + [
+        "rad/s2"]
     assert V.names(V.CONTROLLER_VARIABLES, "output") == INPUT_NAMES + ROTOR_NAMES + (
         "status", "held_steps")
 

@@ -237,10 +237,16 @@ static int step(qf_state *s, double h, char *msg, size_t size)
 static const fmi2ValueReference Q_VR[QF_NX] = {
     VR_q1, VR_q2, VR_q3, VR_q4, VR_q5, VR_q6, VR_q7, VR_q8, VR_q9, VR_q10, VR_q11, VR_q12};
 static const fmi2ValueReference R_VR[QF_NU] = {VR_r1, VR_r2, VR_r3, VR_r4};
-static const fmi2ValueReference REAL_INPUT_VR[16] = {
+static const fmi2ValueReference REAL_INPUT_VR[24] = {
     VR_x, VR_x_dot, VR_y, VR_y_dot, VR_z, VR_z_dot, VR_phi, VR_phi_dot, VR_theta,
-    VR_theta_dot, VR_psi, VR_psi_dot, VR_x_ref, VR_y_ref, VR_z_ref, VR_psi_ref};
-#define N_REAL_INPUTS 16
+    VR_theta_dot, VR_psi, VR_psi_dot, VR_x_ref, VR_y_ref, VR_z_ref, VR_psi_ref,
+    VR_x_ref_dot, VR_y_ref_dot, VR_z_ref_dot, VR_psi_ref_dot,
+    VR_x_ref_ddot, VR_y_ref_ddot, VR_z_ref_ddot, VR_psi_ref_ddot};
+#define N_REAL_INPUTS 24
+static const fmi2ValueReference RATE_VR[QF_NY] = {
+    VR_x_ref_dot, VR_y_ref_dot, VR_z_ref_dot, VR_psi_ref_dot};
+static const fmi2ValueReference ACCEL_VR[QF_NY] = {
+    VR_x_ref_ddot, VR_y_ref_ddot, VR_z_ref_ddot, VR_psi_ref_ddot};
 
 /* quad_fmu.fmi.slaves.variables.build_controller */
 static int build(qf_state *s, char *msg, size_t size)
@@ -319,7 +325,16 @@ static int step(qf_state *s, double h, char *msg, size_t size)
                                      s->values[VR_z_ref], s->values[VR_psi_ref]};
     (void)h; (void)msg; (void)size;
     for (int i = 0; i < QF_NX; ++i) x[i] = s->values[STATE_VR[i]];
-    qf_controller_step(&s->core, x, y_ref);
+    if (s->values[VR_reference_derivatives] != 0.0) {
+        double rate[QF_NY], accel[QF_NY];
+        for (int i = 0; i < QF_NY; ++i) {
+            rate[i] = s->values[RATE_VR[i]];
+            accel[i] = s->values[ACCEL_VR[i]];
+        }
+        qf_controller_step_rates(&s->core, x, y_ref, rate, accel);
+    } else {
+        qf_controller_step(&s->core, x, y_ref);
+    }
     return 0;
 }
 

@@ -796,6 +796,12 @@ static double governor_fraction(const qf_controller *c, const double *A, const d
 
 int qf_controller_step(qf_controller *c, const double *x, const double *y_ref)
 {
+    return qf_controller_step_rates(c, x, y_ref, NULL, NULL);
+}
+
+int qf_controller_step_rates(qf_controller *c, const double *x, const double *y_ref,
+                             const double *y_rate, const double *y_accel)
+{
     double A[QF_NX * QF_NX], B[QF_NX * QF_NU], e[QF_NX], lu[NF * NF], rhs[NF], change[NF];
     double L[QF_NX * QF_NX], K[QF_NU * QF_NX], u[QF_NU], u_out[QF_NU], w[QF_NU], residual;
     double u_prev[QF_NU], u_v[QF_NU], rate[QF_NY], accel[QF_NY], r_c[QF_NY], gap[QF_NY];
@@ -808,7 +814,14 @@ int qf_controller_step(qf_controller *c, const double *x, const double *y_ref)
     memcpy(u_v, c->u, sizeof u_v);
     if (extended) {
         /* reference derivatives (feedforward) */
-        if (a->feedforward) differentiate(c, y_ref, rate, accel);
+        if (a->feedforward) {
+            differentiate(c, y_ref, rate, accel);
+            if (y_rate != NULL)          /* the host's derivatives (accel 0 if not given) */
+                for (int i = 0; i < QF_NY; ++i) {
+                    rate[i] = y_rate[i];
+                    accel[i] = y_accel != NULL ? y_accel[i] : 0.0;
+                }
+        }
         /* disturbance observer: the innovation of the last step's prediction */
         if (a->observer_gain > 0.0 && c->have_prediction)
             for (int k = 0; k < 6; ++k) {

@@ -178,6 +178,12 @@ void qf_controller_reset(qf_controller *c);
 /* One control step from the measured x (12) and the reference y_ref (4), both
  * finite (the caller checks). Returns the status; c->u, c->w hold the control. */
 int qf_controller_step(qf_controller *c, const double *x, const double *y_ref);
+/* The same with the reference's velocity y_rate (4) and acceleration y_accel (4)
+ * from the host, both finite, used by the feedforward instead of the backward
+ * differences (RecedingHorizonController.step's y_ref_rate, y_ref_accel); y_rate
+ * NULL: the differences; y_accel NULL: acceleration 0. */
+int qf_controller_step_rates(qf_controller *c, const double *x, const double *y_ref,
+                             const double *y_rate, const double *y_accel);
 long qf_controller_held(const qf_controller *c);
 
 #endif

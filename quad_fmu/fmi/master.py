@@ -20,7 +20,9 @@ runs. The parts, in FMPy's style:
 
 Connections are by name: plant outputs ``x .. psi_dot`` -> controller inputs of
 the same names, scenario references -> ``x_ref .. psi_ref``, controller outputs
-``u1 .. u4`` -> plant inputs, scenario forces -> ``Fx_ext .. Fz_ext``.
+``u1 .. u4`` -> plant inputs, scenario forces -> ``Fx_ext .. Fz_ext``; with the
+scenario's ``reference_derivatives``, the reference's closed-form velocity and
+acceleration -> ``x_ref_dot .. psi_ref_ddot``.
 """
 from __future__ import annotations
 
@@ -35,7 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from ..closed_loop import ALGORITHMS, check_timing, run_closed_loop
-from ..names import FORCE_NAMES, INPUT_NAMES, REFERENCE_NAMES, STATE_NAMES
+from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_ACCEL_NAMES, REFERENCE_NAMES,
+                     REFERENCE_RATE_NAMES, STATE_NAMES)
 from ..records import Recorder, result_columns, result_dtype
 from ..scenarios import Scenario, scenario as named_scenario
 from .errors import CosimError, CosimInterrupted
@@ -68,12 +71,15 @@ def scenario_controller_parameters(sc: Scenario, algorithm: str | None = None) -
     scenario's if None), by variable name: what :meth:`Scenario.make_controller` builds."""
     q, r = sc.weight_diagonals
     algorithm = sc.algorithm if algorithm is None else algorithm
-    return controller_parameters(
+    values = controller_parameters(
         sc.controller_params, model=sc.model, q=q, r=r, rotor_limits=sc.rotor_limits,
         literal=sc.literal, delta=sc.delta, feedforward=sc.feedforward,
         observer_gain=sc.observer_gain, integral_gain=sc.integral_gain,
         computation_delay=algorithm == "jacobi", thrust_floor=sc.thrust_floor,
         limiter=sc.limiter, governor=sc.governor)
+    if sc.reference_derivatives:        # only then, so that older controller FMUs still run
+        values["reference_derivatives"] = True
+    return values
 
 
 def _picker(indices: list[int]):
@@ -118,8 +124,9 @@ class _PlantUnit:
 class _ControllerUnit:
     """The controller FMU as a unit of the closed loop."""
 
-    def __init__(self, fmu: FmuInstance) -> None:
+    def __init__(self, fmu: FmuInstance, derivatives=None) -> None:
         self.fmu = fmu
+        self.derivatives = derivatives       # t -> (rate, accel) for x_ref_dot .. psi_ref_ddot
         real = [n for n in fmu.outputs if fmu.vars[n].type == "Real"]
         integer = [n for n in fmu.outputs if fmu.vars[n].type != "Real"]
         self._read_real = fmu.reader(real)
@@ -130,7 +137,8 @@ class _ControllerUnit:
         self._order = [(0, real.index(n)) if n in real else (1, integer.index(n))
                        for n in fmu.outputs]
         self._u = _picker([real.index(n) for n in INPUT_NAMES])
-        self._write = fmu.writer(STATE_NAMES + REFERENCE_NAMES)
+        self._write = fmu.writer(STATE_NAMES + REFERENCE_NAMES + (
+            () if derivatives is None else REFERENCE_RATE_NAMES + REFERENCE_ACCEL_NAMES))
 
     def read(self, record: bool):
         # All Real outputs in one call every step; the Integer ones (status,
@@ -150,7 +158,11 @@ class _ControllerUnit:
     def step(self, t: float, h: float, x, y_ref) -> None:
         mark = self.fmu.logged
         try:
-            self._write([*x, *y_ref])
+            if self.derivatives is None:
+                self._write([*x, *y_ref])
+            else:
+                rate, accel = self.derivatives(t)
+                self._write([*x, *y_ref, *rate, *accel])
         except Exception as exc:
             raise self.fmu.error(exc, mark, t) from None
         self.fmu.checked_step(t, h)
@@ -332,6 +344,15 @@ class CoSimulation:
         if forced and not with_force:
             raise CosimError(f"{p.path}: scenario {sc.name!r} applies a force, but the plant "
                              f"has no inputs {', '.join(FORCE_NAMES)}")
+        derivatives = None
+        if sc.reference_derivatives:
+            missing = [n for n in ("reference_derivatives", *REFERENCE_RATE_NAMES,
+                                   *REFERENCE_ACCEL_NAMES) if n not in c.vars]
+            if missing:
+                raise CosimError(f"{c.path}: scenario {sc.name!r} passes the reference's "
+                                 f"derivatives, but the controller FMU has no variables "
+                                 f"{', '.join(missing)} (an older build?)")
+            derivatives = sc.ref.rates
         for fmu, parameters, extra in (
                 (p, scenario_plant_parameters(sc), plant_parameters_extra),
                 (c, scenario_controller_parameters(sc, algorithm), controller_parameters_extra)):
@@ -355,7 +376,8 @@ class CoSimulation:
         try:
             with ctrl_c:
                 steps = run_closed_loop(
-                    _PlantUnit(p, with_force), _ControllerUnit(c), reference=reference,
+                    _PlantUnit(p, with_force), _ControllerUnit(c, derivatives),
+                    reference=reference,
                     force=force, measure=measure, record=recorder.add, t0=t0, delta=delta, n=n,
                     algorithm=algorithm, record_every=record_every,
                     abort_distance=abort_distance, interrupted=ctrl_c)

@@ -29,6 +29,7 @@ UNITS: dict[str, dict[str, int]] = {
     "m/s2": {"m": 1, "s": -2},
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
     "s": {"s": 1},
     "1/s": {"s": -1},
     "kg": {"kg": 1},

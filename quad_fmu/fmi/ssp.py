@@ -351,25 +351,30 @@ def quadrotor_system(fmus: dict, scenario="vcca2015-fig3", *, algorithm: str | N
     Components in the order controller, plant (the Gauss-Seidel order of
     :mod:`quad_fmu.fmi.system` breaks the plant-controller cycle at the first
     component in document order, so that Gauss-Seidel is the built-in master's: the
-    controller steps first). System inputs: the references and the forces.
+    controller steps first). System inputs: the references and the forces, and with
+    the scenario's ``reference_derivatives`` the references' derivatives
+    ``x_ref_dot .. psi_ref_ddot`` too.
     """
-    from ..names import FORCE_NAMES, INPUT_NAMES, REFERENCE_NAMES, STATE_NAMES
+    from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_ACCEL_NAMES, REFERENCE_NAMES,
+                         REFERENCE_RATE_NAMES, STATE_NAMES)
     from ..scenarios import scenario as named_scenario
     from .master import scenario_controller_parameters, scenario_plant_parameters
 
     sc = named_scenario(scenario) if isinstance(scenario, str) else scenario
     plant_name, ctrl_name = QUADROTOR_COMPONENTS["plant"], QUADROTOR_COMPONENTS["controller"]
+    references = REFERENCE_NAMES + (REFERENCE_RATE_NAMES + REFERENCE_ACCEL_NAMES
+                                    if sc.reference_derivatives else ())
     plant_conn, units = fmu_connectors(fmus["plant"], INPUT_NAMES + FORCE_NAMES + STATE_NAMES)
     ctrl_conn, ctrl_units = fmu_connectors(fmus["controller"],
-                                           STATE_NAMES + REFERENCE_NAMES + INPUT_NAMES)
+                                           STATE_NAMES + references + INPUT_NAMES)
     units.update(ctrl_units)
     by_name = {c.name: c for c in plant_conn + ctrl_conn}
     system_inputs = [Connector(n, "input", "Real", by_name[n].unit)
-                     for n in REFERENCE_NAMES + FORCE_NAMES]
+                     for n in references + FORCE_NAMES]
     connections = (
         [Connection(plant_name, n, ctrl_name, n) for n in STATE_NAMES]
         + [Connection(ctrl_name, n, plant_name, n) for n in INPUT_NAMES]
-        + [Connection(None, n, ctrl_name, n) for n in REFERENCE_NAMES]
+        + [Connection(None, n, ctrl_name, n) for n in references]
         + [Connection(None, n, plant_name, n) for n in FORCE_NAMES])
     components = [
         Component(ctrl_name, f"resources/{Path(fmus['controller']).name}", ctrl_conn,

@@ -51,11 +51,16 @@ from typing import Callable
 import numpy as np
 
 from ..closed_loop import ALGORITHMS, check_timing, lost
-from ..names import FORCE_NAMES, INPUT_NAMES, REFERENCE_NAMES, STATE_NAMES
+from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_ACCEL_NAMES, REFERENCE_NAMES,
+                     REFERENCE_RATE_NAMES, STATE_NAMES)
 from ..records import Recorder, result_columns, result_dtype
 from .errors import CosimError, CosimInterrupted
 from .instance import FmuInstance
 from .ssp import Component, SystemSpec, read_ssp, same_unit
+
+#: System inputs a scenario drives besides the references and forces: the references'
+#: derivatives (for a controller with reference_derivatives on).
+_DERIVATIVE_NAMES = REFERENCE_RATE_NAMES + REFERENCE_ACCEL_NAMES
 
 _ROLE_SIGNATURES = {
     # role: (inputs it must have, outputs it must have), by SSD connector
@@ -394,7 +399,8 @@ class SystemSimulation:
         plant = [u for u in self.units if roles[u.name] == "plant"]
         ctrl = [u for u in self.units if roles[u.name] == "controller"]
         self.quadrotor = (len(self.units) == 2 and len(plant) == 1 and len(ctrl) == 1
-                          and set(self.system_inputs) == set(REFERENCE_NAMES + FORCE_NAMES)
+                          and set(self.system_inputs) - set(_DERIVATIVE_NAMES)
+                          == set(REFERENCE_NAMES + FORCE_NAMES)
                           and all(plant[0].fmu.vars[n].type == "Real"
                                   for n in plant[0].outputs))
         if self.quadrotor:
@@ -513,8 +519,10 @@ class SystemSimulation:
     def _signals(self, sc, inputs, t0) -> Callable[[float], dict]:
         """t -> values of every system input; refuses one that nothing drives."""
         names = self.system_inputs
+        derivatives = sc is not None and sc.ref.derivatives is not None
         from_scenario = [n for n in names if sc is not None
-                         and n in REFERENCE_NAMES + FORCE_NAMES]
+                         and (n in REFERENCE_NAMES + FORCE_NAMES
+                              or derivatives and n in _DERIVATIVE_NAMES)]
         extra = {} if inputs is None else inputs(t0)
         missing = [n for n in names if n not in from_scenario and n not in extra]
         if missing:
@@ -523,6 +531,10 @@ class SystemSimulation:
                 for n in missing])
         ref_idx = [(n, REFERENCE_NAMES.index(n)) for n in from_scenario if n in REFERENCE_NAMES]
         force_idx = [(n, FORCE_NAMES.index(n)) for n in from_scenario if n in FORCE_NAMES]
+        rate_idx = [(n, 0, REFERENCE_RATE_NAMES.index(n)) for n in from_scenario
+                    if n in REFERENCE_RATE_NAMES] + [
+            (n, 1, REFERENCE_ACCEL_NAMES.index(n)) for n in from_scenario
+            if n in REFERENCE_ACCEL_NAMES]
 
         def signal(t: float) -> dict:
             out = {} if inputs is None else dict(inputs(t))
@@ -532,6 +544,9 @@ class SystemSimulation:
             if force_idx:
                 f = sc.force(t)
                 out.update({n: float(f[i]) for n, i in force_idx})
+            if rate_idx:
+                d = sc.ref.rates(t)
+                out.update({n: float(d[which][i]) for n, which, i in rate_idx})
             return out
         return signal
 
