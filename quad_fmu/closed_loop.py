@@ -22,6 +22,7 @@ from typing import Callable, Protocol, Sequence
 
 import numpy as np
 
+from .disturbances import no_force as _zero_force
 from .errors import ParameterError
 from .names import State
 
@@ -115,12 +116,19 @@ def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
     """
     gauss_seidel = check_algorithm(algorithm) == "gauss-seidel"
     no_force = (0.0, 0.0, 0.0)
+    if force is _zero_force:
+        force = None                        # the same zeros, without a call a period
+    # A Reference gives its values as floats directly; any other callable is converted.
+    floats = getattr(reference, "floats", None)
+    if floats is None:
+        def floats(t: float) -> list:
+            return _floats(reference(t))
     k = 0
     for k in range(n + 1):
         if interrupted is not None and interrupted():
             raise KeyboardInterrupt
         t = t0 + k * delta
-        r = _floats(reference(t))
+        r = floats(t)
         f = no_force if force is None else _floats(force(t))
         x, plant_outputs = plant.read()
         stop_now = lost(x, r, abort_distance)

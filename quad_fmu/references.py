@@ -10,8 +10,9 @@ ones; :func:`reference` looks one up.
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -43,6 +44,9 @@ class Reference:
         t [s] -> ((4,) velocity, (4,) acceleration) of fn, in closed form; None
         if unknown. A step counts as a step, not a velocity: a piecewise-constant
         reference has zero derivatives.
+    values : callable or None
+        t [s] -> the same four values as fn, as a sequence of Python floats (the
+        closed loop's per-period path); None: ``fn(t).tolist()``.
     """
 
     name: str
@@ -50,9 +54,14 @@ class Reference:
     fn: Callable[[float], np.ndarray]
     steps: tuple[Step, ...] = ()
     derivatives: Callable[[float], tuple[np.ndarray, np.ndarray]] | None = None
+    values: Callable[[float], Sequence[float]] | None = None
 
     def __call__(self, t: float) -> np.ndarray:
         return self.fn(t)
+
+    def floats(self, t: float) -> Sequence[float]:
+        """The reference at t as four Python floats."""
+        return self.fn(t).tolist() if self.values is None else self.values(t)
 
     def rates(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(velocity, acceleration) at t, each (4,); ScenarioError if not known."""
@@ -73,15 +82,21 @@ def steps_reference(name: str, description: str, steps: tuple[Step, ...],
         if s.output not in index:
             raise ScenarioError(f"step output must be one of {OUTPUT_NAMES}, got {s.output!r}")
     ordered = tuple(sorted(steps, key=lambda s: s.time))
+    # levels[i]: the reference once the first i steps (in time order) have happened.
+    times = [s.time for s in ordered]
+    y = [float(v) for v in start]
+    levels = [tuple(y)]
+    for s in ordered:
+        y[index[s.output]] = float(s.value)
+        levels.append(tuple(y))
+
+    def values(t: float) -> tuple:
+        return levels[bisect_right(times, t)]       # the steps with time <= t
 
     def fn(t: float) -> np.ndarray:
-        y = list(start)
-        for s in ordered:
-            if t >= s.time:
-                y[index[s.output]] = s.value
-        return np.array(y)
+        return np.array(values(t))
 
-    return Reference(name, description, fn, ordered, _at_rest)
+    return Reference(name, description, fn, ordered, _at_rest, values)
 
 
 def _at_rest(t: float) -> tuple[np.ndarray, np.ndarray]:

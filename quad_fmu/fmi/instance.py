@@ -14,6 +14,7 @@ and the FMU's own log message.
 from __future__ import annotations
 
 import ctypes
+import math
 import shutil
 from pathlib import Path
 
@@ -113,6 +114,7 @@ class FmuInstance:
         self._untyped = ctypes.CDLL(self.fmu.dll._name, handle=self.fmu.dll._handle)
         self._do_step = self.raw("fmi2DoStep")
         self._component = self.component
+        self._h = ctypes.c_double(math.nan)     # the last step size, as a ctypes argument
 
     def _make_callbacks(self):
         from fmpy import calloc, free
@@ -268,7 +270,9 @@ class FmuInstance:
         :meth:`error` (the master's per-step path)."""
         mark = self.logged
         try:
-            self._do_step(self._component, ctypes.c_double(t), ctypes.c_double(h), 1)
+            if h != self._h.value:
+                self._h = ctypes.c_double(h)
+            self._do_step(self._component, ctypes.c_double(t), self._h, 1)
         except Exception as exc:
             raise self.error(exc, mark, t) from None
 
