@@ -8,6 +8,7 @@ the controller variants with the additions beyond the paper (quad_fmu.scenarios.
 feedforward, observer, integral action, thrust floor, limiter, governor).
 """
 import ctypes
+import math
 import time
 
 import numpy as np
@@ -15,7 +16,7 @@ import pytest
 import scipy.linalg
 
 from quad_fmu.controller import RecedingHorizonController, Status
-from quad_fmu.dynamics import f
+from quad_fmu.dynamics import f, hover_input
 from quad_fmu.linear_models import bl1, bl2, sdc
 from quad_fmu.params import LUUKKONEN2011, VCCA2015
 from quad_fmu.plant import Actuator, Plant
@@ -268,17 +269,42 @@ def test_lyapunov_matches_scipy_and_detects_instability(lib):
         assert lib.shim_lyapunov(n, ptr(unstable), ptr(W), ptr(X)) != 0
 
 
-def test_exact_condition_bounds_lapack_estimate(lib):
+def _badly_scaled(rng, n: int, decades: float) -> np.ndarray:
+    """A random matrix with singular values spread over ``decades`` decades."""
+    U, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    V, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    return U @ np.diag(np.logspace(0.0, -decades, n)) @ V.T
+
+
+def test_condition_estimate_is_lapacks(lib):
+    """qf_cond1 is dgecon's estimate (LAPACK, through scipy) on random matrices of
+    orders 1 to 16, well and badly conditioned, and F of the quadrotor, and never
+    above the exact condition number (to rounding)."""
     from scipy.linalg.lapack import dgecon, dgetrf
     rng = np.random.default_rng(3)
-    for _ in range(20):
-        F = rng.standard_normal((16, 16))
-        exact = np.linalg.norm(F, 1) * np.linalg.norm(np.linalg.inv(F), 1)
+    cases = [rng.standard_normal((n, n)) for n in (1, 2, 3, 5, 8, 16) for _ in range(10)]
+    cases += [_badly_scaled(rng, 16, d) for d in (2.0, 6.0, 10.0, 13.0) for _ in range(5)]
+    cases += [rng.standard_normal((16, 16)) * np.logspace(-6, 6, 16) for _ in range(10)]
+    for x in _states(rng, 10):
+        A, B, _ = bl1(x, hover_input(VCCA2015), VCCA2015)
+        F = np.zeros((16, 16))
+        F[:12, :12], F[:12, 12:] = A, B
+        F[12:, [0, 2, 4, 10]] = np.eye(4)
+        cases.append(F)
+    for F in cases:
+        n = len(F)
         lu, piv, _ = dgetrf(F)
-        estimate = 1.0 / dgecon(lu, np.abs(F).sum(axis=0).max(), norm="1")[0]
-        c = lib.shim_cond1(16, ptr(arr(F)))
-        assert c == pytest.approx(exact, rel=1e-9)
-        assert c >= estimate * (1 - 1e-9)
+        rcond = dgecon(lu, np.abs(F).sum(axis=0).max(), norm="1")[0]
+        estimate = 1.0 / rcond
+        exact = np.linalg.norm(F, 1) * np.linalg.norm(np.linalg.inv(F), 1)
+        c = lib.shim_cond1(n, ptr(arr(F)))
+        # The two LU factorizations differ by rounding, which the solves amplify by
+        # up to the condition number.
+        rel = 1e-9 + 1e-14 * estimate
+        assert c == pytest.approx(estimate, rel=rel), (n, c, estimate, exact)
+        assert c <= exact * (1 + rel)
+    singular = np.ones((4, 4))
+    assert lib.shim_cond1(4, ptr(arr(singular))) == math.inf
 
 
 # --- eq. 4, eq. 5, linear models ------------------------------------------------------------

@@ -97,13 +97,110 @@ static void inverse_from_lu(int n, const double *lu, const int *piv, double *inv
     }
 }
 
+/* x <- (L U)^-1 x (trans 0) or (L U)^-T x (trans 1), the row swaps left out: what
+ * dgecon applies to the estimator's vectors (the swaps permute the columns of F^-1,
+ * which leaves its 1-norm as it is). */
+static void lu_apply_inverse(int n, const double *lu, int trans, double *x)
+{
+    if (!trans) {
+        for (int i = 1; i < n; ++i) {                    /* L unit lower */
+            double s = x[i];
+            for (int j = 0; j < i; ++j) s -= lu[i * n + j] * x[j];
+            x[i] = s;
+        }
+        for (int i = n - 1; i >= 0; --i) {               /* U */
+            double s = x[i];
+            for (int j = i + 1; j < n; ++j) s -= lu[i * n + j] * x[j];
+            x[i] = s / lu[i * n + i];
+        }
+    } else {
+        for (int i = 0; i < n; ++i) {                    /* U' lower */
+            double s = x[i];
+            for (int j = 0; j < i; ++j) s -= lu[j * n + i] * x[j];
+            x[i] = s / lu[i * n + i];
+        }
+        for (int i = n - 2; i >= 0; --i) {               /* L' unit upper */
+            double s = x[i];
+            for (int j = i + 1; j < n; ++j) s -= lu[j * n + i] * x[j];
+            x[i] = s;
+        }
+    }
+}
+
+static double sum_abs(int n, const double *x)
+{
+    double s = 0.0;
+    for (int i = 0; i < n; ++i) s += fabs(x[i]);
+    return s;
+}
+
+static int index_abs_max(int n, const double *x)        /* the first, as idamax */
+{
+    int best = 0;
+    for (int i = 1; i < n; ++i)
+        if (fabs(x[i]) > fabs(x[best])) best = i;
+    return best;
+}
+
+/* LAPACK dlacn2's estimate of ||(L U)^-1||_1 (Higham's algorithm: at most five
+ * gradient steps over the vertices of the unit ball, then the alternating-sign test
+ * vector), with the same steps and tests. */
+static double inverse_norm1_estimate(int n, const double *lu)
+{
+    enum { ITMAX = 5 };
+    double x[N2MAX];
+    int sgn[N2MAX];
+    for (int i = 0; i < n; ++i) x[i] = 1.0 / n;
+    lu_apply_inverse(n, lu, 0, x);
+    if (n == 1) return fabs(x[0]);
+    double est = sum_abs(n, x);
+    for (int i = 0; i < n; ++i) {
+        x[i] = x[i] >= 0.0 ? 1.0 : -1.0;
+        sgn[i] = (int)x[i];
+    }
+    lu_apply_inverse(n, lu, 1, x);
+    int j = index_abs_max(n, x), iter = 2;
+    for (;;) {
+        for (int i = 0; i < n; ++i) x[i] = 0.0;
+        x[j] = 1.0;
+        lu_apply_inverse(n, lu, 0, x);
+        double old = est;
+        est = sum_abs(n, x);
+        int repeated = 1;
+        for (int i = 0; i < n && repeated; ++i)
+            repeated = (x[i] >= 0.0 ? 1 : -1) == sgn[i];
+        if (repeated || est <= old) break;     /* converged, or cycling */
+        for (int i = 0; i < n; ++i) {
+            x[i] = x[i] >= 0.0 ? 1.0 : -1.0;
+            sgn[i] = (int)x[i];
+        }
+        lu_apply_inverse(n, lu, 1, x);
+        int last = j;
+        j = index_abs_max(n, x);
+        if (!(x[last] != fabs(x[j]) && iter < ITMAX)) break;
+        ++iter;
+    }
+    double alt = 1.0;
+    for (int i = 0; i < n; ++i) {
+        x[i] = alt * (1.0 + (double)i / (double)(n - 1));
+        alt = -alt;
+    }
+    lu_apply_inverse(n, lu, 0, x);
+    double tail = 2.0 * (sum_abs(n, x) / (double)(3 * n));
+    return tail > est ? tail : est;
+}
+
 double qf_cond1(int n, const double *a, const double *lu, const int *piv)
 {
-    double inv[N2MAX * N2MAX];
+    (void)piv;
     for (int k = 0; k < n; ++k)
         if (lu[k * n + k] == 0.0) return INFINITY;
-    inverse_from_lu(n, lu, piv, inv);
-    return qf_norm1(n, a) * qf_norm1(n, inv);
+    double anorm = qf_norm1(n, a);
+    double ainvnm = inverse_norm1_estimate(n, lu);
+    /* dgecon: rcond = (1 / ainvnm) / anorm, 0 if either norm is 0; the caller's cond
+     * is 1 / rcond */
+    double rcond = anorm != 0.0 && ainvnm != 0.0 ? (1.0 / ainvnm) / anorm : 0.0;
+    return rcond > 0.0 ? 1.0 / rcond : INFINITY;
 }
 
 int qf_inverse(int n, const double *a, double *inv)

@@ -10,13 +10,13 @@
  * and what this file uses instead:
  *
  * - LU with partial pivoting (LAPACK dgetrf): the same algorithm, unblocked.
- * - 1-norm condition number (LAPACK dgecon, an estimate): qf_cond1 computes the
- *   EXACT 1-norm condition ||F||_1 ||F^-1||_1, the inverse taken column by column
- *   from the LU factors. For n = 16 that is 16 triangular solve pairs (~8 kflop),
- *   cheaper than it sounds, and it has no estimator heuristics to reproduce: the
- *   gate cond_1(F) <= 1e12 decides on a well-defined number. dgecon's estimate is
- *   a lower bound of it and, for matrices this small, nearly always equal to it,
- *   so the two gates agree except for F within a hair of the threshold.
+ * - 1-norm condition number (LAPACK dgecon): the same estimator, Higham's
+ *   algorithm as LAPACK's dlacn2 runs it (the same start, sign and cycling tests,
+ *   at most five iterations, the alternating-sign vector last), applied through
+ *   the LU factors; the triangular solves are plain loops (dgecon's scaled
+ *   dlatrs solves only differ from them near overflow). The estimate is a lower
+ *   bound of the exact condition number, and the gate cond_1(F) <= 1e12 decides
+ *   on the number the Python controller computes, to rounding.
  * - Lyapunov solver (dgees + dtrsyl, Bartels-Stewart): the same method. The real
  *   Schur form comes from a Householder Hessenberg reduction and the Francis
  *   double-shift QR iteration, unblocked; the quasi-triangular equation is solved
@@ -39,7 +39,8 @@ int qf_lu(int n, double *a, int *piv);
 void qf_lu_solve(int n, const double *lu, const int *piv, double *b);
 /* max_j sum_i |a_ij| */
 double qf_norm1(int n, const double *a);
-/* Exact ||a||_1 ||a^-1||_1 from a and its LU (inf if a pivot is zero). */
+/* The 1-norm condition number of a from a and its LU as dgecon estimates it:
+ * ||a||_1 times dlacn2's estimate of ||a^-1||_1 (inf if a pivot is zero). */
 double qf_cond1(int n, const double *a, const double *lu, const int *piv);
 /* inv = a^-1; returns qf_lu's info (inv undefined if non-zero). */
 int qf_inverse(int n, const double *a, double *inv);

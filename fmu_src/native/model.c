@@ -682,7 +682,7 @@ static void linearize(const qf_controller *c, const double *x, const double *u_v
     }
 }
 
-/* F = [[A, B], [C, 0]], its LU and the exact 1-norm condition; 0 if usable. */
+/* F = [[A, B], [C, 0]], its LU and its 1-norm condition estimate (dgecon's); 0 if usable. */
 static int factor_F(qf_controller *c, const double *A, const double *B, double *lu, int *piv)
 {
     double F[NF * NF];

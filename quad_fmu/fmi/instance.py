@@ -112,7 +112,7 @@ class FmuInstance:
         self._instantiated = True
         # The same loaded library, through entries without FMPy's argument types (raw).
         self._untyped = ctypes.CDLL(self.fmu.dll._name, handle=self.fmu.dll._handle)
-        self._do_step = self.raw("fmi2DoStep")
+        self._do_step = getattr(self._untyped, "fmi2DoStep")
         self._component = self.component
         self._h = ctypes.c_double(math.nan)     # the last step size, as a ctypes argument
 
@@ -223,30 +223,37 @@ class FmuInstance:
         return ctypes.c_void_p(self.fmu.component)
 
     def reader(self, names, kind: str = "Real"):
-        """A function returning the current values of ``names`` (Real or Integer) as a list."""
+        """A function returning the current values of ``names`` (Real or Integer) as a list
+        (a refusal raises FMPy's ``FMICallException``, as a :meth:`raw` call)."""
+        from fmpy.fmi1 import FMICallException
         vr = (ctypes.c_uint * len(names))(*self.vrs(names))
-        if kind == "Real":
-            buf, call = (ctypes.c_double * len(names))(), self.raw("fmi2GetReal")
-        else:
-            buf, call = (ctypes.c_int * len(names))(), self.raw("fmi2GetInteger")
+        function = "fmi2GetReal" if kind == "Real" else "fmi2GetInteger"
+        buf = (ctypes.c_double if kind == "Real" else ctypes.c_int) * len(names)
+        buf = buf()
+        call = getattr(self._untyped, function)      # the untyped entry, as in raw
         component, n = self._component, ctypes.c_size_t(len(names))
 
         def read() -> list:
             if n.value:
-                call(component, vr, n, buf)
+                status = call(component, vr, n, buf)
+                if status > FMI_WARNING:
+                    raise FMICallException(function=function, status=status)
             return buf[:]
         return read
 
     def writer(self, names):
         """A function setting the Real variables ``names`` from a sequence of values."""
+        from fmpy.fmi1 import FMICallException
         vr = (ctypes.c_uint * len(names))(*self.vrs(names))
         buf = (ctypes.c_double * len(names))()
-        call, component = self.raw("fmi2SetReal"), self._component
+        call, component = getattr(self._untyped, "fmi2SetReal"), self._component
         n = ctypes.c_size_t(len(names))
 
         def write(values) -> None:
             buf[:] = values
-            call(component, vr, n, buf)
+            status = call(component, vr, n, buf)
+            if status > FMI_WARNING:
+                raise FMICallException(function="fmi2SetReal", status=status)
         return write
 
     # -- life cycle ------------------------------------------------------------------------
@@ -272,7 +279,10 @@ class FmuInstance:
         try:
             if h != self._h.value:
                 self._h = ctypes.c_double(h)
-            self._do_step(self._component, ctypes.c_double(t), self._h, 1)
+            status = self._do_step(self._component, ctypes.c_double(t), self._h, 1)
+            if status > FMI_WARNING:
+                from fmpy.fmi1 import FMICallException
+                raise FMICallException(function="fmi2DoStep", status=status)
         except Exception as exc:
             raise self.error(exc, mark, t) from None
 
