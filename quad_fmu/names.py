@@ -76,6 +76,7 @@ REFERENCE_RATE_NAMES: tuple[str, ...] = tuple(f"{n}_dot" for n in REFERENCE_NAME
 REFERENCE_ACCEL_NAMES: tuple[str, ...] = tuple(f"{n}_ddot" for n in REFERENCE_NAMES)
 REFERENCE_RATE_UNITS: tuple[str, ...] = tuple(f"{u}/s" for u in OUTPUT_UNITS)
 REFERENCE_ACCEL_UNITS: tuple[str, ...] = tuple(f"{u}/s2" for u in OUTPUT_UNITS)
+REFERENCE_DERIVATIVE_NAMES: tuple[str, ...] = REFERENCE_RATE_NAMES + REFERENCE_ACCEL_NAMES
 
 N_STATES = len(STATE_NAMES)
 N_INPUTS = len(INPUT_NAMES)

@@ -14,14 +14,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_ACCEL_NAMES, REFERENCE_NAMES,
-                    REFERENCE_RATE_NAMES, ROTOR_NAMES, STATE_NAMES)
+from .names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_DERIVATIVE_NAMES, REFERENCE_NAMES,
+                    ROTOR_NAMES, STATE_NAMES)
 
 PLANT_OUTPUTS: tuple[str, ...] = STATE_NAMES + ROTOR_NAMES
 CONTROLLER_INPUTS: tuple[str, ...] = STATE_NAMES + REFERENCE_NAMES
 #: Controller inputs the master leaves at their start (0): the reference's derivatives,
 #: read only with the parameters feedforward and reference_derivatives true.
-CONTROLLER_OPTIONAL_INPUTS: tuple[str, ...] = REFERENCE_RATE_NAMES + REFERENCE_ACCEL_NAMES
+CONTROLLER_OPTIONAL_INPUTS: tuple[str, ...] = REFERENCE_DERIVATIVE_NAMES
 #: ``status``: the :class:`quad_fmu.controller.Status` of the step; ``held_steps``:
 #: steps so far whose control was held (singular F or failed Riccati solve).
 CONTROLLER_OUTPUTS: tuple[str, ...] = INPUT_NAMES + ROTOR_NAMES + ("status", "held_steps")

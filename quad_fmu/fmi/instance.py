@@ -23,6 +23,12 @@ import numpy as np
 from .errors import CosimError, require
 
 FMI_OK, FMI_WARNING, FMI_DISCARD, FMI_ERROR, FMI_FATAL, FMI_PENDING = range(6)
+
+
+def _refused(function: str, status: int) -> Exception:
+    """FMPy's exception for a call of ``function`` that returned ``status``."""
+    from fmpy.fmi1 import FMICallException
+    return FMICallException(function=function, status=status)
 _STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 #: Messages kept per instance (the count of all of them is ``logged``).
 _KEEP_MESSAGES = 200
@@ -208,13 +214,12 @@ class FmuInstance:
         ``ctypes.c_size_t``, reals as ``ctypes.c_double``, value references and values
         as ctypes arrays; fmi2Boolean as a Python int), which saves the argument
         conversion that is most of a call's cost next to a native FMU's work."""
-        from fmpy.fmi1 import FMICallException
         call = getattr(self._untyped, function)
 
         def checked(*args) -> None:
             status = call(*args)
             if status > FMI_WARNING:
-                raise FMICallException(function=function, status=status)
+                raise _refused(function, status)
         return checked
 
     @property
@@ -225,7 +230,6 @@ class FmuInstance:
     def reader(self, names, kind: str = "Real"):
         """A function returning the current values of ``names`` (Real or Integer) as a list
         (a refusal raises FMPy's ``FMICallException``, as a :meth:`raw` call)."""
-        from fmpy.fmi1 import FMICallException
         vr = (ctypes.c_uint * len(names))(*self.vrs(names))
         function = "fmi2GetReal" if kind == "Real" else "fmi2GetInteger"
         buf = (ctypes.c_double if kind == "Real" else ctypes.c_int) * len(names)
@@ -237,13 +241,12 @@ class FmuInstance:
             if n.value:
                 status = call(component, vr, n, buf)
                 if status > FMI_WARNING:
-                    raise FMICallException(function=function, status=status)
+                    raise _refused(function, status)
             return buf[:]
         return read
 
     def writer(self, names):
         """A function setting the Real variables ``names`` from a sequence of values."""
-        from fmpy.fmi1 import FMICallException
         vr = (ctypes.c_uint * len(names))(*self.vrs(names))
         buf = (ctypes.c_double * len(names))()
         call, component = getattr(self._untyped, "fmi2SetReal"), self._component
@@ -253,7 +256,7 @@ class FmuInstance:
             buf[:] = values
             status = call(component, vr, n, buf)
             if status > FMI_WARNING:
-                raise FMICallException(function="fmi2SetReal", status=status)
+                raise _refused("fmi2SetReal", status)
         return write
 
     # -- life cycle ------------------------------------------------------------------------
@@ -281,8 +284,7 @@ class FmuInstance:
                 self._h = ctypes.c_double(h)
             status = self._do_step(self._component, ctypes.c_double(t), self._h, 1)
             if status > FMI_WARNING:
-                from fmpy.fmi1 import FMICallException
-                raise FMICallException(function="fmi2DoStep", status=status)
+                raise _refused("fmi2DoStep", status)
         except Exception as exc:
             raise self.error(exc, mark, t) from None
 

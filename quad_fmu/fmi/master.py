@@ -37,8 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from ..closed_loop import ALGORITHMS, check_timing, run_closed_loop
-from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_ACCEL_NAMES, REFERENCE_NAMES,
-                     REFERENCE_RATE_NAMES, STATE_NAMES)
+from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_DERIVATIVE_NAMES, REFERENCE_NAMES,
+                     STATE_NAMES)
 from ..records import Recorder, result_columns, result_dtype
 from ..scenarios import Scenario, scenario as named_scenario
 from .errors import CosimError, CosimInterrupted
@@ -138,7 +138,7 @@ class _ControllerUnit:
                        for n in fmu.outputs]
         self._u = _picker([real.index(n) for n in INPUT_NAMES])
         self._write = fmu.writer(STATE_NAMES + REFERENCE_NAMES + (
-            () if derivatives is None else REFERENCE_RATE_NAMES + REFERENCE_ACCEL_NAMES))
+            () if derivatives is None else REFERENCE_DERIVATIVE_NAMES))
 
     def read(self, record: bool):
         # All Real outputs in one call every step; the Integer ones (status,
@@ -346,8 +346,8 @@ class CoSimulation:
                              f"has no inputs {', '.join(FORCE_NAMES)}")
         derivatives = None
         if sc.reference_derivatives:
-            missing = [n for n in ("reference_derivatives", *REFERENCE_RATE_NAMES,
-                                   *REFERENCE_ACCEL_NAMES) if n not in c.vars]
+            missing = [n for n in ("reference_derivatives", *REFERENCE_DERIVATIVE_NAMES)
+                       if n not in c.vars]
             if missing:
                 raise CosimError(f"{c.path}: scenario {sc.name!r} passes the reference's "
                                  f"derivatives, but the controller FMU has no variables "

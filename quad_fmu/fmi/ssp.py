@@ -355,15 +355,15 @@ def quadrotor_system(fmus: dict, scenario="vcca2015-fig3", *, algorithm: str | N
     the scenario's ``reference_derivatives`` the references' derivatives
     ``x_ref_dot .. psi_ref_ddot`` too.
     """
-    from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_ACCEL_NAMES, REFERENCE_NAMES,
-                         REFERENCE_RATE_NAMES, STATE_NAMES)
+    from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_DERIVATIVE_NAMES, REFERENCE_NAMES,
+                         STATE_NAMES)
     from ..scenarios import scenario as named_scenario
     from .master import scenario_controller_parameters, scenario_plant_parameters
 
     sc = named_scenario(scenario) if isinstance(scenario, str) else scenario
     plant_name, ctrl_name = QUADROTOR_COMPONENTS["plant"], QUADROTOR_COMPONENTS["controller"]
-    references = REFERENCE_NAMES + (REFERENCE_RATE_NAMES + REFERENCE_ACCEL_NAMES
-                                    if sc.reference_derivatives else ())
+    references = REFERENCE_NAMES + (REFERENCE_DERIVATIVE_NAMES if sc.reference_derivatives
+                                    else ())
     plant_conn, units = fmu_connectors(fmus["plant"], INPUT_NAMES + FORCE_NAMES + STATE_NAMES)
     ctrl_conn, ctrl_units = fmu_connectors(fmus["controller"],
                                            STATE_NAMES + references + INPUT_NAMES)

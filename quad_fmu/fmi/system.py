@@ -51,16 +51,13 @@ from typing import Callable
 import numpy as np
 
 from ..closed_loop import ALGORITHMS, check_timing, lost
-from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_ACCEL_NAMES, REFERENCE_NAMES,
-                     REFERENCE_RATE_NAMES, STATE_NAMES)
+from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_ACCEL_NAMES,
+                     REFERENCE_DERIVATIVE_NAMES, REFERENCE_NAMES, REFERENCE_RATE_NAMES,
+                     STATE_NAMES)
 from ..records import Recorder, result_columns, result_dtype
 from .errors import CosimError, CosimInterrupted
 from .instance import FmuInstance
 from .ssp import Component, SystemSpec, read_ssp, same_unit
-
-#: System inputs a scenario drives besides the references and forces: the references'
-#: derivatives (for a controller with reference_derivatives on).
-_DERIVATIVE_NAMES = REFERENCE_RATE_NAMES + REFERENCE_ACCEL_NAMES
 
 _ROLE_SIGNATURES = {
     # role: (inputs it must have, outputs it must have), by SSD connector
@@ -399,7 +396,7 @@ class SystemSimulation:
         plant = [u for u in self.units if roles[u.name] == "plant"]
         ctrl = [u for u in self.units if roles[u.name] == "controller"]
         self.quadrotor = (len(self.units) == 2 and len(plant) == 1 and len(ctrl) == 1
-                          and set(self.system_inputs) - set(_DERIVATIVE_NAMES)
+                          and set(self.system_inputs) - set(REFERENCE_DERIVATIVE_NAMES)
                           == set(REFERENCE_NAMES + FORCE_NAMES)
                           and all(plant[0].fmu.vars[n].type == "Real"
                                   for n in plant[0].outputs))
@@ -522,7 +519,7 @@ class SystemSimulation:
         derivatives = sc is not None and sc.ref.derivatives is not None
         from_scenario = [n for n in names if sc is not None
                          and (n in REFERENCE_NAMES + FORCE_NAMES
-                              or derivatives and n in _DERIVATIVE_NAMES)]
+                              or derivatives and n in REFERENCE_DERIVATIVE_NAMES)]
         extra = {} if inputs is None else inputs(t0)
         missing = [n for n in names if n not in from_scenario and n not in extra]
         if missing:
