@@ -240,6 +240,15 @@ VARIANTS: dict[str, dict] = {
                        "integral_gain": 1.0},
     "tuned-no-governor": {**ADDITIONS, "weights": "tuned", "governor": False},
 }
+#: One line on each variant (``quad-fmu list``).
+VARIANT_DESCRIPTIONS: dict[str, str] = {
+    "additions": "every addition (feedforward, observer, thrust floor, priority limiter, "
+                 "reference governor) with the scenario's weights",
+    "tuned": "every addition with the tuned weights (the bench's RHC tuned)",
+    "tuned-integral": "tuned, with integral action instead of the disturbance observer",
+    "tuned-no-governor": "tuned without the reference governor (commands may leave the "
+                         "rotor envelope)",
+}
 
 
 def with_variant(sc: Scenario, name: str) -> Scenario:

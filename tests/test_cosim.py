@@ -16,6 +16,7 @@ from quad_fmu.fmi.cli import main
 from quad_fmu.fmi.errors import CosimError
 from quad_fmu.fmi.master import CoSimulation, cosimulate
 from quad_fmu.metrics import tracking_metrics
+from quad_fmu.names import INPUT_NAMES, STATE_NAMES
 from quad_fmu.records import RESULT_COLUMNS
 from quad_fmu.references import Reference, reference
 from quad_fmu.scenarios import SCENARIOS, scenario
@@ -192,6 +193,47 @@ def test_cli_user_errors_are_one_line(built_fmus, tmp_path, capsys):
     assert err.count("\n") == 1 and "--delta" in err
 
 
+def test_cli_variant_and_reference_derivatives(built_fmus, native_fmus, tmp_path, capsys):
+    """--variant tuned --reference-derivatives flies the in-process run of that scenario
+    (tuned controller, closed-form reference derivatives into x_ref_dot .. psi_ref_ddot);
+    --reference-derivatives without a feedforward is refused in one line."""
+    from quad_fmu.scenarios import with_variant
+    out = tmp_path / "tuned"
+    assert main(["simulate", "--scenario", "circle", "--variant", "tuned",
+                 "--reference-derivatives", "--stop", "1", "--no-plots", "--out", str(out),
+                 "--fmu-dir", fmu_dir(built_fmus)]) == 0
+    expected = with_variant(scenario("circle"), "tuned").with_overrides(
+        stop=1.0, reference_derivatives=True).simulate()
+    differenced = with_variant(scenario("circle"), "tuned").with_overrides(stop=1.0).simulate()
+    with open(out / "results.csv") as fh:
+        rows = list(csv.reader(fh))
+    # The states and the control (the rotor speeds are square roots: near 0 they turn
+    # rounding into 1e-6).
+    for name in STATE_NAMES + INPUT_NAMES:
+        j = RESULT_COLUMNS.index(name)
+        np.testing.assert_allclose([float(r[j]) for r in rows[1:]], expected[name],
+                                   rtol=0, atol=1e-9, err_msg=name)
+    assert np.max(np.abs(expected["z"] - differenced["z"])) > 0.1
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["variant"] == "tuned" and metrics["reference_derivatives"] is True
+    ssp = tmp_path / "tuned.ssp"
+    assert main(["export-ssp", "--scenario", "circle", "--variant", "tuned",
+                 "--reference-derivatives", "--out", str(ssp),
+                 "--fmu-dir", fmu_dir(built_fmus)]) == 0
+    import zipfile
+    with zipfile.ZipFile(ssp) as zf:
+        ssd = zf.read("SystemStructure.ssd").decode()
+        ssv = " ".join(zf.read("resources/RHCController.ssv").decode().split())
+    assert 'name="psi_ref_ddot" kind="input"' in ssd
+    for name in ("feedforward", "governor", "reference_derivatives"):
+        assert f'<ssv:Parameter name="{name}"> <ssv:Boolean value="true" />' in ssv, name
+    capsys.readouterr()
+    assert main(["simulate", "--scenario", "circle", "--reference-derivatives", "--no-plots",
+                 "--out", str(tmp_path / "no"), "--fmu-dir", fmu_dir(built_fmus)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--reference-derivatives" in err and "--variant" in err
+
+
 def test_cli_info_lists_variables_with_units(built_fmus, capsys):
     assert main(["info", str(built_fmus["plant"])]) == 0
     import re
@@ -226,6 +268,9 @@ def test_cli_list_names_every_scenario(capsys):
     out = capsys.readouterr().out
     for name in SCENARIOS:
         assert name in out
+    from quad_fmu.scenarios import VARIANTS
+    for name in VARIANTS:
+        assert f"\n{name} " in out
 
 
 def test_ctrl_c_keeps_a_readable_csv_and_says_where(built_fmus, tmp_path):

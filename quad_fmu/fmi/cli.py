@@ -72,11 +72,24 @@ def cmd_build(args) -> int:
     return 0
 
 
+def _controller_options(sc, args):
+    """The scenario with the --variant and --reference-derivatives of the command line."""
+    from ..scenarios import with_variant
+    if args.variant:
+        sc = with_variant(sc, args.variant)
+    if args.reference_derivatives:
+        if not sc.feedforward:
+            raise QuadFmuError("--reference-derivatives feeds the controller's reference "
+                               "feedforward, which is off: add a --variant (tuned, ...)")
+        sc = sc.with_overrides(reference_derivatives=True)
+    return sc
+
+
 def cmd_export_ssp(args) -> int:
     require("fmpy", "fmi", "quad-fmu export-ssp")
     from ..scenarios import scenario
     from .ssp import write_quadrotor_ssp
-    sc = scenario(args.scenario)
+    sc = _controller_options(scenario(args.scenario), args)
     from .build import fmu_folder
     plant_fmu, ctrl_fmu = _ensure_fmus(Path(args.fmu_dir), args.fmus)
     out = Path(args.out) if args.out else \
@@ -112,9 +125,10 @@ def _simulate_ssp(args) -> int:
     from ..scenarios import scenario
     from .errors import CosimError
     from .system import SystemSimulation
-    if args.model or args.fault:
-        raise QuadFmuError("--model and --fault change the FMUs' parameters or the master; "
-                           "with --ssp the parameters are the SSP's (export another SSP)")
+    if args.model or args.fault or args.variant or args.reference_derivatives:
+        raise QuadFmuError("--model, --fault, --variant and --reference-derivatives change "
+                           "the FMUs' parameters or the master; with --ssp the parameters "
+                           "are the SSP's (export another SSP)")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     csv_path = out / "results.csv"
@@ -152,14 +166,17 @@ def _simulate_ssp(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from ..scenarios import FAULTS, SCENARIOS
-    width = max(len(n) for n in (*SCENARIOS, *FAULTS))
+    from ..scenarios import FAULTS, SCENARIOS, VARIANT_DESCRIPTIONS
+    width = max(len(n) for n in (*SCENARIOS, *FAULTS, *VARIANT_DESCRIPTIONS))
     print(f"{'scenario':<{width}}  model  delta   stop  description")
     for s in SCENARIOS.values():
         print(f"{s.name:<{width}}  {s.model:<5}  {s.delta:<5g}  {s.stop:>4g}  {s.description}")
     print(f"\n{'fault (--fault)':<{width}}  description")
     for name, fault in FAULTS.items():
         print(f"{name:<{width}}  {fault.description}")
+    print(f"\n{'variant (--variant)':<{width}}  description")
+    for name, text in VARIANT_DESCRIPTIONS.items():
+        print(f"{name:<{width}}  {text}")
     return 0
 
 
@@ -196,7 +213,8 @@ def cmd_variables(args) -> int:
     return 0
 
 
-def _summary(result: np.ndarray, sc, run, fmus: str | None = None) -> dict:
+def _summary(result: np.ndarray, sc, run, fmus: str | None = None,
+             variant: str | None = None) -> dict:
     from ..controller import Status
     from ..metrics import envelope_violations, tracking_metrics
     m = tracking_metrics(result, sc.ref.steps, stop=sc.stop)
@@ -218,6 +236,8 @@ def _summary(result: np.ndarray, sc, run, fmus: str | None = None) -> dict:
         "load_time_s": run.load_time,
         "real_time_factor": run.real_time_factor,
         **({} if fmus is None else {"fmus": fmus}),
+        **({} if variant is None else {"variant": variant,
+                                       "reference_derivatives": sc.reference_derivatives}),
     }
 
 
@@ -249,6 +269,7 @@ def cmd_simulate(args) -> int:
         raise QuadFmuError("--replace needs --ssp")
     sc = scenario(args.scenario or "vcca2015-fig3").with_overrides(model=args.model, delta=args.delta,
                                                 stop=args.stop, algorithm=args.algorithm)
+    sc = _controller_options(sc, args)
     for fault in args.fault:
         sc = with_fault(sc, fault)
     out = Path(args.out)
@@ -260,9 +281,10 @@ def cmd_simulate(args) -> int:
                          record_every=args.record_every)
     except CosimError as exc:            # CosimInterrupted too
         return _run_failed(exc, csv_path)
-    summary = _summary(run.result, sc, run, args.fmus)
+    summary = _summary(run.result, sc, run, args.fmus, args.variant)
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
-    title = f"{sc.name}: {sc.model}, delta = {sc.delta:g} s, {run.algorithm}"
+    title = (f"{sc.name}{'' if args.variant is None else ' (' + args.variant + ')'}: "
+             f"{sc.model}, delta = {sc.delta:g} s, {run.algorithm}")
     if not args.no_plots:
         plot_outputs(run.result, out / "outputs.png", title)
         plot_inputs(run.result, out / "inputs.png", title)
@@ -328,6 +350,17 @@ def cmd_bench(args) -> int:
     return 0
 
 
+def _add_controller_options(p) -> None:
+    from ..scenarios import VARIANTS
+    p.add_argument("--variant", choices=list(VARIANTS), help="the controller's additions "
+                   "beyond the paper: tuned = every addition with the tuned weights (the "
+                   "bench's RHC tuned); see `quad-fmu list`")
+    p.add_argument("--reference-derivatives", action="store_true", help="with a variant's "
+                   "feedforward: pass the reference's velocity and acceleration in closed "
+                   "form to the controller FMU's inputs x_ref_dot .. psi_ref_ddot instead "
+                   "of differencing the samples")
+
+
 def make_parser() -> argparse.ArgumentParser:
     from ..closed_loop import ALGORITHMS
     from ..linear_models import MODELS
@@ -353,6 +386,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop", type=_positive, help="duration [s]")
     p.add_argument("--fault", action="append", default=[], metavar="NAME",
                    help="switch a fault on (repeatable; see `quad-fmu list`)")
+    _add_controller_options(p)
     p.add_argument("--record-every", type=_count, default=1, metavar="N",
                    help="record every N-th communication point")
     p.add_argument("--out", default="out", help="folder for results (default: out)")
@@ -369,6 +403,7 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="vcca2015-fig3", help="see `quad-fmu list`")
     p.add_argument("--algorithm", choices=list(ALGORITHMS), help="master algorithm of the "
                    "annotation (default: the scenario's)")
+    _add_controller_options(p)
     p.add_argument("--out", help="the .ssp to write (default: QuadrotorRHC-NAME.ssp beside "
                    "the FMUs)")
     p.add_argument("--fmu-dir", default="build", help="the build folder of the FMUs (built "
