@@ -77,10 +77,32 @@ def test_a_spec_is_parsed_into_grid_and_random_dimensions_with_stable_run_ids():
     ({"controller": {"values": ["RHC", "HoverLQR"]}}, {}, "in process only"),
     ({"model": {"values": ["BL3"]}}, {}, "BL3"),
     ({"q": {"values": [1.0], "scale": True}}, {}, "scale"),
+    ({"variant": {"values": ["none", "fast"]}}, {}, "fast"),
+    ({"variant": {"values": ["none", "tuned"]}, "r2": {"values": [1.0, 10.0]}}, {},
+     "'r2': the variant 'tuned' flies its tuned weights"),
 ])
 def test_a_bad_spec_is_refused_naming_the_culprit(parameters, sweep, culprit):
     with pytest.raises(SweepSpecError, match=culprit.replace(">", ".")):
         _spec(parameters, **sweep)
+
+
+def test_a_variant_dimension_flies_each_variant(tmp_path):
+    """variant = none / tuned on circle: each row is the in-process run of the paper's
+    controller or of the tuned one, and the tuned one tracks better."""
+    from quad_fmu.metrics import tracking_metrics
+    from quad_fmu.scenarios import with_variant
+    spec = parse_spec({"sweep": {"scenario": "circle", "stop": 2.0, "in_process": True,
+                                 "metrics": ["rmse"]},
+                       "parameters": {"variant": {"values": ["none", "tuned"]}}})
+    outcome = run_sweep(spec, tmp_path / "out", workers=0)
+    assert outcome.errors == 0
+    rows = {r["variant"]: r for r in read_results(tmp_path / "out").to_pylist()}
+    for name, sc in (("none", scenario("circle")),
+                     ("tuned", with_variant(scenario("circle"), "tuned"))):
+        m = tracking_metrics(sc.with_overrides(stop=2.0).simulate(), stop=2.0)
+        for out in ("x", "y", "z", "psi"):
+            assert rows[name][f"rmse.{out}"] == pytest.approx(m.rmse[out], rel=1e-12)
+    assert rows["tuned"]["rmse.x"] < rows["none"]["rmse.x"]
 
 
 def test_a_refused_spec_starts_no_run(tmp_path, capsys):

@@ -40,7 +40,7 @@ from ..closed_loop import ALGORITHMS
 from ..errors import QuadFmuError
 from ..linear_models import MODELS
 from ..names import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
-from ..scenarios import FAULTS, SCENARIOS, Scenario, with_fault
+from ..scenarios import FAULTS, SCENARIOS, VARIANTS, Scenario, with_fault, with_variant
 
 
 class SweepSpecError(QuadFmuError, ValueError):
@@ -94,6 +94,9 @@ def _parameters() -> dict[str, ParamInfo]:
                            choices=("none",) + tuple(FAULTS))
     p["controller"] = ParamInfo("the controller flown (in process only)",
                                 choices=CONTROLLER_KINDS, in_process_only=True)
+    p["variant"] = ParamInfo("the RHC's additions beyond the paper (a variant of quad-fmu "
+                             "list), or none: the paper's controller",
+                             choices=("none",) + tuple(VARIANTS))
     return p
 
 
@@ -201,6 +204,8 @@ class SweepSpec:
     def scenario_for(self, values: dict) -> tuple[Scenario, str]:
         """The scenario of a run and the controller it flies."""
         sc = self.base
+        if values.get("variant", "none") != "none":
+            sc = with_variant(sc, values["variant"])
         fields_ = {k: values[k] for k in ("model", "algorithm", "delta", "rotor_limits",
                                           "tau_motor") if k in values}
         if fields_:
@@ -440,6 +445,13 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
         raise SweepSpecError("a parameter is given twice (under two names)")
     if samples is not None and not any(d.kind == "random" for d in dims):
         raise SweepSpecError("[sweep] samples is given but no parameter is random")
+    tuned = [v for d in dims if d.name == "variant" for v in d.values
+             if VARIANTS.get(v, {}).get("weights") == "tuned"]
+    weights = [d.name for d in dims if d.name in ("q", "r") + Q_NAMES + R_NAMES]
+    if tuned and weights:
+        raise SweepSpecError(f"parameter {weights[0]!r}: the variant {tuned[0]!r} flies its "
+                             f"tuned weights, not Q and R: sweep the weights with variant "
+                             f"none or additions")
     ip = sw.get("in_process", False) if in_process is None else in_process
     if not isinstance(ip, bool):
         raise SweepSpecError(f"[sweep] in_process must be true or false, got {ip!r}")
