@@ -167,7 +167,8 @@ def _simulate_ssp(args) -> int:
 
 def cmd_list(args) -> int:
     from ..scenarios import FAULTS, SCENARIOS, VARIANT_DESCRIPTIONS
-    width = max(len(n) for n in (*SCENARIOS, *FAULTS, *VARIANT_DESCRIPTIONS))
+    width = max(len(n) for n in (*SCENARIOS, *FAULTS, *VARIANT_DESCRIPTIONS,
+                                 "variant (--variant)"))
     print(f"{'scenario':<{width}}  model  delta   stop  description")
     for s in SCENARIOS.values():
         print(f"{s.name:<{width}}  {s.model:<5}  {s.delta:<5g}  {s.stop:>4g}  {s.description}")
