@@ -53,12 +53,17 @@ def to_structured(rows: list[tuple], columns=RESULT_COLUMNS) -> np.ndarray:
 
 
 class Recorder:
-    """Rows into a preallocated structured array, and optionally into a CSV as they come.
+    """Rows into a preallocated array, and optionally into a CSV as they come.
+
+    The rows are kept as float64 (every column of :func:`result_dtype` is a float,
+    an int32 or a bool, each exact in a float64) and become a structured array of
+    ``dtype`` in :meth:`result`. Assigning a row of a plain 2-D float array is the
+    cheaper per-row operation, and the master records a row every period.
 
     Parameters
     ----------
     dtype : numpy dtype
-        The result's columns (:func:`result_dtype`).
+        The result's columns (:func:`result_dtype`): numeric fields only.
     capacity : int
         Rows to preallocate (the array grows if more come).
     csv_path : path, optional
@@ -69,7 +74,10 @@ class Recorder:
     def __init__(self, dtype: np.dtype, capacity: int, csv_path=None,
                  flush_every: int = 200) -> None:
         self.dtype = np.dtype(dtype)
-        self.data = np.zeros(max(int(capacity), 1), dtype=self.dtype)
+        names = self.dtype.names or ()
+        if not names or any(self.dtype[c].kind not in "fiub" for c in names):
+            raise ValueError(f"a result needs numeric named columns, got {self.dtype}")
+        self._rows = np.zeros((max(int(capacity), 1), len(names)))
         self.n = 0
         self.csv_path = None if csv_path is None else Path(csv_path)
         self._flush_every = flush_every
@@ -81,9 +89,9 @@ class Recorder:
             self._writer.writerow(self.dtype.names)
 
     def add(self, row: tuple) -> None:
-        if self.n == len(self.data):
-            self.data = np.concatenate((self.data, np.zeros(len(self.data), self.dtype)))
-        self.data[self.n] = row
+        if self.n == len(self._rows):
+            self._rows = np.concatenate((self._rows, np.zeros_like(self._rows)))
+        self._rows[self.n] = row
         self.n += 1
         if self._file is not None:
             self._writer.writerow([repr(v) if isinstance(v, float) else v for v in row])
@@ -91,8 +99,12 @@ class Recorder:
                 self._file.flush()
 
     def result(self) -> np.ndarray:
-        """The rows so far (a copy)."""
-        return self.data[: self.n].copy()
+        """The rows so far, as a structured array of ``dtype`` (a copy)."""
+        out = np.empty(self.n, dtype=self.dtype)
+        rows = self._rows[: self.n]
+        for j, name in enumerate(self.dtype.names):
+            out[name] = rows[:, j]
+        return out
 
     def close(self) -> np.ndarray:
         """Close the CSV (if any) and return the rows."""
