@@ -83,9 +83,7 @@ def lost(x, r, abort_distance: float) -> bool:
     # overflows otherwise only with a value beyond 1e307, a state as lost as that.
     if not math.isfinite(sum(values)):
         return True
-    distance = math.dist((values[_X], values[_Y], values[_Z]),
-                         (float(r[0]), float(r[1]), float(r[2])))
-    return distance > abort_distance
+    return math.dist((values[_X], values[_Y], values[_Z]), r[:3]) > abort_distance
 
 
 def _floats(values) -> list:
