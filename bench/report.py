@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 from .tracking import position_rmse
 
@@ -20,11 +21,33 @@ def _num(v, digits: int = 3) -> str:
     return f"{v:.{digits}g}"
 
 
-def _spread(s: dict, unit: str = "", digits: int = 3) -> tuple[str, str]:
-    """('median', 'min – max (n = N)') of a :func:`bench.timing.spread` dict."""
+def _num_vs(v, target, digits: int = 3) -> str:
+    """:func:`_num` of a value compared with ``target``, with the digits it takes not to
+    print as the target when it differs from it (249.8 against 250 is not "250")."""
+    shown = _num(v, digits)
+    if not isinstance(v, float) or not isinstance(target, (int, float)) or v == target:
+        return shown
+    while digits < 8 and shown == _num(float(target), digits):
+        digits += 1
+        shown = _num(v, digits)
+    return shown
+
+
+def _target_value(text: str):
+    """The number of a target written as '<= 0.12', '>= 250x', '< 0.317 (PID)'; else None."""
+    m = re.match(r"\s*[<>]=?\s*([-+0-9.eE]+)", text or "")
+    try:
+        return float(m.group(1)) if m else None
+    except ValueError:
+        return None
+
+
+def _spread(s: dict, unit: str = "", digits: int = 3, target=None) -> tuple[str, str]:
+    """('median', 'min – max (n = N)') of a :func:`bench.timing.spread` dict; the median
+    with the digits it takes to differ from ``target`` (:func:`_num_vs`)."""
     if not s or not s.get("n"):
         return "—", "—"
-    return (f"{_num(s['median'], digits)}{unit}",
+    return (f"{_num_vs(s['median'], target, digits)}{unit}",
             f"{_num(s['min'], digits)} – {_num(s['max'], digits)} (IQR {_num(s['q1'], digits)}"
             f" – {_num(s['q3'], digits)}, n = {s['n']})")
 
@@ -43,13 +66,13 @@ def speed_summary(speed: dict) -> list[str]:
     rows = []
     step = speed.get("controller_step")
     if step:
-        med, spr = _spread(step["speedup_vs_naive"], "x")
+        med, spr = _spread(step["speedup_vs_naive"], "x", target=step["target"])
         rows.append(["1", "controller step BL1: naive / project (per step)", med, spr,
                      f">= {step['target']:g}x", _met(step["met"])])
     tuned = speed.get("tuned_step")
     if tuned:
         for name, v in tuned["scenarios"].items():
-            med, spr = _spread(v["median_step_us"]["tuned"], " us")
+            med, spr = _spread(v["median_step_us"]["tuned"], " us", target=tuned["target"])
             paper = v["median_step_us"]["paper"]["median"]
             rows.append(["1", f"controller step, every addition on (tuned), `{name}` "
                          f"(the paper's: {paper:.0f} us, same run)", med, spr,
@@ -65,12 +88,14 @@ def speed_summary(speed: dict) -> list[str]:
                      f"{_num(acc['worst_riccati_residual_schur'])}", "one run", "report", "—"])
     fmu = speed.get("fmu")
     if fmu and "error" not in fmu and "not_done" not in fmu:
-        med, spr = _spread(fmu["real_time_factor"], "x")
+        med, spr = _spread(fmu["real_time_factor"], "x",
+                           target=fmu["target_real_time_factor"])
         rows.append(["2", "FMU closed loop: real-time factor", med, spr,
                      f">= {fmu['target_real_time_factor']:g}x", _met(fmu["met_real_time_factor"])])
         rows.append(["2", "FMU loading (extract, instantiate both), excluded above",
                      f"{_num(fmu['load_time_s'])} s", "once", "report", "—"])
-        med, spr = _spread(fmu["fmu_over_in_process"], "x")
+        med, spr = _spread(fmu["fmu_over_in_process"], "x",
+                           target=fmu["target_overhead_ratio"])
         rows.append(["3", "FMU run / in-process run (wall time)", med, spr,
                      f"<= {fmu['target_overhead_ratio']:g}x", _met(fmu["met_overhead"])])
     elif fmu:
@@ -79,18 +104,20 @@ def speed_summary(speed: dict) -> list[str]:
     nat = speed.get("native")
     if nat and "error" not in nat:
         rt, step = nat["real_time_factor"], nat["controller_step_us"]
-        med, spr = _spread(step["native"], " us")
+        med, spr = _spread(step["native"], " us", target=nat["targets"]["native_step_us"])
         rows.append(["6", "controller step of the native FMU (setReal + doStep)", med, spr,
                      f"<= {nat['targets']['native_step_us']:g} us",
                      _met(nat["met"]["native_step_us"])])
         med, spr = _spread(step["python"], " us")
         rows.append(["6", "controller step of the pythonfmu FMU (setReal + doStep)", med, spr,
                      "report", "—"])
-        med, spr = _spread(rt["native"], "x")
+        med, spr = _spread(rt["native"], "x",
+                           target=nat["targets"]["native_real_time_factor"])
         rows.append(["6", "closed loop through the native FMUs (FMPy master): real-time "
                      "factor", med, spr, f">= {nat['targets']['native_real_time_factor']:g}x",
                      _met(nat["met"]["native_real_time_factor"])])
-        med, spr = _spread(rt["python"], "x")
+        med, spr = _spread(rt["python"], "x",
+                           target=nat["targets"]["python_real_time_factor"])
         rows.append(["6", "closed loop through the pythonfmu FMUs, same master and run",
                      med, spr, f">= {nat['targets']['python_real_time_factor']:g}x",
                      _met(nat["met"]["python_real_time_factor"])])
@@ -105,7 +132,7 @@ def speed_summary(speed: dict) -> list[str]:
         rows.append(["6", "native FMUs", "not done", nat.get("error", ""), "", "—"])
     cl = speed.get("closed_loop")
     if cl:
-        med, spr = _spread(cl["speedup"], "x")
+        med, spr = _spread(cl["speedup"], "x", target=cl["target_speedup"])
         rows.append(["4", "closed loop: naive (naive step + solve_ivp) / project, per step",
                      med, spr, f">= {cl['target_speedup']:g}x", _met(cl["met_speedup"])])
         e = cl["project_vs_reference"]
@@ -246,7 +273,7 @@ def quality_table(quality: dict) -> list[str]:
              "| target | measured | wanted | verdict | note |", "|---|---|---|---|---|"]
     for r in quality["rows"]:
         v = r["value"]
-        shown = f"{v:d}" if isinstance(v, int) else _num(v)
+        shown = f"{v:d}" if isinstance(v, int) else _num_vs(v, _target_value(r["target"]))
         lines.append(f"| {r['name']} | {shown} | {r['target']} | {_met(r['met'])} | "
                      f"{r.get('note', '')} |")
     return lines

@@ -159,6 +159,24 @@ def test_report_marks_missing_fmu_parts_as_not_done():
     assert "| `hover` |" in text
 
 
+def test_a_figure_that_misses_its_target_never_prints_as_the_target():
+    # 249.8x against >= 250x printed as "250x ... NOT met" reads as a contradiction
+    assert report._num_vs(249.806, 250.0) == "249.8"
+    assert report._num_vs(250.2, 250.0) == "250.2"
+    assert report._num_vs(0.119526, 0.12) == "0.1195"
+    assert report._num_vs(250.0, 250.0) == "250"           # equal: no extra digits
+    assert report._num_vs(0.397, 0.28) == "0.397"           # already distinct
+    assert report._target_value("< 0.317 (PID)") == 0.317
+    assert report._target_value(">= 250x") == 250.0
+    assert report._target_value("within 5 %") is None
+    spread = {"median": 249.806, "min": 247.0, "max": 251.1, "q1": 249.1, "q3": 250.3, "n": 5}
+    assert report._spread(spread, "x", target=250.0)[0] == "249.8x"
+    row = {"name": "figure8: position RMSE [m]", "value": 0.119526, "target": "<= 0.12",
+           "met": True}
+    assert "| figure8: position RMSE [m] | 0.1195 | <= 0.12 |" in "\n".join(
+        report.quality_table({"rows": [row]}))
+
+
 def test_quality_summary_judges_the_tuned_cells_against_the_targets():
     # Hand-made cells: position RMSE sqrt(x^2 + y^2 + z^2) of (0.06, 0.08, 0) = 0.1.
     def cell(x, y, z, outside=0, after=0, steady=0.001):
