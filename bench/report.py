@@ -116,6 +116,15 @@ def speed_summary(speed: dict) -> list[str]:
         rows.append(["6", "closed loop through the native FMUs (FMPy master): real-time "
                      "factor", med, spr, f">= {nat['targets']['native_real_time_factor']:g}x",
                      _met(nat["met"]["native_real_time_factor"])])
+        split = nat.get("native_period_split_us")
+        if split:
+            rows.append(["6", "native path, a period: controller + plant (setReal + doStep "
+                         "each, measured apart on a replay) + the master (its Python and "
+                         "other FMI calls: the native path's FMI overhead)",
+                         f"{split['period']:.1f} us",
+                         f"{split['controller']:.1f} + {split['plant']:.1f} + "
+                         f"{split['master']:.1f} us (master "
+                         f"{100 * split['master'] / split['period']:.0f} %)", "report", "—"])
         med, spr = _spread(rt["python"], "x",
                            target=nat["targets"]["python_real_time_factor"])
         rows.append(["6", "closed loop through the pythonfmu FMUs, same master and run",

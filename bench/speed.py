@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 from quad_fmu.controller import RecedingHorizonController
-from quad_fmu.names import REFERENCE_NAMES, STATE_NAMES
+from quad_fmu.names import INPUT_NAMES, REFERENCE_NAMES, STATE_NAMES
 from quad_fmu.scenarios import SCENARIOS, Scenario, with_variant
 
 from .naive import NaiveRHC, ivp_closed_loop, state_matrix
@@ -403,6 +403,44 @@ def controller_fmu_step(controller_fmu, scenario: str = SCENARIO, steps: int | N
     return {"scenario": scenario, "steps": len(inputs), "us": spread(per_step)}
 
 
+def plant_fmu_step(plant_fmu, scenario: str = SCENARIO, steps: int | None = None,
+                   repeats: int = 3) -> dict:
+    """Time of the plant FMU's step alone: the commands of the in-process run replayed
+    into ``fmi2SetReal`` + ``fmi2DoStep`` (both timed), median over each replay, per
+    step [us]. Row k's command is what the plant gets over [t_k, t_k+1), so the replay
+    flies the recorded run; ``states`` is its largest difference from it."""
+    from quad_fmu.fmi.instance import FmuInstance
+    from quad_fmu.fmi.master import scenario_plant_parameters
+
+    sc = _scenario(scenario)
+    result = sc.simulate()
+    U = np.column_stack([result[n] for n in INPUT_NAMES])[:-1]
+    X = np.column_stack([result[n] for n in STATE_NAMES])
+    if steps is not None:
+        U, X = U[:steps], X[:steps + 1]
+    commands = [list(u) for u in U]
+    per_step, worst = [], 0.0
+    with FmuInstance(plant_fmu, instance_name="timed") as fmu:
+        write = fmu.writer(INPUT_NAMES)
+        read = fmu.reader(STATE_NAMES)
+        do_step, component = fmu.raw("fmi2DoStep"), fmu.component
+        h = ctypes.c_double(sc.delta)
+        for _ in range(repeats):
+            fmu.initialize(0.0, scenario_plant_parameters(sc))
+            times = np.empty(len(commands))
+            states = np.empty((len(commands), X.shape[1]))
+            for k, values in enumerate(commands):
+                start = time.perf_counter()
+                write(values)
+                do_step(component, ctypes.c_double(k * sc.delta), h, 1)
+                times[k] = time.perf_counter() - start
+                states[k] = read()
+            per_step.append(float(np.median(times)) * 1e6)
+            worst = max(worst, float(np.abs(states - X[1:]).max()))
+    return {"scenario": scenario, "steps": len(commands), "us": spread(per_step),
+            "states": worst}
+
+
 def fmu_kinds_speed(native: tuple, python: tuple, repeats: int = 5,
                     scenario: str = SCENARIO) -> dict:
     """The closed loop through the native FMUs, through the pythonfmu FMUs (the same
@@ -436,10 +474,17 @@ def fmu_kinds_speed(native: tuple, python: tuple, repeats: int = 5,
     step_native = controller_fmu_step(native[1], scenario, repeats=3)
     step_python = controller_fmu_step(python[1], scenario, repeats=3)
     out["controller_step_us"] = {"native": step_native["us"], "python": step_python["us"]}
-    # The master's own cost a period, native path: wall time a period minus the two
-    # doSteps' share (controller measured above; the plant's doStep is a few us).
+    # The native path's FMI overhead: a period's wall time minus the two units'
+    # setReal + doStep, each measured apart on a replay of the same run; what is left
+    # is the master's Python and its other FMI calls (reads, the Integer status).
+    plant_native = plant_fmu_step(native[0], scenario, repeats=3)
     period_us = 1e6 * sc.delta / out["real_time_factor"]["native"]["median"]
     out["native_period_us"] = period_us
+    ctrl_us, plant_us = step_native["us"]["median"], plant_native["us"]["median"]
+    out["native_period_split_us"] = {
+        "period": period_us, "controller": ctrl_us, "plant": plant_us,
+        "master": period_us - ctrl_us - plant_us,
+        "plant_replay_state_difference": plant_native["states"]}
     out["targets"] = {k: TARGETS[k] for k in ("native_step_us", "native_real_time_factor",
                                               "python_real_time_factor")}
     out["met"] = {

@@ -406,3 +406,17 @@ def test_c_host_runs_the_win64_binaries_under_wine(native_fmus, tmp_path):
     print(proc.stdout)
     assert proc.returncode == 0, proc.stdout + proc.stderr[-4000:]
     assert "all checks passed" in proc.stdout
+
+
+def test_bench_replays_fly_the_recorded_run(native_fmus):
+    # The bench splits a native period into the controller's and the plant's setReal +
+    # doStep, each timed on a replay of the same run. The plant's replay must be that
+    # run: row k's command held over [t_k, t_k+1) gives the next recorded state.
+    from bench.speed import controller_fmu_step, plant_fmu_step
+
+    plant = plant_fmu_step(native_fmus["plant"], "vcca2015-fig3", steps=400, repeats=1)
+    assert plant["steps"] == 400
+    assert plant["states"] <= 1e-12
+    assert plant["us"]["median"] > 0.0
+    ctrl = controller_fmu_step(native_fmus["controller"], "vcca2015-fig3", steps=50, repeats=1)
+    assert ctrl["steps"] == 50 and ctrl["us"]["median"] > 0.0
