@@ -19,7 +19,9 @@ and:
    With rotor_limits = true u itself is clipped to what such rotors produce.
 
 Timing: doStep(t, h) samples the inputs as set at t; after the step the outputs
-are the new control, held until the next step. Before the first step they are
+are the new control, held until the next step. The paper's controller takes any
+h; the feedforward's differences, the observer and integral action assume
+h = delta, and with one of them on a step of another size is refused. Before the first step they are
 the hover input u = (m g, 0, 0, 0). A master that steps plant and controller in
 parallel (Jacobi) gives the paper's one-period computation delay (its Fig. 2);
 one that steps the controller first and passes its output to the plant within
@@ -56,6 +58,7 @@ class RHCController(SlaveBase):
         return build_controller(values)
 
     def step(self, controller: RecedingHorizonController, values, t: float, h: float) -> None:
+        controller.check_step_size(h, differences=not values["reference_derivatives"])
         if values["reference_derivatives"]:
             controller.step([values[n] for n in STATE_NAMES],
                             [values[n] for n in REFERENCE_NAMES],

@@ -140,7 +140,9 @@ PLANT_VARIABLES: tuple[Var, ...] = (
 #: paper's behaviour (all off).
 ADDITION_VARIABLES: tuple[Var, ...] = (
     Var("delta", "parameter", unit="s", start=0.01, min=0.0,
-        description="sampling period the additions below assume (the communication step)"),
+        description="sampling period that the feedforward's differences, the observer "
+                    "and integral action assume: with one of them on, a doStep of another "
+                    "size is refused"),
     Var("feedforward", "parameter", type="Boolean", start=False,
         description="reference feedforward: the steady state follows the reference's "
                     "velocity and acceleration (backward differences of the sampled "

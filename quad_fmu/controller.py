@@ -43,7 +43,7 @@ from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 from .checks import finite_vector, weight_matrix
 from .dynamics import hover_input
 from .rotor_map import clipped_rotor_speeds, desaturate, rotor_speeds_from_u, u_from_rotor_speeds
-from .errors import ParameterError
+from .errors import InputError, ParameterError
 from .governor import closed_loop_transition, largest_fraction, predict_rotor_squares
 from .linear_models import MODELS, bl1, output_matrix
 from .names import N_INPUTS, N_OUTPUTS, N_STATES, OUTPUT_STATES, REFERENCE_NAMES, STATE_NAMES
@@ -116,6 +116,10 @@ RATE_ROWS = np.array((S.x_dot, S.y_dot, S.z_dot, S.phi_dot, S.theta_dot, S.psi_d
 #: The same rows as a slice (every second state from x_dot): a view, cheaper to index.
 _RATE_SLICE = slice(S.x_dot, None, 2)
 assert (np.arange(N_STATES)[_RATE_SLICE] == RATE_ROWS).all()
+#: Relative difference of a step size from delta that :meth:`RecedingHorizonController.
+#: check_step_size` accepts (a host's t_(k+1) - t_k is delta to rounding).
+PERIOD_TOLERANCE = 1e-6
+
 #: The rates of the outputs x, y, z, psi: where x_dot_des holds the reference's
 #: acceleration (its velocity goes in the output rows).
 OUTPUT_RATE_ROWS = np.array((S.x_dot, S.y_dot, S.z_dot, S.psi_dot))
@@ -296,6 +300,27 @@ class RecedingHorizonController:
         """True if some addition beyond the paper is on."""
         return bool(self.feedforward or self.observer_gain > 0 or self.integral_gain > 0
                     or self.thrust_floor > 0 or self.governor)
+
+    def period_users(self, differences: bool = True) -> tuple[str, ...]:
+        """The additions switched on that take the steps to come every ``delta``
+        seconds: the feedforward's backward differences (``differences``: the
+        reference's derivatives are not passed to :meth:`step`), the observer's
+        one-step prediction, integral action. The paper's controller and the other
+        additions do not depend on the period."""
+        users = (("feedforward", self.feedforward and differences),
+                 ("observer_gain", self.observer_gain > 0.0),
+                 ("integral_gain", self.integral_gain > 0.0))
+        return tuple(name for name, on in users if on)
+
+    def check_step_size(self, h: float, differences: bool = True) -> None:
+        """Raise InputError if steps of h seconds break what :meth:`period_users`
+        assume: h must equal ``delta`` (to a relative 1e-6) where one is on."""
+        users = self.period_users(differences)
+        if users and not abs(h - self.delta) <= PERIOD_TOLERANCE * self.delta:
+            raise InputError(
+                f"communication step size {h!r} s differs from delta = {self.delta!r} s, "
+                f"the sampling period that {', '.join(users)} assume; set the parameter "
+                "delta to the communication step")
 
     @property
     def last(self) -> ControlStep:

@@ -486,3 +486,25 @@ def test_tuned_variant_through_every_fault(base):
         if m.diverged:
             lost.add(name)
     assert lost == (set() if base == "hover" else {"motor-lag", "weak-rotor"})
+
+
+def test_only_the_period_dependent_additions_tie_the_step_size_to_delta():
+    from quad_fmu.errors import InputError
+
+    def rhc(**kw):
+        return RecedingHorizonController(VCCA2015, delta=0.01, **kw)
+
+    assert rhc().period_users() == ()
+    assert rhc(governor=True, thrust_floor=0.2, limiter=True).period_users() == ()
+    assert rhc(feedforward=True).period_users() == ("feedforward",)
+    assert rhc(feedforward=True).period_users(differences=False) == ()
+    assert rhc(observer_gain=0.1, integral_gain=0.2).period_users() == (
+        "observer_gain", "integral_gain")
+    rhc().check_step_size(0.001)                  # the paper's controller: any step
+    c = rhc(observer_gain=0.1)
+    c.check_step_size(0.01)
+    c.check_step_size(0.01 * (1 + 9e-7))          # a host's t_(k+1) - t_k
+    for h in (0.01 * (1 + 2e-6), 0.005, 0.0, 0.02):
+        with pytest.raises(InputError, match=r"differs from delta = 0\.01 s, the sampling "
+                                             r"period that observer_gain assume"):
+            c.check_step_size(h)

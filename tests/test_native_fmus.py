@@ -420,3 +420,55 @@ def test_bench_replays_fly_the_recorded_run(native_fmus):
     assert plant["us"]["median"] > 0.0
     ctrl = controller_fmu_step(native_fmus["controller"], "vcca2015-fig3", steps=50, repeats=1)
     assert ctrl["steps"] == 50 and ctrl["us"]["median"] > 0.0
+
+
+@pytest.mark.parametrize("kind", ["native", "python"])
+@pytest.mark.parametrize("parameters,users", [
+    ({"observer_gain": 0.1}, "observer_gain"),
+    ({"feedforward": True}, "feedforward"),
+    ({"integral_gain": 0.5, "observer_gain": 0.1}, "observer_gain, integral_gain"),
+])
+def test_a_step_size_other_than_delta_is_refused_where_an_addition_assumes_it(
+        native_fmus, built_fmus, kind, parameters, users):
+    path = (native_fmus if kind == "native" else built_fmus)["controller"]
+    x = [0.1, 0.0, -0.2, 0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    with FmuInstance(path, role="controller") as fmu, \
+            FmuInstance(path, role="controller", instance_name="untouched") as twin:
+        for unit in (fmu, twin):
+            unit.initialize(0.0, parameters)
+            unit.set_reals(STATE_NAMES, x)
+            unit.set(z_ref=1.0)
+            unit.step(0.0, 0.01)
+        before = fmu.get(["u1", "u2", "u3", "u4"])
+        for h in (0.001, 0.02, 0.01 * (1 + 1e-5)):
+            mark = fmu.logged
+            with pytest.raises(Exception):
+                fmu.step(0.01, h)
+            message = fmu.messages_since(mark)
+            assert "differs from delta = 0.01 s" in message and f"that {users} assume" \
+                in message, message
+            assert np.array_equal(fmu.get(["u1", "u2", "u3", "u4"]), before)
+        for unit in (fmu, twin):          # a step of delta (to rounding) goes on
+            unit.step(0.01, 0.01 * (1 + 1e-9))
+            unit.step(0.02, 0.01)
+        # The refused calls changed nothing: the same control as an instance without them.
+        assert np.array_equal(fmu.get(["u1", "u2", "u3", "u4"]),
+                              twin.get(["u1", "u2", "u3", "u4"]))
+
+
+@pytest.mark.parametrize("kind", ["native", "python"])
+@pytest.mark.parametrize("parameters,h", [
+    ({}, 0.001), ({}, 0.0137),                                   # the paper's: any h
+    ({"observer_gain": 0.1, "delta": 0.001}, 0.001),            # delta set to the step
+    ({"feedforward": True, "reference_derivatives": True}, 0.02),   # no differences
+    ({"governor": True, "thrust_floor": 0.2}, 0.005),           # not period dependent
+])
+def test_steps_that_suit_the_additions_are_taken(native_fmus, built_fmus, kind, parameters,
+                                                  h):
+    path = (native_fmus if kind == "native" else built_fmus)["controller"]
+    with FmuInstance(path, role="controller") as fmu:
+        fmu.initialize(0.0, parameters)
+        fmu.set(z_ref=1.0)
+        for k in range(3):
+            fmu.step(k * h, h)
+        assert fmu.get(["u1"])[0] > 0.0 and not fmu.errors()

@@ -323,9 +323,10 @@ static int step(qf_state *s, double h, char *msg, size_t size)
 {
     double x[QF_NX], y_ref[QF_NY] = {s->values[VR_x_ref], s->values[VR_y_ref],
                                      s->values[VR_z_ref], s->values[VR_psi_ref]};
-    (void)h; (void)msg; (void)size;
+    int differences = s->values[VR_reference_derivatives] == 0.0;
+    if (qf_check_step_size(&s->core.add, h, differences, msg, size) != 0) return -1;
     for (int i = 0; i < QF_NX; ++i) x[i] = s->values[STATE_VR[i]];
-    if (s->values[VR_reference_derivatives] != 0.0) {
+    if (!differences) {
         double rate[QF_NY], accel[QF_NY];
         for (int i = 0; i < QF_NY; ++i) {
             rate[i] = s->values[RATE_VR[i]];

@@ -387,6 +387,26 @@ void qf_additions_defaults(qf_additions *a)
     a->governor_points = 20;
 }
 
+int qf_check_step_size(const qf_additions *a, double h, int differences, char *msg,
+                       size_t size)
+{
+    const char *users[3];
+    int n = 0;
+    if (a->feedforward && differences) users[n++] = "feedforward";
+    if (a->observer_gain > 0.0) users[n++] = "observer_gain";
+    if (a->integral_gain > 0.0) users[n++] = "integral_gain";
+    if (n == 0 || fabs(h - a->delta) <= QF_PERIOD_TOLERANCE * a->delta) return 0;
+    char list[64] = "";
+    for (int i = 0; i < n; ++i) {
+        if (i) strcat(list, ", ");
+        strcat(list, users[i]);
+    }
+    snprintf(msg, size, "communication step size %.17g s differs from delta = %.17g s, the "
+             "sampling period that %s assume; set the parameter delta to the communication "
+             "step", h, a->delta, list);
+    return -1;
+}
+
 int qf_additions_check(const qf_additions *a, char *msg, size_t size)
 {
     const char *names[2] = {"delta", "governor_horizon"};

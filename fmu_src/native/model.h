@@ -124,6 +124,12 @@ void qf_additions_defaults(qf_additions *a);
 int qf_additions_check(const qf_additions *a, char *msg, size_t size);
 /* True if some addition changing the step is on (RecedingHorizonController.additions). */
 int qf_additions_on(const qf_additions *a);
+/* RecedingHorizonController.check_step_size: 0 if steps of h seconds suit the additions
+ * on (differences: the feedforward differences the reference), else -1 with the same
+ * message. */
+#define QF_PERIOD_TOLERANCE 1e-6
+int qf_check_step_size(const qf_additions *a, double h, int differences, char *msg,
+                       size_t size);
 
 /* quad_fmu.rotor_map.desaturate: the priority limiter. Minv_num is M^-1 by LU (as
  * np.linalg.inv), w_max the four limits; u_out producible by rotors in [0, w_max]. */
