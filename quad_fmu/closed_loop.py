@@ -121,6 +121,9 @@ def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
     if floats is None:
         def floats(t: float) -> list:
             return _floats(reference(t))
+    # The units' calls bound once: the loop runs them every period.
+    plant_read, plant_set_inputs, plant_step = plant.read, plant.set_inputs, plant.step
+    controller_read, controller_step = controller.read, controller.step
     k = 0
     for k in range(n + 1):
         if interrupted is not None and interrupted():
@@ -128,19 +131,19 @@ def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
         t = t0 + k * delta
         r = floats(t)
         f = no_force if force is None else _floats(force(t))
-        x, plant_outputs = plant.read()
+        x, plant_outputs = plant_read()
         stop_now = lost(x, r, abort_distance)
         y = x if measure is None or stop_now else measure(t, np.asarray(x, dtype=float))
         if gauss_seidel and k < n and not stop_now:
-            controller.step(t, delta, y, r)
+            controller_step(t, delta, y, r)
         recorded = stop_now or k % record_every == 0 or k == n
-        u, controller_outputs = controller.read(recorded)
+        u, controller_outputs = controller_read(recorded)
         if recorded:
             record((t, *plant_outputs, *r, *f, *controller_outputs))
         if stop_now or k == n:
             break
-        plant.set_inputs(u, f)
+        plant_set_inputs(u, f)
         if not gauss_seidel:
-            controller.step(t, delta, y, r)
-        plant.step(t, delta)
+            controller_step(t, delta, y, r)
+        plant_step(t, delta)
     return k

@@ -163,7 +163,10 @@ class FmuInstance:
         return "; ".join(own or new) or "no log message"
 
     def error(self, exc: Exception, mark: int, t: float | None = None) -> CosimError:
-        """A CosimError for a failed call: FMU, call, status, time and log messages."""
+        """A CosimError for a failed call: FMU, call, status, time and log messages (a
+        CosimError already made, as :meth:`reader` and :meth:`writer` raise, as it is)."""
+        if isinstance(exc, CosimError):
+            return exc
         what = str(exc).rstrip(".")
         if hasattr(exc, "function") and hasattr(exc, "status"):
             label = _STATUS_LABELS[exc.status] if 0 <= exc.status < 6 else exc.status
@@ -228,8 +231,8 @@ class FmuInstance:
         return ctypes.c_void_p(self.fmu.component)
 
     def reader(self, names, kind: str = "Real"):
-        """A function returning the current values of ``names`` (Real or Integer) as a list
-        (a refusal raises FMPy's ``FMICallException``, as a :meth:`raw` call)."""
+        """A function returning the current values of ``names`` (Real or Integer) as a list,
+        for the per-step path; a refusal raises the CosimError of :meth:`error`."""
         vr = (ctypes.c_uint * len(names))(*self.vrs(names))
         function = "fmi2GetReal" if kind == "Real" else "fmi2GetInteger"
         buf = (ctypes.c_double if kind == "Real" else ctypes.c_int) * len(names)
@@ -242,24 +245,31 @@ class FmuInstance:
 
         def read() -> list:
             if n.value:
+                mark = self.logged
                 status = call(component, vr, n, buf)
                 if status > FMI_WARNING:
-                    raise _refused(function, status)
+                    raise self.error(_refused(function, status), mark)
             return view.tolist()
         return read
 
     def writer(self, names):
-        """A function setting the Real variables ``names`` from a sequence of values."""
+        """A function ``write(values, t=None)`` setting the Real variables ``names`` from a
+        sequence of values, for the per-step path; a value that is not a number or a
+        refusal raises the CosimError of :meth:`error` (at t, if given)."""
         vr = (ctypes.c_uint * len(names))(*self.vrs(names))
         buf = (ctypes.c_double * len(names))()
         call, component = getattr(self._untyped, "fmi2SetReal"), self._component
         n = ctypes.c_size_t(len(names))
 
-        def write(values) -> None:
-            buf[:] = values
+        def write(values, t: float | None = None) -> None:
+            mark = self.logged
+            try:
+                buf[:] = values
+            except Exception as exc:
+                raise self.error(exc, mark, t) from None
             status = call(component, vr, n, buf)
             if status > FMI_WARNING:
-                raise _refused("fmi2SetReal", status)
+                raise self.error(_refused("fmi2SetReal", status), mark, t)
         return write
 
     # -- life cycle ------------------------------------------------------------------------

@@ -82,90 +82,98 @@ def scenario_controller_parameters(sc: Scenario, algorithm: str | None = None) -
     return values
 
 
-def _picker(indices: list[int]):
-    """A function taking the entries ``indices`` of a list: a slice where they are
-    consecutive (the variable table's order), else an index list."""
+def _part(indices: list[int]):
+    """The entries ``indices`` of a list as a slice where they are consecutive (the
+    variable table's order), else None."""
     first = indices[0] if indices else 0
     if indices == list(range(first, first + len(indices))):
-        part = slice(first, first + len(indices))
+        return slice(first, first + len(indices))
+    return None
+
+
+def _picker(indices: list[int]):
+    """A function taking the entries ``indices`` of a list (a slice where it can)."""
+    part = _part(indices)
+    if part is not None:
         return lambda values: values[part]
     return lambda values: [values[i] for i in indices]
 
 
 class _PlantUnit:
-    """The plant FMU as a unit of the closed loop (:class:`quad_fmu.closed_loop.PlantUnit`)."""
+    """The plant FMU as a unit of the closed loop (:class:`quad_fmu.closed_loop.PlantUnit`).
+
+    Its methods are closures over the FMU instance's per-step calls, which raise the
+    CosimError naming the FMU, the call and its log message themselves: the master
+    calls them every period, and a frame less a call is a measurable part of a
+    native FMU's period."""
 
     def __init__(self, fmu: FmuInstance, with_force: bool) -> None:
         self.fmu = fmu
-        self._read = fmu.reader(fmu.outputs)
-        self._state = _picker([fmu.outputs.index(n) for n in STATE_NAMES])
-        self._write = fmu.writer(INPUT_NAMES + (FORCE_NAMES if with_force else ()))
-        self._with_force = with_force
+        read = fmu.reader(fmu.outputs)
+        state = _part([fmu.outputs.index(n) for n in STATE_NAMES])
+        if state is not None:
+            def read_outputs():
+                y = read()
+                return y[state], y
+        else:
+            pick = _picker([fmu.outputs.index(n) for n in STATE_NAMES])
 
-    def read(self):
-        mark = self.fmu.logged
-        try:
-            y = self._read()
-        except Exception as exc:
-            raise self.fmu.error(exc, mark) from None
-        return self._state(y), y
-
-    def set_inputs(self, u, force) -> None:
-        mark = self.fmu.logged
-        try:
-            self._write([*u, *force] if self._with_force else u)
-        except Exception as exc:
-            raise self.fmu.error(exc, mark) from None
-
-    def step(self, t: float, h: float) -> None:
-        self.fmu.checked_step(t, h)
+            def read_outputs():
+                y = read()
+                return pick(y), y
+        self.read = read_outputs
+        write = fmu.writer(INPUT_NAMES + (FORCE_NAMES if with_force else ()))
+        if with_force:
+            def set_inputs(u, force) -> None:
+                write([*u, *force])
+        else:
+            def set_inputs(u, force) -> None:
+                write(u)
+        self.set_inputs = set_inputs
+        self.step = fmu.checked_step
 
 
 class _ControllerUnit:
-    """The controller FMU as a unit of the closed loop."""
+    """The controller FMU as a unit of the closed loop (closures, as :class:`_PlantUnit`)."""
 
     def __init__(self, fmu: FmuInstance, derivatives=None) -> None:
         self.fmu = fmu
         self.derivatives = derivatives       # t -> (rate, accel) for x_ref_dot .. psi_ref_ddot
         real = [n for n in fmu.outputs if fmu.vars[n].type == "Real"]
         integer = [n for n in fmu.outputs if fmu.vars[n].type != "Real"]
-        self._read_real = fmu.reader(real)
-        self._read_integer = fmu.reader(integer, "Integer")
-        # The outputs in the FMU's order: the Real ones then the Integer ones when the
-        # variable table lists them so, else picked one by one.
-        self._in_order = list(fmu.outputs) == real + integer
-        self._order = [(0, real.index(n)) if n in real else (1, integer.index(n))
-                       for n in fmu.outputs]
-        self._u = _picker([real.index(n) for n in INPUT_NAMES])
-        self._write = fmu.writer(STATE_NAMES + REFERENCE_NAMES + (
+        read_real = fmu.reader(real)
+        read_integer = fmu.reader(integer, "Integer")
+        pick_u = _picker([real.index(n) for n in INPUT_NAMES])
+        if list(fmu.outputs) == real + integer:
+            # All Real outputs in one call every step; the Integer ones (status,
+            # held_steps) only for a recorded row.
+            def read(record: bool):
+                values = read_real()
+                return pick_u(values), (values + read_integer() if record else None)
+        else:                                # the outputs in the FMU's order, one by one
+            order = [(0, real.index(n)) if n in real else (1, integer.index(n))
+                     for n in fmu.outputs]
+
+            def read(record: bool):
+                values = read_real()
+                if not record:
+                    return pick_u(values), None
+                both = (values, read_integer())
+                return pick_u(values), [both[kind][i] for kind, i in order]
+        self.read = read
+        write = fmu.writer(STATE_NAMES + REFERENCE_NAMES + (
             () if derivatives is None else REFERENCE_DERIVATIVE_NAMES))
-
-    def read(self, record: bool):
-        # All Real outputs in one call every step; the Integer ones (status,
-        # held_steps) only for a recorded row.
-        mark = self.fmu.logged
-        try:
-            real = self._read_real()
-            if not record:
-                return self._u(real), None
-            values = (real, self._read_integer())
-        except Exception as exc:
-            raise self.fmu.error(exc, mark) from None
-        if self._in_order:
-            return self._u(real), real + values[1]
-        return self._u(real), [values[kind][i] for kind, i in self._order]
-
-    def step(self, t: float, h: float, x, y_ref) -> None:
-        mark = self.fmu.logged
-        try:
-            if self.derivatives is None:
-                self._write([*x, *y_ref])
-            else:
-                rate, accel = self.derivatives(t)
-                self._write([*x, *y_ref, *rate, *accel])
-        except Exception as exc:
-            raise self.fmu.error(exc, mark, t) from None
-        self.fmu.checked_step(t, h)
+        checked_step = fmu.checked_step
+        if derivatives is None:
+            def step(t: float, h: float, x, y_ref) -> None:
+                write([*x, *y_ref], t)
+                checked_step(t, h)
+        else:
+            def step(t: float, h: float, x, y_ref) -> None:
+                rate, accel = derivatives(t)
+                write([*x, *y_ref, *rate, *accel], t)
+                checked_step(t, h)
+        self.step = step
 
 
 @dataclass
