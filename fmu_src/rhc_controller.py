@@ -19,13 +19,14 @@ and:
    With rotor_limits = true u itself is clipped to what such rotors produce.
 
 Timing: doStep(t, h) samples the inputs as set at t; after the step the outputs
-are the new control, held until the next step. The paper's controller takes any
-h; the feedforward's differences, the observer and integral action assume
-h = delta, and with one of them on a step of another size is refused. Before the first step they are
-the hover input u = (m g, 0, 0, 0). A master that steps plant and controller in
-parallel (Jacobi) gives the paper's one-period computation delay (its Fig. 2);
-one that steps the controller first and passes its output to the plant within
-the same step (Gauss-Seidel) models an instantaneous controller.
+are the new control, held until the next step. Before the first step they are
+the hover input u = (m g, 0, 0, 0). The paper's controller takes any h; the
+feedforward's differences, the observer and integral action assume h = delta,
+and with one of them on a step of another size is refused. A master that steps
+plant and controller in parallel (Jacobi) gives the paper's one-period
+computation delay (its Fig. 2); one that steps the controller first and passes
+its output to the plant within the same step (Gauss-Seidel) models an
+instantaneous controller.
 
 With feedforward and reference_derivatives true, the inputs x_ref_dot ..
 psi_ref_dot and x_ref_ddot .. psi_ref_ddot are the reference's velocity and
