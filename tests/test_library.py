@@ -532,3 +532,30 @@ def test_a_copy_with_another_vehicle_gets_that_vehicles_rotor_limit():
     assert step.status is Status.OK
     assert step.u[0] == pytest.approx(4.59108, rel=1e-9)
     np.testing.assert_allclose(step.w, 620.61, rtol=1e-4)
+
+
+def test_recorder_keeps_every_column_type_exactly_and_grows(tmp_path):
+    import csv
+
+    from quad_fmu.records import Recorder, result_dtype
+
+    dtype = result_dtype(("time", "x", "status", "held", "flag"),
+                         integer_columns=("status", "held"), boolean_columns=("flag",))
+    rows = [(0.1 * k, (-1) ** k * math.pi * 10.0 ** (50 * k - 150), k % 4, 2 ** 31 - 1 - k,
+             k % 3 == 0) for k in range(7)]
+    rows.append((0.7, math.nan, 0, -2 ** 31, True))
+    rows.append((0.8, 5e-324, -1, 0, False))
+    rec = Recorder(dtype, 2, tmp_path / "r.csv", flush_every=3)     # grows twice
+    for row in rows:
+        rec.add(row)
+    out = rec.close()
+    expected = np.array(rows, dtype=dtype)               # numpy's own conversion
+    assert out.dtype == dtype and len(out) == len(rows)
+    for name in dtype.names:
+        assert np.array_equal(out[name], expected[name], equal_nan=True), name
+    with open(tmp_path / "r.csv") as f:
+        lines = list(csv.reader(f))
+    assert lines[0] == list(dtype.names) and len(lines) == len(rows) + 1
+    assert float(lines[2][1]) == rows[1][1]               # repr: every digit kept
+    with pytest.raises(ValueError, match="numeric named columns"):
+        Recorder(np.dtype([("name", "U8")]), 4)
