@@ -82,19 +82,12 @@ def scenario_controller_parameters(sc: Scenario, algorithm: str | None = None) -
     return values
 
 
-def _part(indices: list[int]):
-    """The entries ``indices`` of a list as a slice where they are consecutive (the
-    variable table's order), else None."""
+def _picker(indices: list[int]):
+    """A function taking the entries ``indices`` of a list: a slice where they are
+    consecutive (the variable table's order), else an index list."""
     first = indices[0] if indices else 0
     if indices == list(range(first, first + len(indices))):
-        return slice(first, first + len(indices))
-    return None
-
-
-def _picker(indices: list[int]):
-    """A function taking the entries ``indices`` of a list (a slice where it can)."""
-    part = _part(indices)
-    if part is not None:
+        part = slice(first, first + len(indices))
         return lambda values: values[part]
     return lambda values: [values[i] for i in indices]
 
@@ -110,17 +103,11 @@ class _PlantUnit:
     def __init__(self, fmu: FmuInstance, with_force: bool) -> None:
         self.fmu = fmu
         read = fmu.reader(fmu.outputs)
-        state = _part([fmu.outputs.index(n) for n in STATE_NAMES])
-        if state is not None:
-            def read_outputs():
-                y = read()
-                return y[state], y
-        else:
-            pick = _picker([fmu.outputs.index(n) for n in STATE_NAMES])
+        state = _picker([fmu.outputs.index(n) for n in STATE_NAMES])
 
-            def read_outputs():
-                y = read()
-                return pick(y), y
+        def read_outputs():
+            y = read()
+            return state(y), y
         self.read = read_outputs
         write = fmu.writer(INPUT_NAMES + (FORCE_NAMES if with_force else ()))
         if with_force:
@@ -138,7 +125,6 @@ class _ControllerUnit:
 
     def __init__(self, fmu: FmuInstance, derivatives=None) -> None:
         self.fmu = fmu
-        self.derivatives = derivatives       # t -> (rate, accel) for x_ref_dot .. psi_ref_ddot
         real = [n for n in fmu.outputs if fmu.vars[n].type == "Real"]
         integer = [n for n in fmu.outputs if fmu.vars[n].type != "Real"]
         read_real = fmu.reader(real)
