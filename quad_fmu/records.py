@@ -75,8 +75,12 @@ class Recorder:
                  flush_every: int = 200) -> None:
         self.dtype = np.dtype(dtype)
         names = self.dtype.names or ()
-        if not names or any(self.dtype[c].kind not in "fiub" for c in names):
-            raise ValueError(f"a result needs numeric named columns, got {self.dtype}")
+        exact = [(f.kind == "f" and f.itemsize <= 8) or f.kind == "b"
+                 or (f.kind in "iu" and f.itemsize <= 4)
+                 for f in (self.dtype[c] for c in names)]
+        if not names or not all(exact):
+            raise ValueError("a result needs named float, int32 or bool columns (each exact "
+                             f"in a float64), got {self.dtype}")
         self._rows = np.zeros((max(int(capacity), 1), len(names)))
         self.n = 0
         self.csv_path = None if csv_path is None else Path(csv_path)

@@ -557,5 +557,6 @@ def test_recorder_keeps_every_column_type_exactly_and_grows(tmp_path):
         lines = list(csv.reader(f))
     assert lines[0] == list(dtype.names) and len(lines) == len(rows) + 1
     assert float(lines[2][1]) == rows[1][1]               # repr: every digit kept
-    with pytest.raises(ValueError, match="numeric named columns"):
-        Recorder(np.dtype([("name", "U8")]), 4)
+    for bad in (np.dtype([("name", "U8")]), np.dtype([("count", np.int64)])):
+        with pytest.raises(ValueError, match="named float, int32 or bool columns"):
+            Recorder(bad, 4)
