@@ -60,11 +60,10 @@ class QuadrotorPlant(SlaveBase):
 
     def step(self, plant: Plant, values, t: float, h: float) -> None:
         plant.set_input([values[n] for n in INPUT_NAMES], [values[n] for n in FORCE_NAMES])
-        at_start = bool((plant.x == plant.x0).all())
         try:
             plant.advance(h)
-        except InputError as exc:
-            if not (at_start and plant.x0.any()):
+        except InputError as exc:        # a refused step leaves the state as it was
+            if not (plant.x0.any() and (plant.x == plant.x0).all()):
                 raise
             # Still at the initial state: name the parameters that set its largest entries.
             largest = sorted(zip(START_NAMES, plant.x0.tolist()), key=lambda nv: -abs(nv[1]))

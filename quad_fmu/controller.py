@@ -40,7 +40,7 @@ from enum import IntEnum
 import numpy as np
 from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 
-from .checks import finite_vector, weight_matrix
+from .checks import all_finite, finite_vector, weight_matrix
 from .dynamics import hover_input
 from .rotor_map import clipped_rotor_speeds, desaturate, rotor_speeds_from_u, u_from_rotor_speeds
 from .errors import InputError, ParameterError
@@ -400,16 +400,16 @@ class RecedingHorizonController:
         np.negative(e, out=rhs[:N_STATES])
         rhs[N_STATES:] = y_ref
         steady, _ = dgetrs(lu, piv, rhs)
-        if not np.isfinite(steady).all():      # e overflowed: no usable steady state
+        if not all_finite(steady):      # e overflowed: no usable steady state
             d.singular_F += 1
             return self._hold(Status.SINGULAR_F_HELD)
         x_s, u_s = steady[:N_STATES], steady[N_STATES:]
         sol = self._solve_riccati(A, B)
         if sol is None:
             return self._hold(Status.RICCATI_FAILED_HELD)
-        u = u_s - sol.K @ (x - x_s)
-        step = self._limited_step(u) if np.isfinite(u).all() else None
-        if step is None or not np.isfinite(step.w).all():   # overflowed far from hover
+        u = u_s - sol.K.dot(x - x_s)      # ndarray.dot: @, called faster
+        step = self._limited_step(u) if all_finite(u) else None
+        if step is None or not all_finite(step.w):   # overflowed far from hover
             d.riccati_failed += 1
             return self._hold(Status.RICCATI_FAILED_HELD)
         if step.status is Status.SATURATED:
@@ -465,7 +465,7 @@ class RecedingHorizonController:
             rhs[:N_STATES] = top
             rhs[N_STATES:] = target
             steady, _ = dgetrs(lu, piv, rhs)
-        if not np.isfinite(steady).all():
+        if not all_finite(steady):
             d.singular_F += 1
             return self._hold(Status.SINGULAR_F_HELD)
         sol = self._solve_riccati(A, B)
@@ -483,9 +483,9 @@ class RecedingHorizonController:
             self.r_c = r_c + kappa * gap
             steady = steady + kappa * change[:, 0]
         x_s, u_s = steady[:N_STATES], steady[N_STATES:]
-        u = u_s - K @ (x - x_s)
-        step = self._limited_step(u) if np.isfinite(u).all() else None
-        if step is None or not np.isfinite(step.w).all():
+        u = u_s - K.dot(x - x_s)
+        step = self._limited_step(u) if all_finite(u) else None
+        if step is None or not all_finite(step.w):
             d.riccati_failed += 1
             return self._hold(Status.RICCATI_FAILED_HELD)
         if step.status is Status.SATURATED:
@@ -493,8 +493,8 @@ class RecedingHorizonController:
         if self.observer_gain > 0.0:
             # x_hat_(k+1): this model over delta with the control the plant gets.
             u_applied = u_prev if self.computation_delay else step.u
-            fx = A @ x + B @ u_applied + e
-            self._prediction = x + self.delta * fx + (0.5 * self.delta ** 2) * (A @ fx)
+            fx = A.dot(x) + B.dot(u_applied) + e
+            self._prediction = x + self.delta * fx + (0.5 * self.delta ** 2) * A.dot(fx)
         self._last = step
         return step
 
@@ -532,7 +532,7 @@ class RecedingHorizonController:
 
     def _limited_step(self, u: np.ndarray) -> ControlStep:
         """:func:`limited_step` for this controller, with its rotor map and limits at hand."""
-        w, saturated = clipped_rotor_speeds(self._M_inv @ u, self._top)
+        w, saturated = clipped_rotor_speeds(self._M_inv.dot(u), self._top)
         if saturated and self.rotor_limits:        # the limits change u
             return limited_step(u, self.params, self._w_max, True, self.limiter)
         return ControlStep(u, w, Status.SATURATED if saturated else Status.OK)

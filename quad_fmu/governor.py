@@ -45,13 +45,11 @@ def largest_fraction(a: np.ndarray, b: np.ndarray, top) -> float:
     b = np.asarray(b, dtype=float)
     room = np.where(b > 0.0, top - a, a)          # distance to the bound b moves toward
     speed = np.abs(b)
-    moving = speed > 0.0
-    if (moving & (room < 0.0)).any():             # already outside, and moving further out
+    # room / speed where b moves the prediction, inf where it does not.
+    ratio = np.divide(room, speed, out=np.full(room.shape, np.inf), where=speed > 0.0)
+    if (ratio < 0.0).any():                       # already outside, and moving further out
         return 0.0
-    if not moving.any():
-        return 1.0
-    kappa = float((room[moving] / speed[moving]).min())
-    return min(max(kappa, 0.0), 1.0)
+    return min(max(float(ratio.min()), 0.0), 1.0)
 
 
 @lru_cache(maxsize=8)
@@ -114,8 +112,8 @@ def predict_rotor_squares(Phi: np.ndarray, K: np.ndarray, M_inv: np.ndarray,
     Z[:, 0] = z0
     Z[:, 1:] = X
     W = S.dot(Z)                                   # (4 (n+1), 1+m)
-    a = (M_inv @ u_s0)[None, :] - W[:, 0].reshape(n + 1, 4)
-    b = (M_inv @ U).T[:, None, :] + W[:, 1:].T.reshape(-1, n + 1, 4)
+    a = M_inv.dot(u_s0)[None, :] - W[:, 0].reshape(n + 1, 4)
+    b = M_inv.dot(U).T[:, None, :] + W[:, 1:].T.reshape(-1, n + 1, 4)
     return a, b
 
 

@@ -129,7 +129,7 @@ def bl1(x: np.ndarray, u: np.ndarray, p: VehicleParams, *, literal: bool = False
     if literal:
         e = np.zeros(N_STATES)
     else:
-        e = f(x, u, p) - A @ x - B @ u
+        e = f(x, u, p) - A.dot(x) - B.dot(u)   # ndarray.dot: the products of @, called faster
     return LinearModel(A, B, e)
 
 

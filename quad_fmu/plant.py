@@ -20,7 +20,7 @@ import numpy as np
 
 from .checks import finite_vector
 from .dynamics import hover_input, rates
-from .rotor_map import mixer, rotor_squares
+from .rotor_map import mixer, rotor_squares_map
 from .errors import InputError, ParameterError
 from .names import FORCE_NAMES, INPUT_NAMES, N_INPUTS, N_STATES, STATE_NAMES
 from .params import VCCA2015, VehicleParams
@@ -58,6 +58,9 @@ class Actuator:
         self.tau_motor = float(tau_motor)
         self.w_max = w_max_arr
         self._M = mixer(params)
+        self._M_inv = rotor_squares_map(params)
+        # Below this |u_i|, M^-1 u cannot overflow (no floating-point warning to silence).
+        self._no_overflow = 1e300 / (N_INPUTS * float(np.abs(self._M_inv).max()))
         self.reset()
 
     def reset(self, u: np.ndarray | None = None) -> None:
@@ -71,10 +74,17 @@ class Actuator:
         """Rotor speeds for u: clipped to [0, w_max] with rotor limits, else to >= 0.
         A finite u whose w^2 overflows gives infinite speeds (the ideal actuator's
         step then refuses it), without a warning."""
-        with np.errstate(over="ignore", invalid="ignore"):
-            w2 = rotor_squares(u, self.params)
-        top = np.square(self.w_max) if self.rotor_limits else np.inf
-        return np.sqrt(np.clip(w2, 0.0, top))
+        u = np.asarray(u, dtype=float)
+        if max(map(abs, u.tolist())) <= self._no_overflow:
+            w2 = self._M_inv.dot(u).tolist()   # ndarray.dot: the product of @, called faster
+        else:
+            with np.errstate(over="ignore", invalid="ignore"):
+                w2 = self._M_inv.dot(u).tolist()
+        # Plain floats for four values (the plant does this every step); nan stays nan.
+        if self.rotor_limits:
+            return np.array([math.sqrt(min(max(v, 0.0), top * top))
+                             for v, top in zip(w2, self.w_max.tolist())])
+        return np.array([math.sqrt(max(v, 0.0)) for v in w2])
 
     def command(self, u: np.ndarray) -> None:
         """Hold a new command from now on."""

@@ -10,6 +10,7 @@ produced by real rotors and is clipped (:func:`rotor_speeds_from_u`).
 """
 from __future__ import annotations
 
+import math
 from functools import lru_cache
 
 import numpy as np
@@ -48,6 +49,11 @@ def _rotor_maps(p: VehicleParams) -> tuple[np.ndarray, np.ndarray]:
 def mixer(p: VehicleParams) -> np.ndarray:
     """The 4x4 matrix M of eq. 4 with u = M w^2 (w the rotor speeds [rad/s]); read-only."""
     return _rotor_maps(p)[0]
+
+
+def rotor_squares_map(p: VehicleParams) -> np.ndarray:
+    """The 4x4 inverse M^-1 of :func:`mixer`, with w^2 = M^-1 u; read-only."""
+    return _rotor_maps(p)[1]
 
 
 def u_from_rotor_speeds(w: np.ndarray, p: VehicleParams) -> np.ndarray:
@@ -90,10 +96,12 @@ def clipped_rotor_speeds(w2: np.ndarray, top: np.ndarray) -> tuple[np.ndarray, b
     """Rotor speeds for squared speeds w2 clipped to [0, top] (top = w_max^2, (4,)),
     and whether any was outside by more than :data:`ENVELOPE_TOLERANCE`
     (:func:`rotor_speeds_from_u`)."""
-    clipped = np.clip(w2, 0.0, top)
-    tol = ENVELOPE_TOLERANCE * top
-    saturated = not bool(((w2 >= -tol) & (w2 <= top + tol)).all())    # nan: saturated
-    return np.sqrt(clipped), saturated
+    # Plain floats: four values, where NumPy's per-call cost would be most of the work
+    # (the controller calls this every step).
+    w2, top = w2.tolist(), top.tolist()
+    saturated = not all(-ENVELOPE_TOLERANCE * hi <= v <= hi + ENVELOPE_TOLERANCE * hi
+                        for v, hi in zip(w2, top))                      # nan: saturated
+    return np.array([math.sqrt(min(max(v, 0.0), hi)) for v, hi in zip(w2, top)]), saturated
 
 
 def priority_scales(base, tilt, yaw, top) -> tuple[float, float]:
