@@ -1,6 +1,7 @@
 """Unit tier: the quad_fmu library on its own (no FMI)."""
 import dataclasses
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -9,6 +10,7 @@ from hypothesis import given, settings, strategies as st
 from quad_fmu import (HoverLQR, InputError, ParameterError, RecedingHorizonController, Status,
                       VCCA2015, LUUKKONEN2011, VehicleParams, f, hover_input, reference,
                       rotor_speeds_from_u, simulate, tracking_metrics, u_from_rotor_speeds)
+from quad_fmu.checks import all_finite
 from quad_fmu.dynamics import hover_state
 from quad_fmu.rotor_map import mixer, rotor_squares
 from quad_fmu.linear_models import MODELS, bl1, bl2, output_matrix, sdc
@@ -120,6 +122,35 @@ def test_a_command_on_the_envelope_is_saturated_only_beyond_rounding():
     assert saturated
     _, saturated = rotor_speeds_from_u(np.array([math.nan, 0.0, 0.0, 0.0]), P)
     assert saturated
+
+
+def test_all_finite_agrees_with_numpy_where_the_sum_overflows_or_cancels():
+    """The fast test sums the entries: finite entries whose sum overflows are still
+    finite, inf - inf is not, and a NaN anywhere is not."""
+    cases = ([1.0, 2.0], [1e308, 1e308], [-1e308, -1e308, 1e308], [math.inf, -math.inf],
+             [0.0, math.nan], [math.nan, 1e308], [1.0, math.inf], [-math.inf], [],
+             [5e-324, -0.0])
+    for values in cases:
+        v = np.array(values, dtype=float)
+        assert all_finite(v) is bool(np.isfinite(v).all()), values
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(allow_nan=True, allow_infinity=True), min_size=4, max_size=4),
+       st.booleans())
+def test_actuator_rotor_speeds_are_the_clipped_square_roots(u, limits):
+    """The actuator's speeds for any command, against NumPy's clip and sqrt of M^-1 u
+    (without a floating-point warning, also where M^-1 u overflows)."""
+    act = Actuator(P, rotor_limits=limits, w_max=P.max_rotor_speed * np.array([1, 0.9, 1, 0.8]))
+    u = np.array(u)
+    with np.errstate(all="ignore"):
+        w2 = rotor_squares(u, P)
+        top = np.square(act.w_max) if limits else np.inf
+        expected = np.sqrt(np.clip(w2, 0.0, top))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        act.command(u)
+    np.testing.assert_array_equal(act.w, expected)
 
 
 # --- linear models --------------------------------------------------------------------
