@@ -42,14 +42,14 @@ from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 
 from .checks import all_finite, finite_vector, weight_matrix
 from .dynamics import hover_input
-from .rotor_map import clipped_rotor_speeds, desaturate, rotor_speeds_from_u, u_from_rotor_speeds
+from .rotor_map import (clipped_rotor_speeds, desaturate, rotor_speeds_from_u, rotor_squares_map,
+                        u_from_rotor_speeds)
 from .errors import InputError, ParameterError
 from .governor import closed_loop_transition, largest_fraction, predict_rotor_squares
 from .linear_models import MODELS, bl1, output_matrix
 from .names import N_INPUTS, N_OUTPUTS, N_STATES, OUTPUT_STATES, REFERENCE_NAMES, STATE_NAMES
 from .names import State as S
 from .reference_rates import DEFAULT_STEP_THRESHOLD, ReferenceDifferentiator
-from .rotor_map import _rotor_maps
 from .params import VCCA2015, VehicleParams
 from .riccati import RiccatiError, RiccatiSolver
 
@@ -279,7 +279,7 @@ class RecedingHorizonController:
         if int(self.governor_points) < 1:
             raise ParameterError("governor_points must be >= 1")
         self._differentiator = ReferenceDifferentiator(self.delta, self.step_threshold)
-        self._M_inv = _rotor_maps(self.params)[1]
+        self._M_inv = rotor_squares_map(self.params)
         self._top = np.square(self._w_max) * np.ones(N_INPUTS)
         self.reset()
 

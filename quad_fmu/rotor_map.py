@@ -64,7 +64,7 @@ def u_from_rotor_speeds(w: np.ndarray, p: VehicleParams) -> np.ndarray:
 
 def rotor_squares(u: np.ndarray, p: VehicleParams) -> np.ndarray:
     """The squared rotor speeds w^2 [rad^2/s^2] that produce u; may be negative."""
-    return _rotor_maps(p)[1] @ np.asarray(u, dtype=float)
+    return rotor_squares_map(p) @ np.asarray(u, dtype=float)
 
 
 def rotor_speeds_from_u(u: np.ndarray, p: VehicleParams,

@@ -259,6 +259,22 @@ def test_governor_ratio_test_by_hand():
     assert np.all(a + k * b <= top + 1e-12) and np.all(a + k * b >= -1e-12)
 
 
+def test_governor_ratio_test_outside_the_envelope_and_at_rest():
+    """A prediction already outside the envelope forbids any kappa > 0 only if kappa
+    moves it further out; one that kappa moves back toward it limits kappa by the far
+    bound alone; nothing moving gives kappa = 1."""
+    top = 4.0
+    # 5 > top and b > 0: further out.            -> 0
+    assert largest_fraction(np.array([5.0, 1.0]), np.array([1.0, 1.0]), top) == 0.0
+    # -1 < 0 and b < 0: further out.              -> 0
+    assert largest_fraction(np.array([-1.0, 1.0]), np.array([-1.0, 0.0]), top) == 0.0
+    # 5 > top moving down (b = -1): the far bound 0 is 5 away; 1 + 2 k <= 4: k <= 1.5
+    assert largest_fraction(np.array([5.0, 1.0]), np.array([-1.0, 2.0]), top) == 1.0
+    assert largest_fraction(np.array([5.0, 1.0]), np.array([-10.0, 2.0]), top) == 0.5
+    assert largest_fraction(np.array([2.0, -3.0]), np.zeros(2), top) == 1.0   # at rest
+    assert largest_fraction(np.array([[2.0], [3.0]]), np.array([[0.0], [2.0]]), top) == 0.5
+
+
 def test_governor_prediction_is_the_linear_closed_loop():
     p = VCCA2015
     A, B, _ = bl1(hover_state(), hover_input(p), p)
