@@ -1,6 +1,7 @@
 """Integration tier: bad input at the FMI boundary, and what the master makes of it.
 
-Each FMU is driven through ``fmpy.fmi2.FMU2Slave`` in a subprocess of its own
+Each FMU, pythonfmu and native, is driven through ``fmpy.fmi2.FMU2Slave`` in a
+subprocess of its own
 (this file run as a script, :func:`main`), so that a crash or a hang fails the
 test instead of taking pytest down:
 
@@ -16,7 +17,9 @@ Every call must either succeed or raise ``FMICallException`` with status
 discard, error or fatal, having logged in that call a message that names, as a
 whole word, the culprit: the variable that call set, or one of those set on the
 instance before it (or the step size, for a step size outside (0, 1] s); an
-instance must still terminate and free after any of it. A call that runs
+instance must still terminate and free after any of it. A native FMU refuses
+with fmi2Error only (pythonfmu's runtime turns a refused step into fmi2Discard).
+A call that runs
 longer than :data:`CALL_TIMEOUT` counts as hung: a watchdog prints the call
 and the stacks and ends the process.
 """
@@ -94,7 +97,7 @@ class Driver:
         self.inputs = [v.name for v in self.md.modelVariables if v.causality == "input"]
         self.watchdog = watchdog
         self.stats = {"calls": 0, "ok": 0, "discard": 0, "error": 0, "fatal": 0,
-                      "ok_steps": 0, "ok_steps_with_non_finite_outputs": 0,
+                      "ok_steps": 0, "refused_steps": 0, "ok_steps_with_non_finite_outputs": 0,
                       "set": {}, "instances": 0}
 
     @staticmethod
@@ -187,6 +190,8 @@ class Driver:
                        culprits=tuple(fmu._culprits) + bad_h,
                        allow_unnamed=None if initialized else "before a successful "
                                                               "initialization")
+        if not ok:
+            self.stats["refused_steps"] += 1
         if ok:
             self.stats["ok_steps"] += 1
             outs = [v.valueReference for v in self.md.modelVariables
@@ -319,11 +324,13 @@ def main(path: str, max_examples: int) -> int:
 
 # --- the tests ----------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("kind", ["pythonfmu", "native"])
 @pytest.mark.parametrize("role", ["plant", "controller"])
-def test_every_call_returns_a_status_and_the_process_survives(built_fmus, role):
+def test_every_call_returns_a_status_and_the_process_survives(request, role, kind):
+    fmus = request.getfixturevalue("built_fmus" if kind == "pythonfmu" else "native_fmus")
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONWARNINGS="ignore")
     try:
-        proc = subprocess.run([sys.executable, __file__, str(built_fmus[role]),
+        proc = subprocess.run([sys.executable, __file__, str(fmus[role]),
                                str(MAX_EXAMPLES)], capture_output=True, text=True,
                               timeout=PROCESS_TIMEOUT, env=env)
     except subprocess.TimeoutExpired as exc:
@@ -339,9 +346,14 @@ def test_every_call_returns_a_status_and_the_process_survives(built_fmus, role):
     assert proc.returncode == 0, proc.stderr[-4000:]
     missing = set(out["parameters"] + out["inputs"]) - set(out["set"])
     assert not missing, f"never set: {sorted(missing)}"
-    # Not a vacuous run: steps succeeded and bad values were refused both ways.
-    assert out["ok_steps"] > 0 and out["discard"] > 0, out
-    assert out["error"] + out["fatal"] > 0, out
+    # Not a vacuous run: steps succeeded, and bad values were refused by steps and
+    # by other calls (initialization).
+    assert out["ok_steps"] > 0 and out["refused_steps"] > 0, out
+    assert out["error"] + out["fatal"] + out["discard"] > out["refused_steps"], out
+    if kind == "pythonfmu":
+        assert out["discard"] > 0 and out["error"] + out["fatal"] > 0, out
+    else:                                   # every refusal is fmi2Error
+        assert out["discard"] == 0 and out["fatal"] == 0 and out["error"] > 0, out
 
 
 def test_nan_force_is_one_error_naming_the_plant_the_input_and_the_time(built_fmus, tmp_path):

@@ -439,6 +439,30 @@ def test_plant_refusals(lib):
     assert np.array_equal(c.x, before)
 
 
+def test_overflow_message_names_the_largest_entries_as_python_sorts_them(lib):
+    """qf_largest_entries: the three entries of largest magnitude, largest first and of
+    equal magnitudes the earlier one (Python's stable sorted, which the library's
+    overflow message uses), zeros left out where asked."""
+    fn = lib.qf_largest_entries
+    fn.restype = None
+    names = [f"s{i}".encode() for i in range(12)]
+    c_names = (ctypes.c_char_p * 12)(*names)
+    out = ctypes.create_string_buffer(256)
+    rng = np.random.default_rng(5)
+    cases = [np.zeros(12), np.eye(12)[3] * -2.0, np.full(12, 7.0),
+             np.array([0, -1, 1, 0, 2, -2, 0, 0, 0, 0, 1e308, -0.5])]
+    cases += [rng.choice([0.0, 1.0, -1.0, 2.5, -1e300], 12) for _ in range(200)]
+    for x in cases:
+        for skip_zeros in (0, 1):
+            fn(np.ascontiguousarray(x, dtype=float).ctypes.data_as(ctypes.POINTER(ctypes.c_double)),
+               c_names, skip_zeros, out, 256)
+            top = sorted(zip(range(12), x.tolist()), key=lambda iv: -abs(iv[1]))[:3]
+            expected = [(i, v) for i, v in top if v or not skip_zeros]
+            got = [item.split("=") for item in out.value.decode().split(", ")] \
+                if out.value else []
+            assert [(int(n[1:]), float(v)) for n, v in got] == expected, (x, skip_zeros)
+
+
 # --- controller ---------------------------------------------------------------------------
 
 class CController:

@@ -227,6 +227,20 @@ static int step(qf_state *s, double h, char *msg, size_t size)
     qf_plant_set_input(&s->core, u, force);
     if (qf_plant_advance(&s->core, h, msg, size) != 0) {
         s->core = saved;               /* the refused step leaves the state as it was */
+        int at_start = 0, moved = 0;
+        for (int i = 0; i < QF_NX; ++i) {
+            at_start |= s->core.x0[i] != 0.0;
+            moved |= s->core.x[i] != s->core.x0[i];
+        }
+        if (at_start && !moved) {
+            /* Still at the initial state: name the parameters that set its largest entries. */
+            const char *names[QF_NX];
+            for (int i = 0; i < QF_NX; ++i) names[i] = QF_VARIABLES[START_VR[i]].name;
+            char start[256];
+            qf_largest_entries(s->core.x0, names, 0, start, sizeof start);
+            size_t len = strlen(msg);
+            snprintf(msg + len, size - len, " (the initial state: %s)", start);
+        }
         return -1;
     }
     return 0;

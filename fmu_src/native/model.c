@@ -330,6 +330,27 @@ static void integrate(const qf_plant *s, double h, long n, double *x)
     }
 }
 
+void qf_largest_entries(const double *x, const char *const *names, int skip_zeros,
+                        char *out, size_t size)
+{
+    /* The order of Python's sorted(..., key=-|v|), which is stable: of equal
+     * magnitudes the earlier entry first. */
+    int used[QF_NX] = {0};
+    size_t len = 0;
+    out[0] = '\0';
+    for (int k = 0; k < 3; ++k) {
+        int best = -1;
+        for (int i = 0; i < QF_NX; ++i)
+            if (!used[i] && (best < 0 || fabs(x[i]) > fabs(x[best]))) best = i;
+        used[best] = 1;
+        if (skip_zeros && x[best] == 0.0) continue;
+        int n = snprintf(out + len, size - len, "%s%s=%.17g", len ? ", " : "", names[best],
+                         x[best]);
+        if (n < 0 || (size_t)n >= size - len) return;      /* truncated: keep what fits */
+        len += (size_t)n;
+    }
+}
+
 int qf_plant_advance(qf_plant *s, double h, char *msg, size_t size)
 {
     if (!(isfinite(h) && h >= 0.0)) {
@@ -353,13 +374,20 @@ int qf_plant_advance(qf_plant *s, double h, char *msg, size_t size)
         if (!isfinite(x[j])) {
             double u[4];
             applied(s, 0.0, u);
-            int translational = j < 6;
+            /* The parameters of the overflowed state's equation (eq. 5). */
+            char coefficients[128];
+            if (j < 6)
+                snprintf(coefficients, sizeof coefficients, "m=%.17g, g=%.17g", s->p.m, s->p.g);
+            else
+                snprintf(coefficients, sizeof coefficients, "Ix=%.17g, Iy=%.17g, Iz=%.17g",
+                         s->p.Ix, s->p.Iy, s->p.Iz);
+            char start[256];
+            qf_largest_entries(s->x, STATE_NAMES, 1, start, sizeof start);
             snprintf(msg, size, "%s overflowed over the step of %.17g s with inputs u1=%.17g, "
                      "u2=%.17g, u3=%.17g, u4=%.17g, Fx_ext=%.17g, Fy_ext=%.17g, Fz_ext=%.17g, "
-                     "%s; step refused", STATE_NAMES[j], h, u[0], u[1], u[2], u[3],
-                     s->force[0], s->force[1], s->force[2],
-                     translational ? "m and g of the translational equations"
-                                   : "Ix, Iy and Iz of the rotational equations");
+                     "%s%s%s; step refused", STATE_NAMES[j], h, u[0], u[1], u[2], u[3],
+                     s->force[0], s->force[1], s->force[2], coefficients,
+                     start[0] ? ", from a state whose largest entries are " : "", start);
             return -1;
         }
     }

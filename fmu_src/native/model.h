@@ -87,6 +87,11 @@ void qf_plant_reset(qf_plant *s);
 void qf_plant_set_input(qf_plant *s, const double *u, const double *force);
 /* Plant.advance: 0, or -1 with the message (the state is then unchanged). */
 int qf_plant_advance(qf_plant *s, double h, char *msg, size_t size);
+/* "name=v, ..." for the three entries of x (12) of largest magnitude, largest first,
+ * those that are 0 left out if skip_zeros (the overflow messages name the state a
+ * refused step started from). */
+void qf_largest_entries(const double *x, const char *const *names, int skip_zeros,
+                        char *out, size_t size);
 
 /* ---- controller: quad_fmu.controller --------------------------------------------------
  * One step is the pipeline linearize -> F test -> steady state -> Riccati gain ->
