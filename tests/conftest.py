@@ -25,3 +25,11 @@ def native_fmus(build_dir):
     from quad_fmu.fmi.native import build_native_fmus
 
     return build_native_fmus(build_dir)
+
+
+@pytest.fixture(params=["pythonfmu", "native"])
+def either_fmus(request):
+    """The pythonfmu FMUs, then the native ones: a test of the FMI behaviour both kinds
+    must have (the same variables, so a host configured for one runs the other)."""
+    return request.getfixturevalue("built_fmus" if request.param == "pythonfmu"
+                                   else "native_fmus")

@@ -97,11 +97,11 @@ def test_fmu_error_mid_run_names_variable_and_time_and_keeps_rows(cosim, tmp_pat
     assert not cosim.run(scenario("hover").with_overrides(stop=0.2)).stopped_early
 
 
-def test_plant_passed_as_controller_is_refused_by_name(built_fmus):
+def test_plant_passed_as_controller_is_refused_by_name(either_fmus):
     with pytest.raises(CosimError, match=r"RHCController\.fmu: variable 'u1' must be an input "
                                          r"of the plant FMU, but it has causality 'output' "
                                          r"\(is this the plant FMU\?\)"):
-        CoSimulation(built_fmus["controller"], built_fmus["plant"]).close()
+        CoSimulation(either_fmus["controller"], either_fmus["plant"]).close()
 
 
 def test_missing_and_unreadable_files(built_fmus, tmp_path):
@@ -273,12 +273,13 @@ def test_cli_list_names_every_scenario(capsys):
         assert f"\n{name} " in out
 
 
-def test_ctrl_c_keeps_a_readable_csv_and_says_where(built_fmus, tmp_path):
+@pytest.mark.parametrize("kind", ["python", "native"])
+def test_ctrl_c_keeps_a_readable_csv_and_says_where(built_fmus, native_fmus, tmp_path, kind):
     out = tmp_path / "long"
     proc = subprocess.Popen(
         [sys.executable, "-m", "quad_fmu.fmi.cli", "simulate", "--scenario", "hover", "--stop",
          "3600", "--no-plots", "--out", str(out), "--fmu-dir", fmu_dir(built_fmus),
-         "--fmus", "python"],
+         "--fmus", kind],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     csv_path = out / "results.csv"
     deadline = time.time() + 60

@@ -356,7 +356,7 @@ def test_every_call_returns_a_status_and_the_process_survives(request, role, kin
         assert out["discard"] == 0 and out["fatal"] == 0 and out["error"] > 0, out
 
 
-def test_nan_force_is_one_error_naming_the_plant_the_input_and_the_time(built_fmus, tmp_path):
+def test_nan_force_is_one_error_naming_the_plant_the_input_and_the_time(either_fmus, tmp_path):
     """A force that turns NaN at 0.3 s reaches the plant's Fx_ext: the master stops
     with one message naming the FMU, the variable and the time, and the CSV holds
     every row up to then."""
@@ -369,7 +369,7 @@ def test_nan_force_is_one_error_naming_the_plant_the_input_and_the_time(built_fm
         return np.array([math.nan if t >= 0.3 - 1e-9 else 0.01, 0.0, 0.0])
 
     sc = scenario("hover").with_overrides(force=force, stop=2.0)
-    with CoSimulation(built_fmus["plant"], built_fmus["controller"]) as cs:
+    with CoSimulation(either_fmus["plant"], either_fmus["controller"]) as cs:
         for algorithm in ("jacobi", "gauss-seidel"):
             path = tmp_path / f"{algorithm}.csv"
             with pytest.raises(CosimError) as info:

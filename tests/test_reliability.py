@@ -91,14 +91,14 @@ def noisy(base: str = "hover", **overrides):
     return sc.with_overrides(**overrides)
 
 
-def test_same_noisy_scenario_twice_through_the_fmus_is_bit_identical(built_fmus):
+def test_same_noisy_scenario_twice_through_the_fmus_is_bit_identical(either_fmus):
     sc = noisy(stop=5.0)
-    with CoSimulation(built_fmus["plant"], built_fmus["controller"]) as cs:
+    with CoSimulation(either_fmus["plant"], either_fmus["controller"]) as cs:
         first = cs.run(sc).result
         again = cs.run(sc).result                        # reset between runs
         rebuilt = cs.run(noisy(stop=5.0)).result         # the scenario made anew
         clean = cs.run(scenario("hover").with_overrides(stop=5.0)).result
-    with CoSimulation(built_fmus["plant"], built_fmus["controller"]) as cs:
+    with CoSimulation(either_fmus["plant"], either_fmus["controller"]) as cs:
         reloaded = cs.run(sc).result                     # the FMUs loaded anew
     assert len(first) == 501
     for name, other in (("again", again), ("made anew", rebuilt), ("reloaded", reloaded)):
@@ -115,7 +115,7 @@ def _instance(path, parameters: dict, name: str) -> FmuInstance:
     return instance
 
 
-def test_rollback_of_both_fmus_mid_run_reproduces_the_noisy_closed_loop(built_fmus):
+def test_rollback_of_both_fmus_mid_run_reproduces_the_noisy_closed_loop(either_fmus):
     """The closed loop of the master (Jacobi, sensor noise, turbulence) run by hand;
     both FMUs' states saved at t_k and restored reproduce every later row."""
     sc = noisy("vcca2015-fig3", stop=6.0)
@@ -124,8 +124,8 @@ def test_rollback_of_both_fmus_mid_run_reproduces_the_noisy_closed_loop(built_fm
     # draw per step, so that a replay from t_k uses the same draws.
     measure = sc.sensor.make()
     noise = [measure(k * delta, np.zeros(len(STATE_NAMES))) for k in range(n + 1)]
-    plant = _instance(built_fmus["plant"], plant_parameters(sc), "plant")
-    ctrl = _instance(built_fmus["controller"], controller_parameters(sc), "controller")
+    plant = _instance(either_fmus["plant"], plant_parameters(sc), "plant")
+    ctrl = _instance(either_fmus["controller"], controller_parameters(sc), "controller")
     x_vr, u_vr = plant.vrs(STATE_NAMES), ctrl.vrs(INPUT_NAMES)
     p_in, c_in = plant.vrs(INPUT_NAMES + FORCE_NAMES), ctrl.vrs(STATE_NAMES + REFERENCE_NAMES)
     saved: dict[int, tuple] = {}
@@ -171,7 +171,7 @@ def test_rollback_of_both_fmus_mid_run_reproduces_the_noisy_closed_loop(built_fm
         plant.close()
         ctrl.close()
     # The hand-run loop is the master's: the same rows, bit for bit.
-    with CoSimulation(built_fmus["plant"], built_fmus["controller"]) as cs:
+    with CoSimulation(either_fmus["plant"], either_fmus["controller"]) as cs:
         master = cs.run(sc).result
     want = np.column_stack([master[c] for c in STATE_NAMES + INPUT_NAMES])
     assert np.array_equal(original, want)
