@@ -194,6 +194,87 @@ def test_native_controller_state_restored_mid_run_reproduces_it(native_fmus):
     assert np.ptp(first[:, 0]) > 0          # the run does something
 
 
+def test_native_instances_in_one_process_are_independent(native_fmus):
+    """Two plants (other torques, motor lag, rotor limits) and two controllers (BL1
+    tuned, SDC with the paper's weights) of the same binaries, stepped in turn in one
+    process: each gives the bits it gives when it is the only instance, and its
+    library twin's values within 1e-9."""
+    from quad_fmu.fmi.master import scenario_controller_parameters
+    from quad_fmu.names import INPUT_NAMES, REFERENCE_NAMES
+    from quad_fmu.params import VCCA2015
+    from quad_fmu.plant import Actuator, Plant
+
+    sc = scenario("vcca2015-fig3").with_overrides(stop=3.0)
+    ref = sc.simulate()
+    X = np.column_stack([ref[n] for n in STATE_NAMES])
+    Y = np.column_stack([ref[n] for n in REFERENCE_NAMES])
+    hover = VCCA2015.m * VCCA2015.g
+    plants = [({"rotor_limits": True, "tau_motor": 0.02}, [hover * 1.1, 1e-3, 0.0, 0.0]),
+              ({}, [hover, 0.0, -2e-3, 1e-4])]
+    controllers = [scenario_controller_parameters(with_variant(sc, "tuned")),
+                   {**scenario_controller_parameters(sc), "model": 3}]
+    library_controllers = [with_variant(sc, "tuned").make_controller(),
+                           sc.with_overrides(model="SDC").make_controller()]
+    n, h = 150, sc.delta
+
+    def step_plant(fmu, u, k):
+        fmu.set(**dict(zip(INPUT_NAMES, u)))
+        fmu.step(k * h, h)
+        return fmu.get(STATE_NAMES)
+
+    def step_controller(fmu, k):
+        fmu.set(**dict(zip(STATE_NAMES, X[k].tolist())),
+                **dict(zip(REFERENCE_NAMES, Y[k].tolist())))
+        fmu.step(k * h, h)
+        return fmu.get(INPUT_NAMES)
+
+    def alone():
+        out = []
+        for parameters, u in plants:
+            with FmuInstance(native_fmus["plant"], role="plant") as fmu:
+                fmu.initialize(0.0, parameters)
+                out.append(np.array([step_plant(fmu, u, k) for k in range(n)]))
+        for parameters in controllers:
+            with FmuInstance(native_fmus["controller"], role="controller") as fmu:
+                fmu.initialize(0.0, parameters)
+                out.append(np.array([step_controller(fmu, k) for k in range(n)]))
+        return out
+
+    solo = alone()
+    fmus = [FmuInstance(native_fmus["plant"], role="plant", instance_name=f"p{i}")
+            for i in range(2)]
+    fmus += [FmuInstance(native_fmus["controller"], role="controller", instance_name=f"c{i}")
+             for i in range(2)]
+    try:
+        for fmu, parameters in zip(fmus, [p for p, _ in plants] + controllers):
+            fmu.initialize(0.0, parameters)
+        together = [[] for _ in fmus]
+        for k in range(n):                   # one step of each, in turn
+            for i, (_, u) in enumerate(plants):
+                together[i].append(step_plant(fmus[i], u, k))
+            for i in (2, 3):
+                together[i].append(step_controller(fmus[i], k))
+    finally:
+        for fmu in fmus:
+            fmu.close()
+    for i, (a, b) in enumerate(zip(solo, together)):
+        assert np.array_equal(a, np.array(b)), f"instance {i} changed by the others"
+    # Each is its own model, not a copy of another instance's results.
+    assert not np.array_equal(solo[0], solo[1]) and not np.array_equal(solo[2], solo[3])
+    for (parameters, u), got in zip(plants, solo[:2]):
+        plant = Plant(VCCA2015, Actuator(VCCA2015,
+                                         rotor_limits=parameters.get("rotor_limits", False),
+                                         tau_motor=parameters.get("tau_motor", 0.0)))
+        want = []
+        for k in range(n):
+            plant.set_input(np.array(u), np.zeros(3))
+            want.append(plant.advance(h).copy())
+        np.testing.assert_allclose(got, np.array(want), rtol=0, atol=1e-9)
+    for controller, got in zip(library_controllers, solo[2:]):
+        want = np.array([controller.step(X[k], Y[k]).u for k in range(n)])
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+
+
 @pytest.mark.parametrize("role,name", [("plant", "u1"), ("plant", "Fy_ext"),
                                        ("controller", "theta"), ("controller", "z_ref")])
 def test_native_non_finite_input_refuses_the_step(native_fmus, role, name):
