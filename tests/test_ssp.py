@@ -126,6 +126,45 @@ def test_an_ssp_with_reference_derivatives_drives_them_as_system_inputs(native_f
 
 
 @pytest.mark.integration
+def test_fmpy_simulate_ssp_flies_the_native_ssp_as_the_library_does(native_fmus, tmp_path):
+    """FMPy's own SSP runner (``fmpy.ssp.simulation.simulate_ssp``), a master outside
+    this project, flies the native SSP of vcca2015-fig3 with the references given as
+    its ``input`` functions. Its conventions differ from the built-in master's:
+    every connector starts at 0 (the plant gets u = 0 over the first period, not the
+    controller's hover output); values cross the connections after every component
+    has stepped, so the references reach the controller one period late; the .ssv
+    parameter sets are not read (the FMUs' defaults are this scenario's values).
+    The library stepped with the same conventions gives the same flight within 1e-9."""
+    from fmpy.ssp.simulation import simulate_ssp
+
+    from quad_fmu.names import INPUT_NAMES, REFERENCE_NAMES
+    from quad_fmu.scenarios import scenario
+
+    sc = scenario("vcca2015-fig3")
+    path = write_quadrotor_ssp(native_fmus, tmp_path / "fig3.ssp", scenario=sc)
+    inputs = {name: (lambda t, i=i: float(sc.ref(t)[i])) for i, name in enumerate(REFERENCE_NAMES)}
+    run = simulate_ssp(str(path), stop_time=sc.stop, step_size=sc.delta, input=inputs)
+    got = np.column_stack([run["time"]] + [run[f"QuadrotorPlant.{n}"] for n in STATE_NAMES]
+                          + [run[f"RHCController.{n}"] for n in INPUT_NAMES])
+    # The library under FMPy's conventions (its time is a running sum of the steps).
+    plant, controller = sc.make_plant(), sc.make_controller()
+    t, x, u_prev, ref_prev, rows = 0.0, plant.x.copy(), np.zeros(4), np.zeros(4), []
+    while t < sc.stop:
+        u = controller.step(x, ref_prev).u
+        ref_prev = sc.ref(t)
+        plant.set_input(u_prev, np.zeros(3))
+        x = plant.advance(sc.delta).copy()
+        rows.append(np.concatenate([[t], x, u]))      # a row: the values after the step
+        u_prev = u
+        t += sc.delta
+    want = np.array(rows)
+    assert got.shape == want.shape == (2000, 17)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    # Not vacuous: the vehicle flies the steps (1 m in x, y and z).
+    assert min(np.ptp(got[:, 1]), np.ptp(got[:, 3]), np.ptp(got[:, 5])) > 0.99
+
+
+@pytest.mark.integration
 def test_replacing_the_plant_by_role_and_by_name(ssp, built_fmus, builtin, tmp_path):
     other = tmp_path / "MyPlant.fmu"
     other.write_bytes(Path(built_fmus["plant"]).read_bytes())
