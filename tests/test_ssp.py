@@ -126,9 +126,10 @@ def test_an_ssp_with_reference_derivatives_drives_them_as_system_inputs(native_f
 
 
 @pytest.mark.integration
-def test_fmpy_simulate_ssp_flies_the_native_ssp_as_the_library_does(native_fmus, tmp_path):
+def test_fmpy_simulate_ssp_flies_the_ssp_as_the_library_does(either_fmus, tmp_path):
     """FMPy's own SSP runner (``fmpy.ssp.simulation.simulate_ssp``), a master outside
-    this project, flies the native SSP of vcca2015-fig3 with the references given as
+    this project, flies the SSP of vcca2015-fig3 (native FMUs, then pythonfmu ones;
+    the native SSP is the one to hand over) with the references given as
     its ``input`` functions. Its conventions differ from the built-in master's:
     every connector starts at 0 (the plant gets u = 0 over the first period, not the
     controller's hover output); values cross the connections after every component
@@ -141,7 +142,7 @@ def test_fmpy_simulate_ssp_flies_the_native_ssp_as_the_library_does(native_fmus,
     from quad_fmu.scenarios import scenario
 
     sc = scenario("vcca2015-fig3")
-    path = write_quadrotor_ssp(native_fmus, tmp_path / "fig3.ssp", scenario=sc)
+    path = write_quadrotor_ssp(either_fmus, tmp_path / "fig3.ssp", scenario=sc)
     inputs = {name: (lambda t, i=i: float(sc.ref(t)[i])) for i, name in enumerate(REFERENCE_NAMES)}
     run = simulate_ssp(str(path), stop_time=sc.stop, step_size=sc.delta, input=inputs)
     got = np.column_stack([run["time"]] + [run[f"QuadrotorPlant.{n}"] for n in STATE_NAMES]
