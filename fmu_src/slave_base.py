@@ -36,7 +36,7 @@ from pythonfmu.enums import Fmi2Status
 from quad_fmu.errors import ParameterError, QuadFmuError
 
 from .pythonfmu_workarounds import forget_resources_path, pin, release_runtime_at_exit
-from .variables import Var
+from .variables import LOG_CATEGORIES, Var
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _CAST: dict[str, Callable[[Any], Any]] = {"Real": float, "Integer": int, "Boolean": bool}
@@ -74,6 +74,7 @@ class SlaveBase(Fmi2Slave):
 
     VARIABLES: tuple[Var, ...] = ()
     description = ""
+    log_categories = dict(LOG_CATEGORIES)
 
     def __init__(self, **kwargs) -> None:
         super().__init__(**kwargs)

@@ -229,6 +229,18 @@ CONTROLLER_VARIABLES: tuple[Var, ...] = (
 )
 
 #: Variable tables by FMU role.
+#: The log categories of every FMU (FMI 2.0 ``LogCategories``), pythonfmu's own: a
+#: message's category is ``logStatus`` and its status (Warning, Discard, Error, Fatal),
+#: ``logAll`` for the debug messages of status OK. The native FMUs filter by them
+#: (``fmi2SetDebugLogging``); messages of status Error and Fatal always reach the logger.
+LOG_CATEGORIES: dict[str, str] = {
+    "logStatusWarning": "Log messages with fmi2Warning status.",
+    "logStatusDiscard": "Log messages with fmi2Discard status.",
+    "logStatusError": "Log messages with fmi2Error status.",
+    "logStatusFatal": "Log messages with fmi2Fatal status.",
+    "logAll": "Log all messages.",
+}
+
 VARIABLES: dict[str, tuple[Var, ...]] = {"plant": PLANT_VARIABLES,
                                          "controller": CONTROLLER_VARIABLES}
 

@@ -78,6 +78,105 @@ def test_native_fmu_has_the_variables_of_the_pythonfmu_fmu(native_fmus, built_fm
     assert [(v[0], int(v[1])) for v in native] == [(v.name, i) for i, v in enumerate(table)]
 
 
+def _categories(fmu):
+    root = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml"))
+    return [(c.get("name"), c.get("description")) for c in root.find("LogCategories")]
+
+
+@pytest.mark.parametrize("role", ["plant", "controller"])
+def test_native_fmu_declares_the_log_categories_of_the_pythonfmu_fmu(native_fmus, built_fmus,
+                                                                      role):
+    from quad_fmu.fmi.slaves.variables import LOG_CATEGORIES
+    assert _categories(native_fmus[role]) == _categories(built_fmus[role]) \
+        == list(LOG_CATEGORIES.items())
+
+
+def _logged_kinds(path, logging_on, debug_logging=None):
+    """The kinds of message the BL2 controller FMU logs ("debug": its held first step,
+    status OK; "warning": a parameter set after initialization; "error": a NaN input),
+    created with ``logging_on`` and then, if given, fmi2SetDebugLogging(*debug_logging).
+    Also returns what fmi2SetDebugLogging raised, if it did."""
+    from fmpy import calloc, extract, free, read_model_description
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackFreeMemoryTYPE, fmi2CallbackLoggerTYPE)
+
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    logged = []
+
+    def logger(env, name, status, category, message):
+        logged.append((status, category.decode(), message.decode()))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="c")
+    fmu.instantiate(callbacks=callbacks, loggingOn=logging_on)
+    refused = None
+    try:
+        if debug_logging is not None:
+            try:
+                fmu.setDebugLogging(*debug_logging)
+            except Exception as exc:
+                refused = (exc, [m for _, _, m in logged])
+        fmu.setupExperiment(startTime=0.0)
+        fmu.enterInitializationMode()
+        fmu.setInteger([vr["model"]], [2])
+        fmu.exitInitializationMode()
+        fmu.doStep(0.0, 0.01)                         # BL2 at hover: F singular, held
+        fmu.setReal([vr["m"]], [1.0])                  # ignored, with a warning
+        fmu.setReal([vr["theta"]], [float("nan")])
+        with pytest.raises(Exception):
+            fmu.doStep(0.01, 0.01)
+        fmu.terminate()
+    finally:
+        fmu.freeInstance()
+    kinds = {1: "warning", 3: "error"}
+    out = set()
+    for status, category, message in logged:
+        if status == 0:
+            assert category == "logAll" and "the last control held (F singular" in message \
+                and "held steps so far: 1" in message, message
+            out.add("debug")
+        elif status in kinds:
+            assert category == ("logStatusWarning" if status == 1 else "logStatusError")
+            out.add(kinds[status])
+    return out, refused
+
+
+@pytest.mark.parametrize("logging_on,debug_logging,expected", [
+    (False, None, {"warning", "error"}),
+    (True, None, {"debug", "warning", "error"}),
+    (False, (True, []), {"debug", "warning", "error"}),
+    (True, (False, []), {"error"}),
+    (True, (True, ["logStatusError"]), {"error"}),
+    (True, (True, ["logStatusWarning"]), {"warning", "error"}),
+    (False, (True, ["logAll"]), {"debug", "warning", "error"}),
+    (True, (False, ["logAll"]), {"warning", "error"}),
+    (True, (False, ["logStatusWarning"]), {"debug", "warning", "error"}),  # logAll: all
+    (True, (False, ["logStatusWarning", "logAll"]), {"error"}),
+])
+def test_native_log_categories_filter_the_messages(native_fmus, logging_on, debug_logging,
+                                                   expected):
+    """fmi2SetDebugLogging: no categories switch every one on or off, a list with
+    fmi2True keeps only those, with fmi2False switches those off; errors always come."""
+    kinds, refused = _logged_kinds(native_fmus["controller"], logging_on, debug_logging)
+    assert refused is None
+    assert kinds == expected
+
+
+def test_native_unknown_log_category_is_refused_and_changes_nothing(native_fmus):
+    kinds, refused = _logged_kinds(native_fmus["controller"], True,
+                                   (False, ["logAll", "logEverything"]))
+    assert refused is not None and refused[0].status == 3          # fmi2Error
+    assert any("log category 1 (logEverything) is not one of logStatusWarning, "
+               "logStatusDiscard, logStatusError, logStatusFatal, logAll" in m
+               for m in refused[1]), refused[1]
+    assert kinds == {"debug", "warning", "error"}                  # logAll still on
+
+
 NAMED = list(SCENARIOS)
 
 

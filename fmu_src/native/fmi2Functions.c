@@ -55,19 +55,43 @@ typedef struct {
     fmi2CallbackFunctions cb;
     char *instance_name;
     char *resource_path;
-    int logging_on;
+    unsigned log_mask;          /* bit k: QF_LOG_CATEGORIES[k] is logged */
     int in_init;
     qf_state s;
 } qf_instance;
 
 /* ---- logging -------------------------------------------------------------------------- */
 
+/* Every category on; with loggingOn false at instantiation, all but the debug messages. */
+#define QF_LOG_EVERY ((1u << QF_N_LOG_CATEGORIES) - 1u)
+#define QF_LOG_DEFAULT (QF_LOG_EVERY & ~(1u << QF_LOG_ALL))
+
+static int log_category_index(const char *name)
+{
+    for (int k = 0; k < QF_N_LOG_CATEGORIES; ++k)
+        if (strcmp(QF_LOG_CATEGORIES[k], name) == 0) return k;
+    return -1;
+}
+
+/* The category of a message of this status: logStatus<status>, logAll for OK. */
+static int log_category_of(fmi2Status status)
+{
+    static const char *const NAMES[] = {"logAll", "logStatusWarning", "logStatusDiscard",
+                                        "logStatusError", "logStatusFatal"};
+    int k = (unsigned)status < 5u ? log_category_index(NAMES[status]) : -1;
+    return k < 0 ? QF_LOG_ALL : k;
+}
+
+/* A message of status Error or Fatal always reaches the logger (it says why a call
+ * failed); the others if their category or logAll is on. */
 static void log_msg(const qf_instance *inst, fmi2Status status, const char *fmt, ...)
 {
     char msg[QF_MSG];
     va_list ap;
     if (inst == NULL || inst->cb.logger == NULL) return;
-    if (status == fmi2OK && !inst->logging_on) return;
+    int category = log_category_of(status);
+    if (status != fmi2Error && status != fmi2Fatal
+            && !(inst->log_mask & ((1u << category) | (1u << QF_LOG_ALL)))) return;
     char escaped[2 * QF_MSG];
     size_t k = 0;
     va_start(ap, fmt);
@@ -81,8 +105,7 @@ static void log_msg(const qf_instance *inst, fmi2Status status, const char *fmt,
     }
     escaped[k] = '\0';
     inst->cb.logger(inst->cb.componentEnvironment, inst->instance_name, status,
-                    status == fmi2Error ? "logStatusError"
-                    : status == fmi2Warning ? "logStatusWarning" : "logAll", escaped);
+                    QF_LOG_CATEGORIES[category], escaped);
 }
 
 static char *copy_string(const char *text)
@@ -378,9 +401,30 @@ const char *fmi2GetVersion(void) { return fmi2Version; }
 fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
                                const fmi2String categories[])
 {
-    (void)nCategories; (void)categories;
-    if (c == NULL) return fmi2Error;
-    ((qf_instance *)c)->logging_on = loggingOn ? 1 : 0;
+    qf_instance *inst = c;
+    unsigned listed = 0;
+    if (inst == NULL) return fmi2Error;
+    if (nCategories > 0 && categories == NULL) {
+        log_msg(inst, fmi2Error, "fmi2SetDebugLogging: %lu categories and no array of them; "
+                "logging unchanged", (unsigned long)nCategories);
+        return fmi2Error;
+    }
+    for (size_t i = 0; i < nCategories; ++i) {
+        int k = categories[i] == NULL ? -1 : log_category_index(categories[i]);
+        if (k < 0) {
+            log_msg(inst, fmi2Error, "fmi2SetDebugLogging: log category %lu (%s) is not one "
+                    "of %s; logging unchanged", (unsigned long)i,
+                    categories[i] == NULL ? "NULL" : categories[i], QF_LOG_CATEGORY_LIST);
+            return fmi2Error;
+        }
+        listed |= 1u << k;
+    }
+    if (nCategories == 0)
+        inst->log_mask = loggingOn ? QF_LOG_EVERY : 0u;
+    else if (loggingOn)
+        inst->log_mask = listed;            /* only these */
+    else
+        inst->log_mask &= ~listed;
     return fmi2OK;
 }
 
@@ -410,7 +454,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     inst->cb = tmp.cb;
-    inst->logging_on = loggingOn ? 1 : 0;
+    inst->log_mask = loggingOn ? QF_LOG_EVERY : QF_LOG_DEFAULT;
     inst->instance_name = copy_string(instanceName ? instanceName : QF_MODEL_IDENTIFIER);
     inst->resource_path = resource_path(fmuResourceLocation);
     if (inst->instance_name == NULL || reset_state(inst) != 0) {
@@ -747,6 +791,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         return fmi2Error;
     }
     publish(s);
+#ifdef QF_ROLE_CONTROLLER
+    if (s->core.status == QF_SINGULAR_F_HELD || s->core.status == QF_RICCATI_FAILED_HELD)
+        log_msg(inst, fmi2OK, "t = %.17g: the last control held (%s); held steps so far: %ld",
+                t, s->core.status == QF_SINGULAR_F_HELD
+                       ? "F singular or too ill-conditioned for the steady state"
+                       : "no stabilizing Riccati solution, or the control not finite",
+                qf_controller_held(&s->core));
+#endif
     return fmi2OK;
 }
 

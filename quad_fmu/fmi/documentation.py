@@ -74,6 +74,16 @@ variable; the state is left as it was.</li>
 <li>A parameter that breaks its rule makes <code>fmi2ExitInitializationMode</code> return
 <code>fmi2Error</code> with the library's message naming it. The instance can still be
 reset, terminated and freed.</li>
+<li>Logging: a message of status Error or Fatal always reaches the host's logger; the
+others follow the categories of <code>LogCategories</code> (<code>logStatusWarning</code>,
+... and <code>logAll</code>, the debug messages of status OK, such as a held controller
+step). Created with <code>loggingOn</code> false, an instance logs the warnings and no
+debug message; with <code>loggingOn</code> true, everything.
+<code>fmi2SetDebugLogging(fmi2True, 0, NULL)</code> switches every category on,
+<code>fmi2SetDebugLogging(fmi2False, 0, NULL)</code> every one off (errors still come),
+a list of categories with <code>fmi2True</code> keeps only those, with
+<code>fmi2False</code> switches those off. An unknown category is refused with
+<code>fmi2Error</code>, naming it and the known ones, and changes nothing.</li>
 </ul>
 <h2>FMU state</h2>
 <p><code>fmi2GetFMUstate</code>/<code>fmi2SetFMUstate</code> save and restore every value and

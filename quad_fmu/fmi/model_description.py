@@ -19,7 +19,7 @@ from dataclasses import asdict
 from .. import __version__
 from .bundle import Bundle
 from .errors import BuildError
-from .slaves.variables import VARIABLES
+from .slaves.variables import LOG_CATEGORIES, VARIABLES
 
 #: SI base-unit exponents of every unit an FMU variable may have.
 UNITS: dict[str, dict[str, int]] = {
@@ -115,6 +115,9 @@ def skeleton(model_id: str, variables: list[dict]) -> ET.Element:
     root = ET.Element("fmiModelDescription", fmiVersion="2.0", modelName=model_id,
                       guid="", variableNamingConvention="structured")
     ET.SubElement(root, "CoSimulation", modelIdentifier=model_id)
+    categories = ET.SubElement(root, "LogCategories")
+    for name, description in LOG_CATEGORIES.items():
+        ET.SubElement(categories, "Category", name=name, description=description)
     mv = ET.SubElement(root, "ModelVariables")
     for vr, var in enumerate(variables):
         el = ET.SubElement(mv, "ScalarVariable", name=var["name"], valueReference=str(vr),

@@ -44,7 +44,7 @@ from pathlib import Path
 
 from . import slaves
 from .errors import BuildError
-from .slaves.variables import VARIABLES, Var
+from .slaves.variables import LOG_CATEGORIES, VARIABLES, Var
 
 #: The C sources (``fmu_src/native`` in the source tree).
 NATIVE_SOURCES = Path(slaves.__file__).resolve().parent / "native"
@@ -116,7 +116,17 @@ def config_header(role: str, guid: str = "") -> str:
             f"    {{{_c_string(v.name)}, {_CAUSALITY[v.causality]}, {_TYPE[v.type]}, "
             f"{_c_double(start)}, {int(v.min is not None)}, {int(v.max is not None)}, "
             f"{_c_double(v.min or 0.0)}, {_c_double(v.max or 0.0)}}},")
-    lines += ["};", "", "#endif", ""]
+    lines += ["};", ""]
+    categories = list(LOG_CATEGORIES)
+    lines += [
+        "/* the log categories (modelDescription.xml LogCategories); a message's is",
+        " * logStatus<status>, logAll for the debug messages of status OK */",
+        f"#define QF_N_LOG_CATEGORIES {len(categories)}",
+        f"#define QF_LOG_ALL {categories.index('logAll')}",
+        f"#define QF_LOG_CATEGORY_LIST {_c_string(', '.join(categories))}",
+        "static const char *const QF_LOG_CATEGORIES[QF_N_LOG_CATEGORIES] = {",
+        *[f"    {_c_string(name)}," for name in categories],
+        "};", "", "#endif", ""]
     return "\n".join(lines)
 
 
