@@ -126,13 +126,25 @@ class SlaveBase(Fmi2Slave):
 
     # -- values ------------------------------------------------------------------------
 
+    def _check_references(self, vrs, kind: str, call: str) -> None:
+        """Raise, naming the value reference or the variable, unless every vr is a
+        variable of type ``kind`` (the native FMUs' messages)."""
+        for vr in vrs:
+            var = self.vars.get(vr)
+            if var is None:
+                raise QuadFmuError(f"{call}: no variable has value reference {vr}")
+            if type(var).__name__ != kind:
+                raise QuadFmuError(f"{call}: variable {var.name} (value reference {vr}) is "
+                                   f"{type(var).__name__}, not {kind}")
+
     def _get_real(self, vrs):
         # The per-step path: one dict look-up a value; anything unusual (a value
-        # reference that is not a Real) goes to pythonfmu's checked path.
+        # reference that is not a Real) goes to the checked path.
         names, values = self._real_vrs, self._values
         try:
             return [values[names[vr]] for vr in vrs]
         except KeyError:
+            self._check_references(vrs, "Real", "fmi2GetReal")
             return Fmi2Slave.get_real(self, vrs)
 
     def _set_real(self, vrs, values):
@@ -140,9 +152,18 @@ class SlaveBase(Fmi2Slave):
         for vr, value in zip(vrs, values):
             name = inputs.get(vr)
             if name is None:            # parameters and errors: the checked path
+                self._check_references([vr], "Real", "fmi2SetReal")
                 Fmi2Slave.set_real(self, [vr], [value])
             else:
                 store[name] = float(value)
+
+    def _checked(kind: str, call: str, method):
+        """pythonfmu's get/set of another type, after the value references are checked."""
+        def checked(self, vrs, *values):
+            self._check_references(vrs, kind, call)
+            return method(self, vrs, *values)
+        checked.__name__ = method.__name__
+        return checked
 
     def _set(self, name: str, value) -> None:
         spec = self._specs[name]
@@ -237,13 +258,14 @@ class SlaveBase(Fmi2Slave):
         pass
 
     get_real = _raises_to_runtime(_get_real)
-    get_integer = _raises_to_runtime(Fmi2Slave.get_integer)
-    get_boolean = _raises_to_runtime(Fmi2Slave.get_boolean)
-    get_string = _raises_to_runtime(Fmi2Slave.get_string)
+    get_integer = _raises_to_runtime(_checked("Integer", "fmi2GetInteger", Fmi2Slave.get_integer))
+    get_boolean = _raises_to_runtime(_checked("Boolean", "fmi2GetBoolean", Fmi2Slave.get_boolean))
+    get_string = _raises_to_runtime(_checked("String", "fmi2GetString", Fmi2Slave.get_string))
     set_real = _raises_to_runtime(_set_real)
-    set_integer = _raises_to_runtime(Fmi2Slave.set_integer)
-    set_boolean = _raises_to_runtime(Fmi2Slave.set_boolean)
-    set_string = _raises_to_runtime(Fmi2Slave.set_string)
+    set_integer = _raises_to_runtime(_checked("Integer", "fmi2SetInteger", Fmi2Slave.set_integer))
+    set_boolean = _raises_to_runtime(_checked("Boolean", "fmi2SetBoolean", Fmi2Slave.set_boolean))
+    set_string = _raises_to_runtime(_checked("String", "fmi2SetString", Fmi2Slave.set_string))
+    del _checked
 
     # -- FMU state ---------------------------------------------------------------------
 

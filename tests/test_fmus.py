@@ -602,6 +602,31 @@ def test_process_exit_after_using_the_fmus_is_clean(built_fmus, tmp_path):
     assert not errors, errors[0]
 
 
+@pytest.mark.parametrize("role", ["plant", "controller"])
+def test_a_bad_value_reference_type_or_causality_is_refused_naming_it(either_fmus, role):
+    """Both kinds: a value reference no variable has, a variable read as another type,
+    an output set: the call fails (fmi2Error native, fmi2Fatal from pythonfmu's
+    runtime) with a message naming the reference or the variable."""
+    with FmuInstance(either_fmus[role], instance_name="i", keep_messages=None) as fmu:
+        fmu.initialize(0.0, {})
+        real_output = next(n for n in fmu.outputs if fmu.vars[n].type == "Real")
+        real_vr = fmu.vars[real_output].valueReference
+        cases = [(fmu.fmu.setReal, ([99999], [1.0]), "no variable has value reference 99999"),
+                 (fmu.fmu.getReal, ([99999],), "no variable has value reference 99999"),
+                 (fmu.fmu.getInteger, ([real_vr],),
+                  f"variable {real_output} (value reference {real_vr}) is Real, not Integer"),
+                 (fmu.fmu.setBoolean, ([real_vr], [True]),
+                  f"variable {real_output} (value reference {real_vr}) is Real, not Boolean"),
+                 (fmu.fmu.setReal, ([real_vr], [1.0]),
+                  f"{real_output} is an output and cannot be set")]
+        for call, args, text in cases:
+            mark = fmu.logged
+            with pytest.raises(FMICallException) as info:
+                call(*args)
+            assert info.value.status >= 3, (call.__name__, info.value.status)
+            assert text in fmu.messages_since(mark), (call.__name__, fmu.messages_since(mark))
+
+
 def test_parameters_are_fixed_after_initialization(fmus):
     with running(fmus["plant"]) as p:
         p.set(m=1.0)
