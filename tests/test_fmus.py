@@ -627,6 +627,40 @@ def test_a_bad_value_reference_type_or_causality_is_refused_naming_it(either_fmu
             assert text in fmu.messages_since(mark), (call.__name__, fmu.messages_since(mark))
 
 
+def test_a_state_of_the_other_fmu_is_refused(either_fmus):
+    """fmi2SetFMUstate (and, native, fmi2SerializeFMUstate) with a state the other FMU
+    made: refused with a message saying so, not read as this FMU's memory. Native,
+    the instance then goes on with its own state."""
+    native = "native" in str(either_fmus["plant"])
+    with FmuInstance(either_fmus["plant"], instance_name="p", keep_messages=None) as p, \
+            FmuInstance(either_fmus["controller"], instance_name="c", keep_messages=None) as c:
+        p.initialize(0.0, {})
+        c.initialize(0.0, {})
+        states = {"plant": p.fmu.getFMUstate(), "controller": c.fmu.getFMUstate()}
+        blobs = {"plant": p.fmu.serializeFMUstate(states["plant"]),
+                 "controller": c.fmu.serializeFMUstate(states["controller"])}
+        for target, other, model in ((c, "plant", "RHCController"),
+                                     (p, "controller", "QuadrotorPlant")):
+            mark = target.logged
+            with pytest.raises(FMICallException) as info:
+                target.fmu.setFMUstate(states[other])
+            assert info.value.status >= 3
+            assert f"not a state of {model}" in target.messages_since(mark)
+            with pytest.raises(FMICallException):     # from the other's serialized bytes
+                target.fmu.setFMUstate(target.fmu.deSerializeFMUstate(blobs[other]))
+            if native:
+                with pytest.raises(FMICallException):
+                    target.fmu.serializeFMUstate(states[other])
+        if native:
+            c.fmu.setFMUstate(states["controller"])
+            p.fmu.setFMUstate(states["plant"])
+            p.set(u2=1e-3)
+            p.step(0.0, 0.01)
+            assert p.get(["phi_dot"])[0] == pytest.approx(1e-3 / P.Ix * 0.01, rel=1e-12)
+        p.fmu.freeFMUstate(states["plant"])
+        c.fmu.freeFMUstate(states["controller"])
+
+
 def test_parameters_are_fixed_after_initialization(fmus):
     with running(fmus["plant"]) as p:
         p.set(m=1.0)

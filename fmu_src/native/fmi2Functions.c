@@ -35,8 +35,10 @@
 #define QF_SERIAL_MAGIC 0x554d4651u /* "QFMU" */
 #define QF_SERIAL_VERSION 1u
 
-/* Everything an FMU state holds. */
+/* Everything an FMU state holds; tag (QF_STATE_TAG) first, so that a state of
+ * another FMU handed to fmi2SetFMUstate is recognized and refused. */
 typedef struct {
+    unsigned tag;
     double values[QF_N_VARIABLES];
     int initialized;
 #ifdef QF_ROLE_PLANT
@@ -45,6 +47,12 @@ typedef struct {
     qf_controller core;
 #endif
 } qf_state;
+
+#ifdef QF_ROLE_PLANT
+#define QF_STATE_TAG (0x51465000u ^ (unsigned)sizeof(qf_state))   /* "QFP" */
+#else
+#define QF_STATE_TAG (0x51464300u ^ (unsigned)sizeof(qf_state))   /* "QFC" */
+#endif
 
 typedef struct {
     unsigned magic, version, size, n_variables;
@@ -382,6 +390,7 @@ static int step(qf_state *s, double h, char *msg, size_t size)
 static int reset_state(qf_instance *inst)
 {
     char msg[QF_MSG];
+    inst->s.tag = QF_STATE_TAG;
     for (int i = 0; i < QF_N_VARIABLES; ++i) inst->s.values[i] = QF_VARIABLES[i].start;
     inst->s.initialized = 0;
     inst->in_init = 0;
@@ -656,6 +665,11 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
         log_msg(inst, fmi2Error, "fmi2SetFMUstate: null state");
         return fmi2Error;
     }
+    if (((const qf_state *)FMUstate)->tag != QF_STATE_TAG) {
+        log_msg(inst, fmi2Error, "fmi2SetFMUstate: not a state of %s (from another FMU?); "
+                "the instance is unchanged", QF_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
     inst->s = *(const qf_state *)FMUstate;
     return fmi2OK;
 }
@@ -698,6 +712,11 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
                 (unsigned long)size, (unsigned long)(sizeof h + sizeof(qf_state)));
         return fmi2Error;
     }
+    if (((const qf_state *)FMUstate)->tag != QF_STATE_TAG) {
+        log_msg(c, fmi2Error, "fmi2SerializeFMUstate: not a state of %s (from another FMU?)",
+                QF_MODEL_IDENTIFIER);
+        return fmi2Error;
+    }
     serial_header(&h);
     memcpy(serializedState, &h, sizeof h);
     memcpy(serializedState + sizeof h, FMUstate, sizeof(qf_state));
@@ -716,7 +735,9 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         return fmi2Error;
     }
     memcpy(&h, serializedState, sizeof h);
-    if (memcmp(&h, &expected, sizeof h) != 0) {
+    unsigned tag;
+    memcpy(&tag, serializedState + sizeof h, sizeof tag);
+    if (memcmp(&h, &expected, sizeof h) != 0 || tag != QF_STATE_TAG) {
         log_msg(c, fmi2Error, "fmi2DeSerializeFMUstate: not a serialized state of this %s "
                 "build", QF_MODEL_IDENTIFIER);
         return fmi2Error;
