@@ -6,6 +6,7 @@ the closed loop through quad_fmu.fmi.master.CoSimulation against the in-process
 library run, a C host with no Python (and under valgrind), bad inputs and parameters.
 """
 import ctypes
+import json
 import os
 import re
 import shutil
@@ -372,6 +373,77 @@ def test_native_instances_in_one_process_are_independent(native_fmus):
     for controller, got in zip(library_controllers, solo[2:]):
         want = np.array([controller.step(X[k], Y[k]).u for k in range(n)])
         np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+
+
+NULL_CALLS = r"""
+import ctypes, json, os, sys
+from fmpy import extract, read_model_description
+path = sys.argv[1]
+md = read_model_description(path)
+lib = ctypes.CDLL(os.path.join(extract(path), "binaries", "linux64",
+                               md.coSimulation.modelIdentifier + ".so"))
+D, N, V = ctypes.c_double, ctypes.c_size_t, ctypes.c_void_p
+statuses = {}
+def call(name, *args):
+    f = getattr(lib, name)
+    f.restype = ctypes.c_int
+    statuses.setdefault(name, []).append(f(*args))
+for name, args in [("fmi2Terminate", (None,)), ("fmi2Reset", (None,)),
+                   ("fmi2SetupExperiment", (None, 0, D(0), D(0), 0, D(0))),
+                   ("fmi2EnterInitializationMode", (None,)),
+                   ("fmi2ExitInitializationMode", (None,)),
+                   ("fmi2DoStep", (None, D(0), D(0.01), 1)),
+                   ("fmi2GetReal", (None, None, N(1), None)),
+                   ("fmi2SetReal", (None, None, N(1), None)),
+                   ("fmi2GetFMUstate", (None, None)), ("fmi2SetFMUstate", (None, None)),
+                   ("fmi2FreeFMUstate", (None, None)),
+                   ("fmi2SerializedFMUstateSize", (None, None, None)),
+                   ("fmi2SetDebugLogging", (None, 1, N(0), None))]:
+    call(name, *args)
+lib.fmi2FreeInstance(None)
+lib.fmi2Instantiate.restype = V
+assert lib.fmi2Instantiate(None, 1, None, None, None, 0, 0) is None
+c = V(lib.fmi2Instantiate(b"i", 1, md.guid.encode(), None, None, 0, 0))  # no callbacks
+assert c.value
+call("fmi2SetupExperiment", c, 0, D(0), D(0), 0, D(0))
+call("fmi2EnterInitializationMode", c)
+call("fmi2ExitInitializationMode", c)
+vr = (ctypes.c_uint * 1)(0)
+for args in ((None, N(3), None), (vr, N(1), None)):
+    call("fmi2GetReal", c, *args)
+    call("fmi2SetReal", c, *args)
+    call("fmi2GetInteger", c, *args)
+    call("fmi2GetBoolean", c, *args)
+call("fmi2SetDebugLogging", c, 1, N(2), None)
+call("fmi2GetFMUstate", c, None)
+call("fmi2SerializeFMUstate", c, None, None, N(0))
+call("fmi2DeSerializeFMUstate", c, None, N(10), None)
+call("fmi2GetStatus", c, 0, None)
+call("fmi2DoStep", c, D(0), D(0.01), 1)          # still usable
+call("fmi2Terminate", c)
+lib.fmi2FreeInstance(c)
+print(json.dumps(statuses))
+"""
+
+
+@pytest.mark.parametrize("role", ["plant", "controller"])
+def test_native_null_pointers_and_no_callbacks_never_crash(native_fmus, tmp_path, role):
+    """A NULL instance, NULL arrays with a non-zero length, no callback functions:
+    every call returns fmi2Error (the instance's own calls still work), nothing
+    crashes. In a process of its own, so that a crash fails the test."""
+    script = tmp_path / "null_calls.py"
+    script.write_text(NULL_CALLS)
+    proc = subprocess.run([sys.executable, str(script), str(native_fmus[role])],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    statuses = json.loads(proc.stdout.strip().splitlines()[-1])
+    ok = {"fmi2SetupExperiment", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode",
+          "fmi2DoStep", "fmi2Terminate"}
+    for name, got in statuses.items():
+        if name in ok:
+            assert got == [3, 0], (name, got)       # NULL instance, then the real one
+        else:
+            assert set(got) == {3}, (name, got)
 
 
 @pytest.mark.parametrize("role,name", [("plant", "u1"), ("plant", "Fy_ext"),
