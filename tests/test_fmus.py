@@ -661,6 +661,54 @@ def test_a_state_of_the_other_fmu_is_refused(either_fmus):
         c.fmu.freeFMUstate(states["controller"])
 
 
+def test_libcosim_flies_the_fmus_as_the_library_does(either_fmus):
+    """libcosim, the Open Simulation Platform's C++ co-simulation library (through
+    libcosimpy), a master outside this project: both FMUs as its slaves, the loop's
+    connections made with its API, the references set before each 10 ms step by its
+    override manipulator. The vcca2015-fig3 flight equals the library's within 1e-9
+    (libcosim passes the controller's initial output to the plant before the first
+    step, as the built-in master does)."""
+    pytest.importorskip("libcosimpy")
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimManipulator import CosimManipulator
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    log_output_level(CosimLogLevel.WARNING)
+    sc = scenario("vcca2015-fig3")
+    execution = CosimExecution.from_step_size(step_size=round(sc.delta * 1e9))   # ns
+    plant = execution.add_local_slave(CosimLocalSlave(fmu_path=str(either_fmus["plant"]),
+                                                      instance_name="plant"))
+    ctrl = execution.add_local_slave(CosimLocalSlave(fmu_path=str(either_fmus["controller"]),
+                                                     instance_name="controller"))
+    refs = {i: {v.name.decode(): v.reference for v in execution.slave_variables(i)}
+            for i in (plant, ctrl)}
+    for name in STATE_NAMES:
+        assert execution.connect_real_variables(plant, refs[plant][name],
+                                                ctrl, refs[ctrl][name]) == 0
+    for name in INPUT_NAMES:
+        assert execution.connect_real_variables(ctrl, refs[ctrl][name],
+                                                plant, refs[plant][name]) == 0
+    observer = CosimObserver.create_last_value()
+    execution.add_observer(observer)
+    override = CosimManipulator.create_override()
+    execution.add_manipulator(override)
+    rows = []
+    for k in range(round(sc.stop / sc.delta)):
+        override.slave_real_values(ctrl, [refs[ctrl][n] for n in REFERENCE_NAMES],
+                                   [float(v) for v in sc.ref(k * sc.delta)])
+        assert execution.step(1)
+        rows.append(observer.last_real_values(plant, [refs[plant][n] for n in STATE_NAMES])
+                    + observer.last_real_values(ctrl, [refs[ctrl][n] for n in INPUT_NAMES]))
+    got = np.array(rows)
+    lib = sc.simulate()
+    want = np.column_stack([lib[n] for n in STATE_NAMES + INPUT_NAMES])[1:]
+    assert got.shape == want.shape == (2000, 16)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9)
+    assert min(np.ptp(got[:, 0]), np.ptp(got[:, 2]), np.ptp(got[:, 4])) > 0.99
+
+
 def test_parameters_are_fixed_after_initialization(fmus):
     with running(fmus["plant"]) as p:
         p.set(m=1.0)
