@@ -205,7 +205,7 @@ CONTROLLER_VARIABLES: tuple[Var, ...] = (
     Var("held_steps", "output", type="Integer",
         description="control steps so far whose control was held (singular F or failed "
                     "Riccati solve)"),
-    Var("model", "parameter", type="Integer", start=_MODEL_BY_NAME["BL1"],
+    Var("linear_model", "parameter", type="Integer", start=_MODEL_BY_NAME["BL1"],
         min=min(MODEL_CODES), max=max(MODEL_CODES),
         description=f"linear model of the controller: {_MODEL_TEXT}"),
     *(Var(q, "parameter", unit="1", start=1.0, min=0.0,
@@ -311,7 +311,7 @@ def controller_parameters(params: VehicleParams = VCCA2015, *, model: str = "BL1
         raise ParameterError(f"model must be one of {', '.join(_MODEL_BY_NAME)}, "
                              f"got {model!r}")
     values = _vehicle_values(params)
-    values.update(model=_MODEL_BY_NAME[model], rotor_limits=bool(rotor_limits),
+    values.update(linear_model=_MODEL_BY_NAME[model], rotor_limits=bool(rotor_limits),
                   literal=bool(literal))
     values.update({n: float(v) for n, v in zip(Q_NAMES, q)})
     values.update({n: float(v) for n, v in zip(R_NAMES, r)})
@@ -328,9 +328,9 @@ def build_controller(values: dict) -> RecedingHorizonController:
     for name in Q_NAMES + R_NAMES:
         if not values[name] > 0.0:
             raise ParameterError(f"{name} must be positive, got {values[name]!r}")
-    code = values["model"]
+    code = values["linear_model"]
     if code not in MODEL_CODES:
-        raise ParameterError(f"model must be one of {_MODEL_TEXT}, got {code!r}")
+        raise ParameterError(f"linear_model must be one of {_MODEL_TEXT}, got {code!r}")
     params = VehicleParams(**{n: values[n] for n in VEHICLE}, w_max=values["w_max"])
     return RecedingHorizonController(
         params, MODEL_CODES[code], np.array([values[n] for n in Q_NAMES]),

@@ -169,7 +169,7 @@ def test_controller_variables_names_units_and_defaults(fmus):
     additions = ["delta", "feedforward", "step_threshold", "observer_gain", "integral_gain",
                  "computation_delay", "thrust_floor", "limiter", "governor",
                  "governor_horizon", "governor_points"]
-    assert set(by_causality(md, "parameter")) == {"model", *q, *r, "rotor_limits", "w_max",
+    assert set(by_causality(md, "parameter")) == {"linear_model", *q, *r, "rotor_limits", "w_max",
                                                   "literal", *VEHICLE, *additions,
                                                   "reference_derivatives"}
     # The additions beyond the paper start off (docs section 12).
@@ -181,8 +181,8 @@ def test_controller_variables_names_units_and_defaults(fmus):
     assert [v[n].unit for n in INPUT_NAMES] == list(INPUT_UNITS)
     assert [v[n].unit for n in ROTOR_NAMES] == ["rad/s"] * 4
     assert v["status"].type == v["held_steps"].type == "Integer"
-    assert v["model"].type == "Integer" and v["model"].start == "1"
-    assert (int(v["model"].min), int(v["model"].max)) == (1, 3)
+    assert v["linear_model"].type == "Integer" and v["linear_model"].start == "1"
+    assert (int(v["linear_model"].min), int(v["linear_model"].max)) == (1, 3)
     assert all(float(v[n].start) == 1.0 and v[n].unit == "1" for n in q + r)
     assert v["literal"].type == "Boolean" and v["literal"].start == "false"
     assert v["rotor_limits"].start == "false" and float(v["w_max"].start) == P.max_rotor_speed
@@ -432,7 +432,7 @@ def test_controller_matches_quad_fmu_step_for_step(fmus, fig3, model, n):
     R = columns(rows, REFERENCE_NAMES)
     name = {1: "BL1", 3: "SDC"}[model]
     ref = RecedingHorizonController(P, name, np.ones(12), np.ones(4))
-    with running(fmus["controller"], model=model) as c:
+    with running(fmus["controller"], linear_model=model) as c:
         for k in range(n):
             c.set_reals(STATE_NAMES + REFERENCE_NAMES, np.concatenate([X[k], R[k]]))
             c.step(k * DELTA, DELTA)
@@ -444,7 +444,7 @@ def test_controller_matches_quad_fmu_step_for_step(fmus, fig3, model, n):
 
 
 def test_controller_bl2_holds_and_counts_held_steps(fmus):
-    with running(fmus["controller"], model=2) as c:
+    with running(fmus["controller"], linear_model=2) as c:
         c.set(x_ref=1.0)
         for k in range(10):
             c.step(k * DELTA, DELTA)
@@ -492,10 +492,10 @@ def test_non_finite_input_refuses_the_step_naming_it(fmus, role, name, value):
     ("plant", {"max_step": 0.0}, "max_step must be positive"),
     ("plant", {"z_start": math.nan}, "z_start must be finite"),
     ("controller", {"m": -1.0}, "m must be positive, got -1.0"),
-    ("controller", {"model": 7}, "model must be"),
+    ("controller", {"linear_model": 7}, "linear_model must be"),
     ("controller", {"q3": 0.0}, "q3 must be positive"),
     ("controller", {"r2": -1.0}, "r2 must be positive"),
-    ("controller", {"model": 3, "literal": True}, "literal applies to model BL1 only"),
+    ("controller", {"linear_model": 3, "literal": True}, "literal applies to model BL1 only"),
 ])
 def test_invalid_parameter_fails_initialization_naming_it(fmus, role, parameters, message):
     s = Slave(fmus[role], "bad")
@@ -780,8 +780,8 @@ def test_two_instances_are_independent(fmus, fig3):
     refs = [RecedingHorizonController(P, "BL1", 1.0, 1.0),
             RecedingHorizonController(P, "SDC", 1.0, 1.0)]
     with running(fmus["plant"], "a") as a, running(fmus["plant"], "b") as b, \
-            running(fmus["controller"], "c1", model=1) as c1, \
-            running(fmus["controller"], "c3", model=3) as c3:
+            running(fmus["controller"], "c1", linear_model=1) as c1, \
+            running(fmus["controller"], "c3", linear_model=3) as c3:
         for s, torque in zip((a, b), torques):
             s.set(u2=torque)
         for k in range(50):

@@ -124,7 +124,7 @@ def _logged_kinds(path, logging_on, debug_logging=None):
                 refused = (exc, [m for _, _, m in logged])
         fmu.setupExperiment(startTime=0.0)
         fmu.enterInitializationMode()
-        fmu.setInteger([vr["model"]], [2])
+        fmu.setInteger([vr["linear_model"]], [2])
         fmu.exitInitializationMode()
         fmu.doStep(0.0, 0.01)                         # BL2 at hover: F singular, held
         fmu.setReal([vr["m"]], [1.0])                  # ignored, with a warning
@@ -312,7 +312,7 @@ def test_native_instances_in_one_process_are_independent(native_fmus):
     plants = [({"rotor_limits": True, "tau_motor": 0.02}, [hover * 1.1, 1e-3, 0.0, 0.0]),
               ({}, [hover, 0.0, -2e-3, 1e-4])]
     controllers = [scenario_controller_parameters(with_variant(sc, "tuned")),
-                   {**scenario_controller_parameters(sc), "model": 3}]
+                   {**scenario_controller_parameters(sc), "linear_model": 3}]
     library_controllers = [with_variant(sc, "tuned").make_controller(),
                            sc.with_overrides(model="SDC").make_controller()]
     n, h = 150, sc.delta
@@ -478,9 +478,9 @@ def test_native_fmu_state_round_trip(native_fmus):
 
 
 @pytest.mark.parametrize("role,parameters,message", [
-    ("controller", {"model": 4}, "model must be one of"),
+    ("controller", {"linear_model": 4}, "linear_model must be one of"),
     ("controller", {"q3": 0.0}, "q3 must be positive"),
-    ("controller", {"literal": True, "model": 3}, "literal applies to model BL1 only"),
+    ("controller", {"literal": True, "linear_model": 3}, "literal applies to model BL1 only"),
     ("controller", {"m": float("nan")}, "m must be finite"),
     ("plant", {"w_max": 10.0}, "w_max must exceed the hover rotor speed"),
     ("plant", {"rotor_fraction2": 1.5}, "rotor_fraction2 must be in (0, 1]"),
@@ -628,7 +628,7 @@ def test_c_host_runs_the_closed_loop_without_python(native_fmus, tmp_path):
     # the value references the host uses are those of the table
     names = [v.name for v in CONTROLLER_VARIABLES]
     assert (names.index("x"), names.index("x_ref"), names.index("u1"),
-            names.index("status"), names.index("model")) == (0, 12, 16, 24, 26)
+            names.index("status"), names.index("linear_model")) == (0, 12, 16, 24, 26)
     assert [v.name for v in PLANT_VARIABLES].index("x") == 7
     cmd = _host(native_fmus, tmp_path)
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)

@@ -21,6 +21,31 @@ from quad_fmu.scenarios import scenario, with_fault
 README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
 
 
+#: Modelica's reserved words (Modelica 3.6, section 2.3.3), and ``time``, which a
+#: Modelica tool's FMU import declares beside the FMU's variables.
+MODELICA_RESERVED = set("""
+algorithm and annotation block break class connect connector constant constrainedby der
+discrete each else elseif elsewhen encapsulated end enumeration equation expandable extends
+external false final flow for function if import impure in initial inner input loop model
+not operator or outer output package parameter partial protected public pure record
+redeclare replaceable return stream then true type when while within time""".split())
+
+
+@pytest.mark.parametrize("role", ["plant", "controller"])
+def test_variable_names_are_identifiers_a_modelica_or_c_import_can_declare(role):
+    """A Modelica tool's FMU import declares each variable under its own name (and
+    Simulink and C wrappers do likewise), so no name may be a reserved word there."""
+    names = [v.name for v in V.VARIABLES[role]]
+    assert all(re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", n) for n in names), names
+    assert not MODELICA_RESERVED & set(names), MODELICA_RESERVED & set(names)
+    c_reserved = {"auto", "break", "case", "char", "const", "continue", "default", "do",
+                  "double", "else", "enum", "extern", "float", "for", "goto", "if", "inline",
+                  "int", "long", "register", "restrict", "return", "short", "signed",
+                  "sizeof", "static", "struct", "switch", "typedef", "union", "unsigned",
+                  "void", "volatile", "while"}
+    assert not c_reserved & set(names)
+
+
 @pytest.mark.parametrize("role", ["plant", "controller"])
 def test_readme_variable_tables_are_the_table(role):
     found = re.search(rf"<!-- variables:{role} -->\n(.*?)<!-- /variables:{role} -->", README,
@@ -63,7 +88,7 @@ def test_defaults_are_the_papers_vehicle_at_hover():
     assert starts["u1"] == pytest.approx(0.4905, rel=1e-12)
     assert starts["w_max"] == pytest.approx(2 * (0.4905 / (4 * 2.98e-6)) ** 0.5, rel=1e-12)
     assert (starts["m"], starts["Ix"], starts["Iz"]) == (0.05, 0.1, 0.02)
-    assert {v.name: v.start for v in V.CONTROLLER_VARIABLES}["model"] == 1   # BL1
+    assert {v.name: v.start for v in V.CONTROLLER_VARIABLES}["linear_model"] == 1   # BL1
 
 
 def _trajectory(plant, u, n=50, h=0.01):
@@ -99,8 +124,8 @@ def test_controller_built_from_the_parameters_steps_as_the_scenario_controller(n
 
 def test_bad_parameter_values_are_refused_by_name():
     values = V.controller_parameters()
-    with pytest.raises(ParameterError, match="model must be one of 1 = BL1, 2 = BL2, 3 = SDC"):
-        V.build_controller({**values, "model": 7})
+    with pytest.raises(ParameterError, match="linear_model must be one of 1 = BL1, 2 = BL2, 3 = SDC"):
+        V.build_controller({**values, "linear_model": 7})
     with pytest.raises(ParameterError, match="r3 must be positive"):
         V.build_controller({**values, "r3": 0.0})
     with pytest.raises(ParameterError, match="model must be one of BL1, BL2, SDC"):

@@ -316,16 +316,16 @@ static int build(qf_state *s, char *msg, size_t size)
             return -1;
         }
     }
-    int model = (int)v[VR_model];
+    int model = (int)v[VR_linear_model];
     if (model != QF_BL1 && model != QF_BL2 && model != QF_SDC) {
-        snprintf(msg, size, "model must be one of 1 = BL1, 2 = BL2, 3 = SDC, got %d", model);
+        snprintf(msg, size, "linear_model must be one of 1 = BL1, 2 = BL2, 3 = SDC, got %d", model);
         return -1;
     }
     vehicle(v, &p);
     if (qf_vehicle_check(&p, msg, size)) return -1;
     int literal = v[VR_literal] != 0.0;
     if (literal && model != QF_BL1) {
-        snprintf(msg, size, "literal applies to model BL1 only (model = %d)", model);
+        snprintf(msg, size, "literal applies to model BL1 only (linear_model = %d)", model);
         return -1;
     }
     /* RecedingHorizonController.__post_init__'s rules for the additions */

@@ -196,12 +196,12 @@ int main(int argc, char **argv)
     CHECK(errors_logged == before + 5, "every refusal logged once");
     /* reset, an invalid parameter, then a valid initialization again */
     CHECK(ctrl.reset(c) == fmi2OK, "reset");
-    fmi2ValueReference model_vr = 26;       /* controller "model" */
+    fmi2ValueReference model_vr = 26;       /* controller "linear_model" */
     fmi2Integer four = 4;
     ctrl.setup(c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
     ctrl.enter_init(c);
-    CHECK(ctrl.set_integer(c, &model_vr, 1, &four) == fmi2OK, "set model");
-    CHECK(ctrl.exit_init(c) == fmi2Error, "model = 4 refused");
+    CHECK(ctrl.set_integer(c, &model_vr, 1, &four) == fmi2OK, "set linear_model");
+    CHECK(ctrl.exit_init(c) == fmi2Error, "linear_model = 4 refused");
     CHECK(ctrl.do_step(c, 0.0, delta, fmi2True) == fmi2Error, "no step uninitialized");
     CHECK(ctrl.reset(c) == fmi2OK && init(&ctrl, c), "reset and initialize again");
     CHECK(ctrl.do_step(c, 0.0, delta, fmi2True) == fmi2OK, "steps again");
