@@ -158,10 +158,15 @@ class SlaveBase(Fmi2Slave):
                 store[name] = float(value)
 
     def _checked(kind: str, call: str, method):
-        """pythonfmu's get/set of another type, after the value references are checked."""
+        """pythonfmu's get/set of another type; where it fails, the message names the
+        value reference or the variable that made it fail (nothing added to a call that
+        works: the master reads the Integer outputs on every recorded row)."""
         def checked(self, vrs, *values):
-            self._check_references(vrs, kind, call)
-            return method(self, vrs, *values)
+            try:
+                return method(self, vrs, *values)
+            except Exception:
+                self._check_references(vrs, kind, call)
+                raise
         checked.__name__ = method.__name__
         return checked
 

@@ -228,7 +228,6 @@ CONTROLLER_VARIABLES: tuple[Var, ...] = (
     *REFERENCE_DERIVATIVE_VARIABLES,
 )
 
-#: Variable tables by FMU role.
 #: The log categories of every FMU (FMI 2.0 ``LogCategories``), pythonfmu's own: a
 #: message's category is ``logStatus`` and its status (Warning, Discard, Error, Fatal),
 #: ``logAll`` for the debug messages of status OK. The native FMUs filter by them
@@ -241,6 +240,7 @@ LOG_CATEGORIES: dict[str, str] = {
     "logAll": "Log all messages.",
 }
 
+#: Variable tables by FMU role.
 VARIABLES: dict[str, tuple[Var, ...]] = {"plant": PLANT_VARIABLES,
                                          "controller": CONTROLLER_VARIABLES}
 
