@@ -473,12 +473,16 @@ class RecedingHorizonController:
             return self._hold(Status.RICCATI_FAILED_HELD)
         K = sol.K
         if self.governor:
-            n = int(self.governor_points)
-            Phi = closed_loop_transition(A, B, K, self.governor_horizon / n)
-            x_s0, u_s0 = steady[:N_STATES], steady[N_STATES:]
-            X, U = change[:N_STATES], change[N_STATES:]
-            a, b = predict_rotor_squares(Phi, K, self._M_inv, x - x_s0, u_s0, X, U, n)
-            kappa = largest_fraction(a, b[0], self._top)      # one common kappa
+            # r_c already at the reference (gap = 0): the change is 0, so b = 0, and
+            # largest_fraction returns 1 whatever a is; the prediction is skipped.
+            kappa = 1.0
+            if gap.any():
+                n = int(self.governor_points)
+                Phi = closed_loop_transition(A, B, K, self.governor_horizon / n)
+                x_s0, u_s0 = steady[:N_STATES], steady[N_STATES:]
+                X, U = change[:N_STATES], change[N_STATES:]
+                a, b = predict_rotor_squares(Phi, K, self._M_inv, x - x_s0, u_s0, X, U, n)
+                kappa = largest_fraction(a, b[0], self._top)      # one common kappa
             self.kappa = kappa
             self.r_c = r_c + kappa * gap
             steady = steady + kappa * change[:, 0]

@@ -272,6 +272,7 @@ def test_governor_ratio_test_outside_the_envelope_and_at_rest():
     assert largest_fraction(np.array([5.0, 1.0]), np.array([-1.0, 2.0]), top) == 1.0
     assert largest_fraction(np.array([5.0, 1.0]), np.array([-10.0, 2.0]), top) == 0.5
     assert largest_fraction(np.array([2.0, -3.0]), np.zeros(2), top) == 1.0   # at rest
+    assert largest_fraction(np.array([np.nan, 9.0]), np.zeros(2), top) == 1.0
     assert largest_fraction(np.array([[2.0], [3.0]]), np.array([[0.0], [2.0]]), top) == 0.5
 
 
@@ -304,6 +305,28 @@ def test_governor_keeps_the_first_command_inside_the_envelope():
     c2 = RecedingHorizonController(p, governor=True)
     c2.step(np.zeros(12), np.array((1e-4, 0, 0, 0)))            # a tiny one fits
     assert c2.kappa == 1.0
+
+
+def test_governor_at_its_reference_takes_the_reference_as_it_is():
+    """Once r_c is the reference, nothing moves it (gap 0, so b = 0 and kappa = 1,
+    the prediction skipped): a state error whose recovery leaves the envelope
+    changes neither r_c nor the control of the same controller without the governor."""
+    p = VCCA2015
+    ref = np.array((0.0, 0.0, 1.0, 0.0))
+    x0 = np.zeros(12)
+    x0[4] = 1.0                                           # hovering at the reference
+    governed = RecedingHorizonController(p, governor=True)
+    free = RecedingHorizonController(p, thrust_floor=1e-9)    # the same path, no governor
+    governed.step(x0, ref)
+    assert governed.kappa == 1.0 and np.array_equal(governed.r_c, ref)
+    free.step(x0, ref)
+    x = x0.copy()
+    x[0], x[6] = 3.0, 0.5                                 # 3 m off, rolled 0.5 rad
+    a, b = governed.step(x, ref), free.step(x, ref)
+    assert a.status is Status.SATURATED                   # its recovery leaves the envelope
+    assert governed.kappa == 1.0 and np.array_equal(governed.r_c, ref)
+    # the governor's steady state comes from a two-column solve: equal to rounding
+    np.testing.assert_allclose(a.u, b.u, rtol=1e-14, atol=1e-15)
 
 
 def test_additions_off_is_the_paper_bit_for_bit():

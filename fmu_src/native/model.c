@@ -928,7 +928,11 @@ int qf_controller_step_rates(qf_controller *c, const double *x, const double *y_
     if (residual > d->worst_riccati_residual) d->worst_riccati_residual = residual;
     /* 4b. the reference governor moves r_c toward the reference by kappa */
     if (extended && a->governor) {
-        double kappa = governor_fraction(c, A, B, K, x, rhs, change);
+        /* r_c already at the reference (gap = 0): change = 0, so b = 0 and the
+         * fraction is 1 whatever a is; the prediction is skipped */
+        int moved = 0;
+        for (int i = 0; i < QF_NY; ++i) moved |= gap[i] != 0.0;
+        double kappa = moved ? governor_fraction(c, A, B, K, x, rhs, change) : 1.0;
         c->kappa = kappa;
         for (int i = 0; i < QF_NY; ++i) c->r_c[i] = r_c[i] + kappa * gap[i];
         c->have_r_c = 1;
