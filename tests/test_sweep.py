@@ -80,10 +80,39 @@ def test_a_spec_is_parsed_into_grid_and_random_dimensions_with_stable_run_ids():
     ({"variant": {"values": ["none", "fast"]}}, {}, "fast"),
     ({"variant": {"values": ["none", "tuned"]}, "r2": {"values": [1.0, 10.0]}}, {},
      "'r2': the variant 'tuned' flies its tuned weights"),
+    # TOML of the wrong type where a name, a number or a table is expected
+    ({"q": {"values": [1.0]}}, {"scenario": ["hover"]}, "unknown scenario"),
+    ({"q": {"values": [1.0]}}, {"stop": "long"}, "stop must be a finite number, got 'long'"),
+    ({"q": {"values": [1.0]}}, {"delta": True}, "delta must be a finite number"),
+    ({"q": {"values": [1.0]}}, {"model": ["BL1"]}, "model must be a name"),
+    ({"q": {"values": [1.0]}}, {"faults": [["wind-gust"]]}, "unknown fault"),
+    ({"q": {"distribution": ["uniform"], "low": 0, "high": 1}}, {"samples": 2},
+     "unknown distribution"),
+    ({"q": {"values": [1.0]}}, {"name": "../../etc"}, "name must be a folder name"),
+    ({"q": {"values": [1.0]}}, {"name": 5}, "name must be a folder name"),
+    ({"plant.m": {"values": [1.0]}, "plant": {"m": {"values": [2.0]}}}, {},
+     "'plant.m' is given twice"),
+    # sizes refused before anything is listed or drawn
+    ({"q": {"start": 1.0, "stop": 2.0, "count": 10 ** 11}}, {},
+     "count 100,000,000,000 is more than the 1,000,000 runs"),
+    ({"q": {"distribution": "uniform", "low": 0, "high": 1}}, {"samples": 10 ** 11},
+     "samples 100,000,000,000 is more than"),
+    ({"q": {"start": 1.0, "stop": 2.0, "count": 2000},
+      "r1": {"distribution": "uniform", "low": 1.0, "high": 2.0}}, {"samples": 1000},
+     "2000 x 1000 = 2,000,000 runs"),
 ])
 def test_a_bad_spec_is_refused_naming_the_culprit(parameters, sweep, culprit):
     with pytest.raises(SweepSpecError, match=culprit.replace(">", ".")):
         _spec(parameters, **sweep)
+
+
+@pytest.mark.parametrize("data, culprit", [
+    ({"sweep": 3, "parameters": {"q": {"values": [1.0]}}}, r"\[sweep\] must be a table"),
+    ({"sweep": {"scenario": "hover"}, "parameters": [1]}, r"\[parameters\] must be a table"),
+])
+def test_a_spec_whose_tables_are_not_tables_is_refused(data, culprit):
+    with pytest.raises(SweepSpecError, match=culprit):
+        parse_spec(data)
 
 
 def test_a_variant_dimension_flies_each_variant(tmp_path):

@@ -121,6 +121,9 @@ _DIM_KEYS = {"values", "start", "stop", "count", "spacing", "distribution", "low
              "mean", "std", "sigma", "scale"}
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"),
                  "lognormal": ("mean", "sigma")}
+#: Runs a sweep may have: its runs are listed (and their ids hashed) before the first
+#: starts; a larger study is split into several specs.
+MAX_RUNS = 1_000_000
 
 
 def metric_names(sc: Scenario) -> tuple[str, ...]:
@@ -287,10 +290,26 @@ def _flatten(table: dict, prefix: str = "") -> dict:
     for key, value in table.items():
         name = f"{prefix}{key}"
         if isinstance(value, dict) and value and not (set(value) & _DIM_KEYS):
-            out.update(_flatten(value, name + "."))
+            items = _flatten(value, name + ".").items()
         else:
-            out[name] = value
+            items = ((name, value),)
+        for n, v in items:                 # "plant.m" = {...} beside [parameters.plant] m
+            if n in out:
+                raise SweepSpecError(f"parameter {n!r} is given twice")
+            out[n] = v
     return out
+
+
+def _table(where: str, value) -> dict:
+    if not isinstance(value, dict):
+        raise SweepSpecError(f"{where} must be a table, got {value!r}")
+    return value
+
+
+def _count(where: str, what: str, n: int) -> None:
+    if n > MAX_RUNS:
+        raise SweepSpecError(f"{where}: {what} {n:,} is more than the {MAX_RUNS:,} runs a "
+                             f"sweep may have; split the study into several specs")
 
 
 def _dimension(name: str, d, samples: int | None, seed: int) -> Dimension:
@@ -348,6 +367,7 @@ def _dimension(name: str, d, samples: int | None, seed: int) -> Dimension:
         if isinstance(count, bool) or not isinstance(count, int) or count < 1:
             raise SweepSpecError(f"{where}: empty range (count must be an integer >= 1, "
                                  f"got {count!r})")
+        _count(where, "count", count)
         if count > 1 and a == b:
             raise SweepSpecError(f"{where}: empty range (start == stop with count {count})")
         spacing = d.get("spacing", "linear")
@@ -361,7 +381,7 @@ def _dimension(name: str, d, samples: int | None, seed: int) -> Dimension:
             raise SweepSpecError(f"{where}: spacing must be linear or log, got {spacing!r}")
         return Dimension(canonical, "grid", tuple(float(v) for v in values), scale, dict(d))
     dist = d.get("distribution")
-    if dist not in DISTRIBUTIONS:
+    if not isinstance(dist, str) or dist not in DISTRIBUTIONS:
         raise SweepSpecError(f"{where}: unknown distribution {dist!r}; known: "
                              f"{', '.join(DISTRIBUTIONS)}")
     args = DISTRIBUTIONS[dist]
@@ -408,18 +428,28 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
     if unknown:
         raise SweepSpecError(f"unknown table(s) {', '.join(sorted(unknown))} "
                              f"(expected [sweep] and [parameters])")
-    sw = data.get("sweep", {})
+    sw = _table("[sweep]", data.get("sweep", {}))
     unknown = set(sw) - _SWEEP_KEYS
     if unknown:
         raise SweepSpecError(f"[sweep]: unknown key(s) {', '.join(sorted(unknown))}; "
                              f"known: {', '.join(sorted(_SWEEP_KEYS))}")
     name = sw.get("name", Path(source).stem if source else "sweep")
+    if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name \
+            or "\\" in name:
+        raise SweepSpecError(f"[sweep] name must be a folder name (the results go to "
+                             f"out/sweep/NAME), got {name!r}")
     sc_name = sw.get("scenario")
     if sc_name is None:
         raise SweepSpecError("[sweep]: scenario = NAME is missing (see quad-fmu list)")
-    if sc_name not in SCENARIOS:
+    if not isinstance(sc_name, str) or sc_name not in SCENARIOS:
         raise SweepSpecError(f"unknown scenario {sc_name!r}; known: {', '.join(SCENARIOS)}")
     overrides = {k: sw[k] for k in ("model", "delta", "algorithm", "stop") if k in sw}
+    for k, v in overrides.items():
+        if k in ("model", "algorithm"):
+            if not isinstance(v, str):
+                raise SweepSpecError(f"[sweep] {k} must be a name, got {v!r}")
+        else:
+            _number("[sweep]", k, v)
     try:
         base = SCENARIOS[sc_name].with_overrides(**overrides)
     except QuadFmuError as exc:
@@ -428,21 +458,29 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
     if not isinstance(faults, list):
         raise SweepSpecError(f"[sweep] faults must be a list of names, got {faults!r}")
     for f in faults:
-        if f not in FAULTS:
+        if not isinstance(f, str) or f not in FAULTS:
             raise SweepSpecError(f"unknown fault {f!r}; known: {', '.join(FAULTS)}")
     samples = sw.get("samples")
     if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int)
                                 or samples < 1):
         raise SweepSpecError(f"[sweep] samples must be an integer >= 1, got {samples!r}")
+    if samples is not None:
+        _count("[sweep]", "samples", samples)
     seed = sw.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SweepSpecError(f"[sweep] seed must be an integer >= 0, got {seed!r}")
-    params = _flatten(data.get("parameters", {}))
+    params = _flatten(_table("[parameters]", data.get("parameters", {})))
     if not params:
         raise SweepSpecError("[parameters]: nothing to vary")
     dims = [_dimension(n, d, samples, seed) for n, d in params.items()]
     if len({d.name for d in dims}) != len(dims):
         raise SweepSpecError("a parameter is given twice (under two names)")
+    sizes = [len(d.values) for d in dims if d.kind == "grid"] + (
+        [] if samples is None else [samples])
+    if math.prod(sizes) > MAX_RUNS:
+        raise SweepSpecError(f"the sweep has {' x '.join(map(str, sizes))} = "
+                             f"{math.prod(sizes):,} runs, more than the {MAX_RUNS:,} a sweep "
+                             f"may have; split the study into several specs")
     if samples is not None and not any(d.kind == "random" for d in dims):
         raise SweepSpecError("[sweep] samples is given but no parameter is random")
     tuned = [v for d in dims if d.name == "variant" for v in d.values
