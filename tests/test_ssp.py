@@ -341,6 +341,21 @@ def test_a_bad_ssp_is_refused_before_any_step_naming_the_element(ssp, tmp_path, 
 
 
 @pytest.mark.integration
+@pytest.mark.parametrize("member", [SSD_NAME, "resources/RHCController.ssv"])
+@pytest.mark.parametrize("validate", [False, True])
+def test_a_truncated_ssd_or_ssv_is_refused_naming_the_file(ssp, tmp_path, member, validate):
+    from quad_fmu.fmi.errors import CosimError
+    bad = tmp_path / "bad.ssp"
+    with zipfile.ZipFile(ssp) as src, zipfile.ZipFile(bad, "w") as dst:
+        for name in src.namelist():
+            data = src.read(name)
+            dst.writestr(name, data[:len(data) // 2] if name == member else data)
+    with pytest.raises(CosimError) as info:
+        read_ssp(bad, tmp_path / "x", validate=validate)
+    assert "bad.ssp: " in str(info.value) and member in str(info.value)
+
+
+@pytest.mark.integration
 def test_an_input_without_a_signal_or_start_value_is_refused(ssp, tmp_path):
     # a system input nothing drives: no scenario annotated, none given
     bad = _edit(ssp, tmp_path / "bad.ssp", replace=[(' scenario="vcca2015-fig3"', "")])

@@ -461,7 +461,10 @@ def schema_errors(xml: bytes, kind: str = "ssd") -> list[str]:
     name = {"ssd": "SystemStructureDescription.xsd",
             "ssv": "SystemStructureParameterValues.xsd"}[kind]
     schema = etree.XMLSchema(etree.parse(str(schema_dir / name)))
-    doc = etree.fromstring(xml)
+    try:
+        doc = etree.fromstring(xml)
+    except etree.XMLSyntaxError as exc:
+        return [f"not well-formed XML: {exc}"]
     if schema.validate(doc):
         return []
     return [f"line {e.line}: {e.message}" for e in schema.error_log]
@@ -560,7 +563,10 @@ def read_ssp(path, extract_to=None, *, validate: bool = False) -> SystemSpec:
                         if errors:
                             raise CosimError(f"{where}: {source} is not valid SSP 1.0: "
                                              + "; ".join(errors))
-                    ps = ET.fromstring(data)
+                    try:
+                        ps = ET.fromstring(data)
+                    except ET.ParseError as exc:
+                        raise CosimError(f"{where}: {source}: {exc}") from None
                     comp.parameter_source = source
                     where = f"{path}: {source}"
                 else:
