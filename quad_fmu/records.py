@@ -38,6 +38,10 @@ def result_columns(plant_outputs=PLANT_OUTPUTS, controller_outputs=CONTROLLER_OU
 
 
 RESULT_COLUMNS = result_columns()
+#: Rows a Recorder allocates at most before the first arrives; past them the array
+#: doubles as rows come. A run asked for 1e14 steps (stop / delta) starts, and
+#: keeps its rows when stopped, instead of failing to allocate them all at once.
+PREALLOCATED_ROWS_MAX = 100_000
 
 
 def result_dtype(columns=RESULT_COLUMNS, integer_columns=INTEGER_COLUMNS,
@@ -65,7 +69,8 @@ class Recorder:
     dtype : numpy dtype
         The result's columns (:func:`result_dtype`): numeric fields only.
     capacity : int
-        Rows to preallocate (the array grows if more come).
+        Rows expected: preallocated up to :data:`PREALLOCATED_ROWS_MAX` (the array
+        grows if more come).
     csv_path : path, optional
         Also write each row there (header first), flushed every ``flush_every``
         rows and on :meth:`close`, so that an interrupted run keeps its rows.
@@ -81,7 +86,7 @@ class Recorder:
         if not names or not all(exact):
             raise ValueError("a result needs named float, int32 or bool columns (each exact "
                              f"in a float64), got {self.dtype}")
-        self._rows = np.zeros((max(int(capacity), 1), len(names)))
+        self._rows = np.zeros((min(max(int(capacity), 1), PREALLOCATED_ROWS_MAX), len(names)))
         self.n = 0
         self.csv_path = None if csv_path is None else Path(csv_path)
         self._flush_every = flush_every

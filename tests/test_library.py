@@ -591,3 +591,8 @@ def test_recorder_keeps_every_column_type_exactly_and_grows(tmp_path):
     for bad in (np.dtype([("name", "U8")]), np.dtype([("count", np.int64)])):
         with pytest.raises(ValueError, match="named float, int32 or bool columns"):
             Recorder(bad, 4)
+    # a run of 1e300 steps (stop 1 s at delta 1e-300) starts: rows are not all allocated
+    huge = Recorder(dtype, 10 ** 300)
+    for row in rows:
+        huge.add(row)
+    assert np.array_equal(huge.close()["x"], expected["x"], equal_nan=True)
