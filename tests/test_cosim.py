@@ -191,6 +191,17 @@ def test_cli_user_errors_are_one_line(built_fmus, tmp_path, capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--delta" in err
+    # files and folders that cannot be read or made: one line naming the path
+    a_file = tmp_path / "a_file"
+    a_file.write_text("")
+    for argv, path in ((["simulate", "--scenario", "hover", "--stop", "0.1", "--no-plots",
+                         "--fmu-dir", fmu_dir(built_fmus), "--out", str(a_file / "out")],
+                        a_file / "out"),
+                       (["build", "--out", str(a_file / "b")], a_file / "b"),
+                       (["sweep", str(tmp_path)], tmp_path)):
+        assert main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and f"{path}" in err and "Traceback" not in err, err
 
 
 def test_cli_variant_and_reference_derivatives(built_fmus, native_fmus, tmp_path, capsys):

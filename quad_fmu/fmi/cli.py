@@ -463,6 +463,10 @@ def main(argv: list[str] | None = None) -> int:
     except QuadFmuError as exc:
         print(f"quad-fmu: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:          # an output folder that cannot be made, a folder as a file
+        where = f": {exc.filename}" if exc.filename else ""
+        print(f"quad-fmu: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("quad-fmu: interrupted", file=sys.stderr)
         return 130
