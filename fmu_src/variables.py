@@ -24,6 +24,7 @@ import numpy as np
 from quad_fmu.controller import RecedingHorizonController, Status
 from quad_fmu.dynamics import hover_input
 from quad_fmu.errors import ParameterError
+from quad_fmu.governor import GOVERNOR_POINTS_MAX
 from quad_fmu.names import (FORCE_NAMES, FORCE_UNIT, INPUT_DESCRIPTIONS, INPUT_NAMES,
                             INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS, REFERENCE_ACCEL_NAMES,
                             REFERENCE_ACCEL_UNITS, REFERENCE_NAMES, REFERENCE_RATE_NAMES,
@@ -168,6 +169,7 @@ ADDITION_VARIABLES: tuple[Var, ...] = (
     Var("governor_horizon", "parameter", unit="s", start=1.0, min=0.0,
         description="prediction horizon of the reference governor (must be > 0)"),
     Var("governor_points", "parameter", type="Integer", start=20, min=1,
+        max=GOVERNOR_POINTS_MAX,
         description="sampled times of the governor's prediction over its horizon"),
 )
 #: The reference's derivatives as inputs, for a host that has them (docs section 12).

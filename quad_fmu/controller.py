@@ -45,7 +45,8 @@ from .dynamics import hover_input
 from .rotor_map import (clipped_rotor_speeds, desaturate, rotor_speeds_from_u, rotor_squares_map,
                         u_from_rotor_speeds)
 from .errors import InputError, ParameterError
-from .governor import closed_loop_transition, largest_fraction, predict_rotor_squares
+from .governor import (GOVERNOR_POINTS_MAX, closed_loop_transition, largest_fraction,
+                       predict_rotor_squares)
 from .linear_models import MODELS, bl1, output_matrix
 from .names import N_INPUTS, N_OUTPUTS, N_STATES, OUTPUT_STATES, REFERENCE_NAMES, STATE_NAMES
 from .names import State as S
@@ -276,8 +277,9 @@ class RecedingHorizonController:
             raise ParameterError(f"integral_gain must be >= 0, got {self.integral_gain!r}")
         if not 0.0 <= self.thrust_floor <= 1.0:
             raise ParameterError(f"thrust_floor must be in [0, 1], got {self.thrust_floor!r}")
-        if int(self.governor_points) < 1:
-            raise ParameterError("governor_points must be >= 1")
+        if not 1 <= int(self.governor_points) <= GOVERNOR_POINTS_MAX:
+            raise ParameterError(f"governor_points must be in [1, {GOVERNOR_POINTS_MAX}], "
+                                 f"got {self.governor_points!r}")
         self._differentiator = ReferenceDifferentiator(self.delta, self.step_threshold)
         self._M_inv = rotor_squares_map(self.params)
         self._top = np.square(self._w_max) * np.ones(N_INPUTS)

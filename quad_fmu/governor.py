@@ -30,6 +30,10 @@ from functools import lru_cache
 
 import numpy as np
 
+#: Most sampled times a prediction may have: a step costs O(points) (about 1 ms in C
+#: and 13 ms in Python at this many), so a larger count would stall the host's loop.
+GOVERNOR_POINTS_MAX = 10_000
+
 
 def largest_fraction(a: np.ndarray, b: np.ndarray, top) -> float:
     """Largest kappa in [0, 1] with 0 <= a + kappa b <= top (elementwise; module docstring).

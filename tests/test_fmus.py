@@ -496,6 +496,9 @@ def test_non_finite_input_refuses_the_step_naming_it(fmus, role, name, value):
     ("controller", {"q3": 0.0}, "q3 must be positive"),
     ("controller", {"r2": -1.0}, "r2 must be positive"),
     ("controller", {"linear_model": 3, "literal": True}, "literal applies to model BL1 only"),
+    # 2**31 - 1 points: a step of minutes (a stalled host), refused
+    ("controller", {"governor": True, "governor_points": 2 ** 31 - 1},
+     "governor_points must be"),
 ])
 def test_invalid_parameter_fails_initialization_naming_it(fmus, role, parameters, message):
     s = Slave(fmus[role], "bad")

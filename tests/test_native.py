@@ -688,7 +688,8 @@ def test_closed_loop_transition_matches(lib):
 @pytest.mark.parametrize("field,value", [
     ("delta", 0.0), ("delta", float("inf")), ("governor_horizon", -1.0),
     ("observer_gain", 1.5), ("observer_gain", -0.1), ("integral_gain", -1.0),
-    ("thrust_floor", 2.0), ("governor_points", 0), ("step_threshold", 0.0)])
+    ("thrust_floor", 2.0), ("governor_points", 0), ("governor_points", 10001),
+    ("step_threshold", 0.0)])
 def test_additions_refused_with_the_library_message(lib, field, value):
     from quad_fmu.errors import ParameterError
     with pytest.raises(ParameterError) as info:

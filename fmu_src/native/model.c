@@ -458,8 +458,9 @@ int qf_additions_check(const qf_additions *a, char *msg, size_t size)
         snprintf(msg, size, "thrust_floor must be in [0, 1], got %.17g", a->thrust_floor);
         return -1;
     }
-    if (a->governor_points < 1) {
-        snprintf(msg, size, "governor_points must be >= 1");
+    if (a->governor_points < 1 || a->governor_points > QF_GOVERNOR_POINTS_MAX) {
+        snprintf(msg, size, "governor_points must be in [1, %d], got %d",
+                 QF_GOVERNOR_POINTS_MAX, a->governor_points);
         return -1;
     }
     if (!(isfinite(a->step_threshold) && a->step_threshold > 0.0)) {

@@ -121,6 +121,8 @@ typedef struct {
 } qf_additions;
 
 #define QF_DEFAULT_STEP_THRESHOLD 0.05
+/* governor.GOVERNOR_POINTS_MAX: a step costs O(points), so more would stall the host */
+#define QF_GOVERNOR_POINTS_MAX 10000
 
 /* The defaults: every addition off (the paper's controller). */
 void qf_additions_defaults(qf_additions *a);
