@@ -49,11 +49,13 @@ def largest_fraction(a: np.ndarray, b: np.ndarray, top) -> float:
     b = np.asarray(b, dtype=float)
     room = np.where(b > 0.0, top - a, a)          # distance to the bound b moves toward
     speed = np.abs(b)
-    # room / speed where b moves the prediction, inf where it does not.
-    ratio = np.divide(room, speed, out=np.full(room.shape, np.inf), where=speed > 0.0)
+    # room / speed where b moves the prediction (nan where a or b is nan), inf where it
+    # does not.
+    ratio = np.divide(room, speed, out=np.full(room.shape, np.inf), where=speed != 0.0)
     if (ratio < 0.0).any():                       # already outside, and moving further out
         return 0.0
-    return min(max(float(ratio.min()), 0.0), 1.0)
+    k = float(ratio.min())
+    return min(k, 1.0) if k >= 0.0 else 0.0       # nan: no prediction, so no move
 
 
 @lru_cache(maxsize=8)
@@ -73,6 +75,8 @@ def closed_loop_transition(A: np.ndarray, B: np.ndarray, K: np.ndarray, h: float
     M = A - B.dot(K)                  # ndarray.dot: the products of @, called faster
     M *= h
     norm = float(np.abs(M).sum(axis=0).max())
+    if not math.isfinite(norm):                   # (A - B K) h overflowed
+        return np.full_like(M, np.nan)
     s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
     if s:
         M /= 2.0 ** s

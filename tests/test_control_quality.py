@@ -276,6 +276,18 @@ def test_governor_ratio_test_outside_the_envelope_and_at_rest():
     assert largest_fraction(np.array([[2.0], [3.0]]), np.array([[0.0], [2.0]]), top) == 0.5
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+def test_governor_whose_prediction_overflows_holds_the_reference():
+    """A horizon so long that (A - B K) h overflows gives no prediction: no move
+    (kappa = 0), a finite control, and the controller goes on."""
+    assert largest_fraction(np.array([2.0, 1.0]), np.array([np.nan, 1.0]), 4.0) == 0.0
+    c = RecedingHorizonController(VCCA2015, governor=True, governor_horizon=1e308)
+    for _ in range(3):
+        step = c.step(np.zeros(12), np.array((1.0, 0.0, 0.0, 0.0)))
+        assert c.kappa == 0.0 and np.array_equal(c.r_c, np.zeros(4))
+        assert step.status is Status.OK and np.all(np.isfinite(step.u))
+
+
 def test_governor_prediction_is_the_linear_closed_loop():
     p = VCCA2015
     A, B, _ = bl1(hover_state(), hover_input(p), p)

@@ -676,13 +676,37 @@ def test_desaturate_matches(lib):
 def test_closed_loop_transition_matches(lib):
     from quad_fmu.governor import closed_loop_transition
     rng = np.random.default_rng(12)
-    for h in (1e-3, 0.05, 0.3, 2.0):
+    for h in (1e-3, 0.05, 0.3, 2.0, 1e308):
         A, B, K = rng.standard_normal((12, 12)), rng.standard_normal((12, 4)), \
             rng.standard_normal((4, 12))
         Phi = np.zeros((12, 12))
         lib.shim_transition(ptr(arr(A)), ptr(arr(B)), ptr(arr(K)), h, ptr(Phi))
-        ref = closed_loop_transition(A, B, K, h)
+        with np.errstate(over="ignore"):
+            ref = closed_loop_transition(A, B, K, h)
+        if h == 1e308:                       # (A - B K) h overflows: no transition
+            assert np.isnan(ref).all() and np.isnan(Phi).all()
+            continue
         assert np.abs(Phi - ref).max() <= 1e-12 * max(1.0, np.abs(ref).max()), h
+
+
+@pytest.mark.parametrize("a, b", [
+    ([1.0, 2.0, 3.0], [1.0, 4.0, -2.0]),           # 0.5
+    ([1.0, 2.0], [0.1, 0.1]),                      # fits: 1
+    ([5.0, 1.0], [1.0, 1.0]),                      # outside, further out: 0
+    ([5.0, 1.0], [-10.0, 2.0]),                    # outside, moving back: 0.5
+    ([-0.0, 1.0], [-1.0, 0.0]),                    # -0.0 kept as numpy keeps it
+    ([2.0, np.nan], [0.0, 0.0]),                   # nothing moves: 1
+    ([2.0, 1.0], [np.nan, 1.0]),                   # an unknown move: 0
+    ([np.nan, 1.0], [1.0, 1.0]),                   # an unknown start: 0
+])
+def test_largest_fraction_matches(lib, a, b):
+    from quad_fmu.governor import largest_fraction
+    lib.qf_largest_fraction.restype = ctypes.c_double
+    a, b = np.array(a), np.array(b)
+    top = np.full(4, 4.0)
+    k = lib.qf_largest_fraction(len(a), ptr(a), ptr(b), ptr(top))
+    ref = largest_fraction(a, b, 4.0)
+    assert np.array([k]).tobytes() == np.array([ref]).tobytes(), (k, ref)
 
 
 @pytest.mark.parametrize("field,value", [

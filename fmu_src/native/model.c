@@ -552,7 +552,7 @@ typedef struct {
 static void fraction_add(qf_fraction *f, double a, double b, double top)
 {
     double room = b > 0.0 ? top - a : a, speed = fabs(b);
-    if (!(speed > 0.0)) return;
+    if (speed == 0.0) return;                /* a nan b moves: its ratio is nan */
     if (room < 0.0) f->outside = 1;          /* already outside, moving further out */
     double r = room / speed;
     if (!f->moving) {
@@ -568,9 +568,8 @@ static double fraction_result(const qf_fraction *f)
     if (f->outside) return 0.0;
     if (!f->moving) return 1.0;
     double k = f->kmin;
-    if (0.0 > k) k = 0.0;                    /* min(max(kappa, 0.0), 1.0) */
-    if (1.0 < k) k = 1.0;
-    return k;
+    if (!(k >= 0.0)) return 0.0;             /* nan: no prediction, so no move */
+    return 1.0 < k ? 1.0 : k;
 }
 
 double qf_largest_fraction(int count, const double *a, const double *b, const double *top)
@@ -620,6 +619,10 @@ void qf_closed_loop_transition(int n, int m, const double *A, const double *B,
             Mx[i * n + j] = (A[i * n + j] - bk) * h;
         }
     double norm = qf_norm1(n, Mx);
+    if (!isfinite(norm)) {                   /* (A - B K) h overflowed */
+        for (int i = 0; i < n * n; ++i) Phi[i] = NAN;
+        return;
+    }
     int s = 0;
     if (norm > 0.5) {
         s = (int)ceil(log2(norm / 0.5));
