@@ -7,8 +7,10 @@ test instead of taking pytest down:
 
 - a sweep: every input and every parameter on its own, set to each of the
   special values (NaN, +-inf, +-1e300, the largest double, 0, -1, the
-  smallest denormal, ...), then initialization, steps and reads; and every
-  special step size on an instance with the default parameters;
+  smallest denormal, ...), then initialization, steps and reads; for the
+  controller twice, from its defaults and with every addition on and a
+  reference to move to; and every special step size on an instance with the
+  default parameters;
 - hypothesis: random values in random sets of inputs and parameters, random
   step sizes (zero, negative, huge, NaN, +-inf among them) over a few steps,
   and sometimes a reset and a fresh initialization at the end.
@@ -247,19 +249,29 @@ class Driver:
 
     def sweep(self) -> list[str]:
         """Every input and every parameter alone at each special value; every special step.
+        The controller's again with every addition on (:func:`additions_on`), where the
+        additions' parameters take effect.
 
         Returns the violations, each also printed as it is found.
         """
         programs = []
-        for name in self.parameters + self.inputs:
-            kind = self.vars[name].type
-            values = {"Real": SPECIAL_REALS, "Integer": SPECIAL_INTEGERS,
-                      "Boolean": (True, False)}[kind]
-            for value in values:
-                if name in self.parameters:
-                    programs.append(({name: value}, {}, [({}, 0.01), ({}, 0.01)]))
-                else:
-                    programs.append(({}, {name: value}, [({name: value}, 0.01), ({}, 0.01)]))
+        # (parameters, inputs): the defaults; every addition on, with a reference 1 m
+        # away so that the governor predicts (at its reference it has nothing to do)
+        bases = [({}, {})] + ([(additions_on(), {"x_ref": 1.0, "z_ref": 1.0})]
+                              if "governor" in self.parameters else [])
+        for base, base_inputs in bases:
+            for name in self.parameters + self.inputs:
+                kind = self.vars[name].type
+                values = {"Real": SPECIAL_REALS, "Integer": SPECIAL_INTEGERS,
+                          "Boolean": (True, False)}[kind]
+                for value in values:
+                    if name in self.parameters:
+                        programs.append(({**base, name: value}, dict(base_inputs),
+                                         [({}, 0.01), ({}, 0.01)]))
+                    else:
+                        inputs = {**base_inputs, name: value}
+                        programs.append((dict(base), inputs,
+                                         [({name: value}, 0.01), ({}, 0.01)]))
         programs += [({}, {}, [({}, h), ({}, 0.01)]) for h in SPECIAL_STEPS]
         violations = []
         for parameters, init_inputs, steps in programs:
@@ -270,6 +282,19 @@ class Driver:
                                   f"steps {[h for _, h in steps]})")
                 print(f"VIOLATION {violations[-1]}", flush=True)
         return violations
+
+
+def additions_on() -> dict:
+    """The controller FMU's parameters for rotor-limits with the tuned variant (every
+    addition on, rotor limits on) and integral action on too: those that differ from
+    the FMU's start values."""
+    from quad_fmu.fmi.master import scenario_controller_parameters
+    from quad_fmu.fmi.slaves.variables import VARIABLES
+    from quad_fmu.scenarios import scenario, with_variant
+    start = {v.name: v.start for v in VARIABLES["controller"]}
+    tuned = {**scenario_controller_parameters(with_variant(scenario("rotor-limits"), "tuned")),
+             "integral_gain": 0.5}
+    return {k: v for k, v in tuned.items() if v != start[k]}
 
 
 def _strategies(driver: Driver):
