@@ -8,9 +8,10 @@ test instead of taking pytest down:
 - a sweep: every input and every parameter on its own, set to each of the
   special values (NaN, +-inf, +-1e300, the largest double, 0, -1, the
   smallest denormal, ...), then initialization, steps and reads; for the
-  controller twice, from its defaults and with every addition on and a
-  reference to move to; and every special step size on an instance with the
-  default parameters;
+  controller again with every addition on and a reference to move to, for the
+  plant again with rotor limits, a motor lag and a weak rotor under a climb
+  command; and every special step size on an instance with the default
+  parameters;
 - hypothesis: random values in random sets of inputs and parameters, random
   step sizes (zero, negative, huge, NaN, +-inf among them) over a few steps,
   and sometimes a reset and a fresh initialization at the end.
@@ -257,8 +258,12 @@ class Driver:
         programs = []
         # (parameters, inputs): the defaults; every addition on, with a reference 1 m
         # away so that the governor predicts (at its reference it has nothing to do)
+        # (parameters, inputs): the plant's rotor limits with a motor lag and a weak rotor,
+        # under a climb command, where the actuator model acts
         bases = [({}, {})] + ([(additions_on(), {"x_ref": 1.0, "z_ref": 1.0})]
-                              if "governor" in self.parameters else [])
+                              if "governor" in self.parameters else []) + (
+            [({"rotor_limits": True, "tau_motor": 0.02, "rotor_fraction2": 0.8}, {"u1": 0.6})]
+            if "tau_motor" in self.parameters else [])
         for base, base_inputs in bases:
             for name in self.parameters + self.inputs:
                 kind = self.vars[name].type
