@@ -99,7 +99,7 @@ def test_a_spec_is_parsed_into_grid_and_random_dimensions_with_stable_run_ids():
      "samples 100,000,000,000 is more than"),
     ({"q": {"start": 1.0, "stop": 2.0, "count": 2000},
       "r1": {"distribution": "uniform", "low": 1.0, "high": 2.0}}, {"samples": 1000},
-     "2000 x 1000 = 2,000,000 runs"),
+     "2000 x 1000 = 2,000,000 is more than the 1,000,000 runs"),
 ])
 def test_a_bad_spec_is_refused_naming_the_culprit(parameters, sweep, culprit):
     with pytest.raises(SweepSpecError, match=culprit.replace(">", ".")):

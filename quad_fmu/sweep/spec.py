@@ -477,10 +477,7 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
         raise SweepSpecError("a parameter is given twice (under two names)")
     sizes = [len(d.values) for d in dims if d.kind == "grid"] + (
         [] if samples is None else [samples])
-    if math.prod(sizes) > MAX_RUNS:
-        raise SweepSpecError(f"the sweep has {' x '.join(map(str, sizes))} = "
-                             f"{math.prod(sizes):,} runs, more than the {MAX_RUNS:,} a sweep "
-                             f"may have; split the study into several specs")
+    _count("[parameters]", f"{' x '.join(map(str, sizes))} =", math.prod(sizes))
     if samples is not None and not any(d.kind == "random" for d in dims):
         raise SweepSpecError("[sweep] samples is given but no parameter is random")
     tuned = [v for d in dims if d.name == "variant" for v in d.values
