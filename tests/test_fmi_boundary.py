@@ -250,16 +250,16 @@ class Driver:
 
     def sweep(self) -> list[str]:
         """Every input and every parameter alone at each special value; every special step.
-        The controller's again with every addition on (:func:`additions_on`), where the
-        additions' parameters take effect.
+        Again from a base where the FMU's optional models act: the controller with every
+        addition on (:func:`additions_on`) and a reference to move to, the plant with
+        rotor limits, a motor lag and a weak rotor under a climb command.
 
         Returns the violations, each also printed as it is found.
         """
         programs = []
-        # (parameters, inputs): the defaults; every addition on, with a reference 1 m
-        # away so that the governor predicts (at its reference it has nothing to do)
-        # (parameters, inputs): the plant's rotor limits with a motor lag and a weak rotor,
-        # under a climb command, where the actuator model acts
+        # (parameters, inputs) to start from: the defaults, then the bases above (the
+        # controller's reference 1 m away, so that the governor predicts: at its
+        # reference it has nothing to do)
         bases = [({}, {})] + ([(additions_on(), {"x_ref": 1.0, "z_ref": 1.0})]
                               if "governor" in self.parameters else []) + (
             [({"rotor_limits": True, "tau_motor": 0.02, "rotor_fraction2": 0.8}, {"u1": 0.6})]
