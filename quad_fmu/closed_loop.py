@@ -69,7 +69,11 @@ def check_timing(delta: float, stop: float) -> int:
         raise ParameterError(f"delta must be positive and finite, got {delta!r}")
     if not (math.isfinite(stop) and stop >= 0.0):
         raise ParameterError(f"stop must be finite and >= 0, got {stop!r}")
-    return int(round(stop / delta))
+    periods = stop / delta
+    if not math.isfinite(periods):          # e.g. stop = 1e300 s at delta = 1e-300 s
+        raise ParameterError(f"stop / delta must be a finite number of periods, got "
+                             f"{stop!r} / {delta!r} = {periods!r}")
+    return int(round(periods))
 
 
 def lost(x, r, abort_distance: float) -> bool:

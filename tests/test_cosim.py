@@ -191,6 +191,11 @@ def test_cli_user_errors_are_one_line(built_fmus, tmp_path, capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--delta" in err
+    # more periods than a float holds: one line, before any FMU is loaded
+    assert main(["simulate", "--scenario", "hover", "--stop", "1e300", "--delta", "1e-300",
+                 "--no-plots", "--fmu-dir", fmu_dir(built_fmus), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "stop / delta must be a finite number of periods" in err
     # files and folders that cannot be read or made: one line naming the path
     a_file = tmp_path / "a_file"
     a_file.write_text("")
@@ -321,3 +326,9 @@ def test_faults_through_the_fmus_match_the_in_process_simulator(cosim, fault):
 def test_weak_rotor_parameter_is_checked(cosim):
     with pytest.raises(CosimError, match=r"rotor_fraction2 must be in \(0, 1\], got 1.5"):
         cosim.run(scenario("hover"), plant_parameters_extra={"rotor_fraction2": 1.5})
+
+
+def test_a_planned_step_count_reads_in_full_or_in_scientific_notation():
+    from quad_fmu.fmi.master import _count
+    assert _count(360000) == "360000"
+    assert _count(10 ** 300) == "1e+300"        # stop / delta of an absurd run: not 301 digits

@@ -565,6 +565,19 @@ def test_a_copy_with_another_vehicle_gets_that_vehicles_rotor_limit():
     np.testing.assert_allclose(step.w, 620.61, rtol=1e-4)
 
 
+def test_timing_counts_the_periods_and_refuses_what_no_float_holds():
+    from quad_fmu.closed_loop import check_timing
+    assert check_timing(0.01, 20.0) == 2000
+    assert check_timing(0.01, 0.0) == 0
+    with pytest.raises(ParameterError, match=r"stop / delta must be a finite number of "
+                                             r"periods, got 1e\+300 / 1e-300 = inf"):
+        check_timing(1e-300, 1e300)
+    with pytest.raises(ParameterError, match="stop / delta"):
+        check_timing(5e-324, 1.0)             # the smallest subnormal period
+    with pytest.raises(ParameterError, match="delta must be positive"):
+        check_timing(0.0, 1.0)
+
+
 def test_recorder_keeps_every_column_type_exactly_and_grows(tmp_path):
     import csv
 

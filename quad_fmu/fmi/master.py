@@ -228,6 +228,11 @@ class _CtrlC:
             signal.signal(signal.SIGINT, self._previous)
 
 
+def _count(n: int) -> str:
+    """A step count for a message: in full up to a trillion, else as 1.23e+14."""
+    return str(n) if n < 10 ** 12 else f"{float(n):.3g}"
+
+
 def _progress(n: int, progress: bool | None):
     show = (sys.stderr.isatty() and n >= PROGRESS_MIN_STEPS) if progress is None else progress
     if not show:
@@ -380,7 +385,8 @@ class CoSimulation:
             k = ctrl_c.steps - 1            # the step that was about to start
             t = t0 + k * delta
             raise CosimInterrupted(
-                f"interrupted at t = {t:.6g} s after {k} of {n} steps; {len(result)} rows kept"
+                f"interrupted at t = {t:.6g} s after {k} of {_count(n)} steps; "
+                f"{len(result)} rows kept"
                 + (f" in {csv_path}" if csv_path else ""), result, t) from None
         except CosimError as exc:
             exc.result = recorder.close()
