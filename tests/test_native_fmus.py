@@ -6,6 +6,7 @@ the closed loop through quad_fmu.fmi.master.CoSimulation against the in-process
 library run, a C host with no Python (and under valgrind), bad inputs and parameters.
 """
 import ctypes
+import importlib.util
 import json
 import os
 import re
@@ -36,6 +37,7 @@ from binaries import read_macho, read_pe  # noqa: E402
 pytestmark = pytest.mark.integration
 
 HOST = Path(__file__).resolve().parent / "native" / "host.c"
+FLIGHTS = Path(__file__).resolve().parent / "native" / "sanitized_flights.py"
 
 
 def _variables(fmu):
@@ -505,10 +507,6 @@ def test_native_invalid_parameter_fails_initialization(native_fmus, role, parame
 def _host(native_fmus, tmp_path, platform="linux64"):
     """The command running tests/native/host.c, compiled for ``platform``, on the
     native FMUs' binaries of that platform."""
-    dirs = {}
-    for role, fmu in native_fmus.items():
-        dirs[role] = tmp_path / role
-        zipfile.ZipFile(fmu).extractall(dirs[role])
     if platform == "linux64":
         exe, flags = tmp_path / "host", ["-mcpu=baseline", "-ldl", "-lm"]
     else:
@@ -518,6 +516,16 @@ def _host(native_fmus, tmp_path, platform="linux64"):
                            str(HOST), "-o", str(exe), *flags],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+    return [str(exe), *_host_arguments(native_fmus, tmp_path, platform)]
+
+
+def _host_arguments(native_fmus, tmp_path, platform="linux64"):
+    """The host's arguments for the FMUs (extracted under tmp_path): their binaries of
+    ``platform``, their GUIDs and the plant's resource URI."""
+    dirs = {}
+    for role, fmu in native_fmus.items():
+        dirs[role] = tmp_path / role
+        zipfile.ZipFile(fmu).extractall(dirs[role])
     guids = [ET.fromstring((dirs[r] / "modelDescription.xml").read_bytes()).get("guid")
              for r in ("plant", "controller")]
     suffix = PLATFORMS[platform][1]
@@ -527,7 +535,7 @@ def _host(native_fmus, tmp_path, platform="linux64"):
     if platform == "win64":     # Wine maps the Linux root to drive Z:
         binary = {r: "Z:" + str(b).replace("/", "\\") for r, b in binary.items()}
         uri = "file:///Z:" + str(dirs["plant"] / "resources")
-    return [str(exe), str(binary["plant"]), str(binary["controller"]), *guids, uri]
+    return [str(binary["plant"]), str(binary["controller"]), *guids, uri]
 
 
 def _wine():
@@ -578,6 +586,15 @@ def test_darwin64_and_win64_binaries_export_fmi2_and_need_only_the_system(native
     assert all(hasattr(lib, name) for name in wanted)
 
 
+def _zip_folder(folder: Path, fmu: Path) -> Path:
+    """``folder`` (an extracted FMU) zipped into ``fmu``."""
+    with zipfile.ZipFile(fmu, "w") as zf:
+        for f in sorted(folder.rglob("*")):
+            if f.is_file():
+                zf.write(f, f.relative_to(folder).as_posix())
+    return fmu
+
+
 def _zig_wrapper(path: Path, tool: str) -> str:
     """An executable that runs ``python -m ziglang <tool>``: the compiler CMake is given."""
     path.write_text(f'#!/bin/sh\nexec "{sys.executable}" -m ziglang {tool} "$@"\n')
@@ -607,11 +624,7 @@ def test_sources_alone_build_with_fmpy_and_fly_the_shipped_trajectory(native_fmu
         (tmp_path / f"cmake-{role}").mkdir()
         build.build_platform_binary(unzipdir, tmp_path / f"cmake-{role}")
         assert (unzipdir / "binaries" / "linux64" / f"{fmu.stem}.so").is_file()
-        rebuilt[role] = tmp_path / fmu.name
-        with zipfile.ZipFile(rebuilt[role], "w") as zf:
-            for f in sorted(unzipdir.rglob("*")):
-                if f.is_file():
-                    zf.write(f, f.relative_to(unzipdir).as_posix())
+        rebuilt[role] = _zip_folder(unzipdir, tmp_path / fmu.name)
     with CoSimulation(rebuilt["plant"], rebuilt["controller"]) as ours, \
             CoSimulation(native_fmus["plant"], native_fmus["controller"]) as shipped:
         for sc in (scenario("vcca2015-fig3"),
@@ -657,6 +670,89 @@ def test_c_host_runs_the_win64_binaries_under_wine(native_fmus, tmp_path):
                           env={**os.environ, "WINEDEBUG": "-all"})
     print(proc.stdout)
     assert proc.returncode == 0, proc.stdout + proc.stderr[-4000:]
+    assert "all checks passed" in proc.stdout
+
+
+#: AddressSanitizer and UndefinedBehaviorSanitizer (with the float-to-integer overflow
+#: check, which -fsanitize=undefined leaves out), every report fatal.
+SANITIZE = ["-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=all",
+            "-fno-omit-frame-pointer", "-g", "-O1"]
+SANITIZER_OPTIONS = {"ASAN_OPTIONS": "detect_leaks=0:halt_on_error=1",
+                     "UBSAN_OPTIONS": "halt_on_error=1:print_stacktrace=1"}
+
+
+def _sanitizing_compiler(tmp_path: Path) -> str:
+    """gcc with the sanitizer runtimes, checked to catch a float-to-int overflow (skips
+    the test where there is none: the runtimes ship with gcc, not with zig)."""
+    cc = shutil.which("gcc")
+    if cc is None:
+        pytest.skip("gcc is not installed")
+    probe = tmp_path / "probe.c"
+    probe.write_text("int main(int argc, char **argv) {\n"
+                     "    (void)argv; volatile double d = 1e300 * argc; return (int)d;\n}\n")
+    built = subprocess.run([cc, *SANITIZE, str(probe), "-o", str(tmp_path / "probe")],
+                           capture_output=True, text=True)
+    if built.returncode != 0:
+        pytest.skip(f"gcc has no sanitizer runtimes: {built.stderr.strip()[:200]}")
+    caught = subprocess.run([str(tmp_path / "probe")], capture_output=True, text=True,
+                            env={**os.environ, **SANITIZER_OPTIONS})
+    assert caught.returncode != 0 and "runtime error" in caught.stderr, caught.stderr
+    return cc
+
+
+def _sanitized_fmus(cc: str, native_fmus, tmp_path: Path) -> dict:
+    """The native FMUs with their linux64 binary rebuilt, under the sanitizers, from the
+    sources their model description lists."""
+    out = {}
+    for role, fmu in native_fmus.items():
+        unzipdir = tmp_path / role
+        with zipfile.ZipFile(fmu) as zf:
+            zf.extractall(unzipdir)
+        md = ET.fromstring((unzipdir / "modelDescription.xml").read_bytes())
+        sources = [str(unzipdir / "sources" / f.get("name")) for f in md.iter("File")]
+        binary = unzipdir / "binaries" / "linux64" / f"{fmu.stem}.so"
+        built = subprocess.run([cc, "-std=c99", "-shared", "-fPIC", "-ffp-contract=off",
+                                *SANITIZE, f"-I{unzipdir / 'sources'}", "-o", str(binary),
+                                *sources, "-lm"], capture_output=True, text=True)
+        assert built.returncode == 0, built.stderr
+        out[role] = _zip_folder(unzipdir, tmp_path / fmu.name)
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="builds the linux64 binary")
+def test_native_fmus_fly_clean_under_address_and_undefined_behaviour_sanitizers(native_fmus,
+                                                                                 tmp_path):
+    """The FMUs' C, built with AddressSanitizer and UBSan, any report fatal: the flights
+    of tests/native/sanitized_flights.py (every scenario, paper and tuned, every fault,
+    the settings that once overflowed) through FMPy with the runtimes preloaded, and
+    the C host's closed loop and bad inputs, the host built with the same checks.
+    valgrind (above) sees invalid memory use; these also see an out-of-bounds access
+    inside a stack array and undefined arithmetic, such as a float cast to int that
+    does not fit."""
+    cc = _sanitizing_compiler(tmp_path)
+    fmus = _sanitized_fmus(cc, native_fmus, tmp_path / "fmus")
+    runtimes = [subprocess.run([cc, f"-print-file-name={name}"], capture_output=True,
+                               text=True).stdout.strip()
+                for name in ("libasan.so", "libstdc++.so.6")]
+    env = {**os.environ, **SANITIZER_OPTIONS, "LD_PRELOAD": " ".join(runtimes)}
+    proc = subprocess.run([sys.executable, str(FLIGHTS), str(fmus["plant"]),
+                           str(fmus["controller"])], capture_output=True, text=True,
+                          timeout=600, env=env)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-6000:]
+    spec = importlib.util.spec_from_file_location("sanitized_flights", FLIGHTS)
+    flights = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(flights)
+    assert proc.stdout.strip().splitlines()[-1] == f"flights: {len(list(flights.flights()))}"
+
+    host = tmp_path / "host"
+    built = subprocess.run([cc, "-std=c99", "-D_POSIX_C_SOURCE=199309L", *SANITIZE,
+                            f"-I{NATIVE_SOURCES / 'fmi2'}", str(HOST), "-o", str(host),
+                            "-ldl", "-lm"], capture_output=True, text=True)
+    assert built.returncode == 0, built.stderr
+    proc = subprocess.run([str(host), *_host_arguments(fmus, tmp_path / "host-run")],
+                          capture_output=True, text=True, timeout=600,
+                          env={**os.environ, **SANITIZER_OPTIONS})
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-6000:]
     assert "all checks passed" in proc.stdout
 
 
