@@ -3,7 +3,8 @@
 Built once per session into a temporary folder (binaries for linux64, win64 and
 darwin64 with zig cc): fmpy's validator, the same variables as the pythonfmu FMUs,
 the closed loop through quad_fmu.fmi.master.CoSimulation against the in-process
-library run, a C host with no Python (and under valgrind), bad inputs and parameters.
+library run, a C host with no Python (and under valgrind), bad inputs and parameters,
+and the FMUs' sources rebuilt with AddressSanitizer and UBSan.
 """
 import ctypes
 import importlib.util
