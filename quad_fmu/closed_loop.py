@@ -18,6 +18,7 @@ reference and force signals and the units come from the caller.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Callable, Protocol, Sequence
 
 import numpy as np
@@ -63,17 +64,41 @@ def check_algorithm(algorithm: str) -> str:
     return algorithm
 
 
-def check_timing(delta: float, stop: float) -> int:
-    """Validate the period and the duration [s]; returns the number of periods."""
+def check_timing(delta: float, stop: float, t0: float = 0.0) -> int:
+    """Validate the period, the duration [s] and the start time [s]; returns the
+    number of periods."""
     if not (math.isfinite(delta) and delta > 0.0):
         raise ParameterError(f"delta must be positive and finite, got {delta!r}")
     if not (math.isfinite(stop) and stop >= 0.0):
         raise ParameterError(f"stop must be finite and >= 0, got {stop!r}")
+    if not math.isfinite(t0):
+        raise ParameterError(f"t0 must be finite, got {t0!r}")
     periods = stop / delta
     if not math.isfinite(periods):          # e.g. stop = 1e300 s at delta = 1e-300 s
         raise ParameterError(f"stop / delta must be a finite number of periods, got "
                              f"{stop!r} / {delta!r} = {periods!r}")
+    # The times t0 + k delta must be told apart: a double near |t0| + stop has to
+    # resolve half a period (at t0 = 1e300 s every t_k would be t0).
+    if math.ulp(abs(t0) + stop) > 0.5 * delta:
+        raise ParameterError(f"t0 = {t0!r} s and stop = {stop!r} s are too large for a "
+                             f"period of {delta!r} s: the times t0 + k delta would repeat "
+                             f"in double precision")
     return int(round(periods))
+
+
+def check_run(delta: float, stop: float, t0: float = 0.0, record_every: int = 1,
+              abort_distance: float = 1e3) -> int:
+    """:func:`check_timing`, and the recording and early-stop settings of a run:
+    ``record_every`` an integer >= 1, ``abort_distance`` [m] > 0 (inf: never stop
+    early). Returns the number of periods."""
+    n = check_timing(delta, stop, t0)
+    if isinstance(record_every, bool) or not isinstance(record_every, numbers.Integral) \
+            or record_every < 1:
+        raise ParameterError(f"record_every must be an integer >= 1, got {record_every!r}")
+    if not abort_distance > 0.0:
+        raise ParameterError(f"abort_distance must be > 0 (inf: never stop early), got "
+                             f"{abort_distance!r}")
+    return n
 
 
 def lost(x, r, abort_distance: float) -> bool:

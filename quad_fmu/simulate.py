@@ -12,9 +12,9 @@ from typing import Callable, Protocol
 
 import numpy as np
 
-from .closed_loop import DEFAULT_ALGORITHM, check_algorithm, check_timing, run_closed_loop
+from .closed_loop import DEFAULT_ALGORITHM, check_algorithm, check_run, run_closed_loop
 from .controller import ControlStep
-from .errors import InputError, ParameterError
+from .errors import InputError
 from .plant import Plant
 from .records import RESULT_COLUMNS, Recorder, result_dtype
 
@@ -117,10 +117,8 @@ def simulate(controller: Controller, reference: Callable[[float], np.ndarray], *
         reference, say); the rows recorded so far are kept in the exception's
         ``result``.
     """
-    n = check_timing(delta, stop)
+    n = check_run(delta, stop, t0, record_every, abort_distance)
     check_algorithm(algorithm)
-    if record_every < 1:
-        raise ParameterError(f"record_every must be >= 1, got {record_every!r}")
     plant = Plant() if plant is None else plant
     recorder = Recorder(result_dtype(RESULT_COLUMNS), n // record_every + 2)
     try:

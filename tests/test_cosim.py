@@ -332,3 +332,15 @@ def test_a_planned_step_count_reads_in_full_or_in_scientific_notation():
     from quad_fmu.fmi.master import _count
     assert _count(360000) == "360000"
     assert _count(10 ** 300) == "1e+300"        # stop / delta of an absurd run: not 301 digits
+
+
+def test_run_settings_are_refused_by_name_before_the_fmus_are_called(cosim):
+    from quad_fmu.errors import ParameterError
+    sc = scenario("hover").with_overrides(stop=0.05)
+    for settings, match in (({"t0": float("nan")}, "t0 must be finite"),
+                            ({"t0": 1e300}, "the times t0 \\+ k delta would repeat"),
+                            ({"abort_distance": float("nan")}, "abort_distance must be > 0"),
+                            ({"record_every": 2.5}, "record_every must be an integer")):
+        with pytest.raises(ParameterError, match=match):
+            cosim.run(sc, **settings)
+    assert cosim.run(sc).steps == 5        # the FMUs were left as they were

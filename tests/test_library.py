@@ -576,6 +576,31 @@ def test_timing_counts_the_periods_and_refuses_what_no_float_holds():
         check_timing(5e-324, 1.0)             # the smallest subnormal period
     with pytest.raises(ParameterError, match="delta must be positive"):
         check_timing(0.0, 1.0)
+    with pytest.raises(ParameterError, match="t0 must be finite, got nan"):
+        check_timing(0.01, 1.0, float("nan"))
+    # Near 1e300 a double cannot tell t0 from t0 + delta; near 1e12 it resolves 1e-4 s.
+    with pytest.raises(ParameterError, match=r"t0 = 1e\+300 s and stop = 1.0 s are too large "
+                                             r"for a period of 0.01 s"):
+        check_timing(0.01, 1.0, 1e300)
+    assert check_timing(0.01, 1.0, 1e12) == 100
+
+
+@pytest.mark.parametrize("record_every,abort_distance,match", [
+    (0, 1e3, "record_every must be an integer >= 1, got 0"),
+    (2.5, 1e3, "record_every must be an integer >= 1, got 2.5"),
+    (True, 1e3, "record_every must be an integer >= 1, got True"),
+    (1, float("nan"), r"abort_distance must be > 0 \(inf: never stop early\), got nan"),
+    (1, -1.0, r"abort_distance must be > 0 .*, got -1.0"),
+])
+def test_a_run_refuses_recording_and_early_stop_settings_by_name(record_every, abort_distance,
+                                                                 match):
+    with pytest.raises(ParameterError, match=match):
+        simulate(RecedingHorizonController(), REFERENCES["hover"].fn, stop=0.05,
+                 record_every=record_every, abort_distance=abort_distance)
+    # what is accepted: numpy integers, and never stopping early
+    result = simulate(RecedingHorizonController(), REFERENCES["hover"].fn, stop=0.05,
+                      record_every=np.int64(2), abort_distance=math.inf)
+    assert result["time"].tolist() == pytest.approx([0.0, 0.02, 0.04, 0.05])
 
 
 def test_recorder_keeps_every_column_type_exactly_and_grows(tmp_path):

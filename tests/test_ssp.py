@@ -177,6 +177,18 @@ def test_replacing_the_plant_by_role_and_by_name(ssp, built_fmus, builtin, tmp_p
 
 
 @pytest.mark.integration
+def test_an_ssp_run_refuses_a_start_time_that_leaves_no_room_for_the_period(ssp):
+    from quad_fmu.errors import ParameterError
+    with SystemSimulation(ssp) as sim:
+        with pytest.raises(ParameterError, match=r"t0 = 1e\+300 s .* too large for a "
+                                                 r"period of 0.01 s"):
+            sim.run(t0=1e300, stop=1e300 + 1.0)
+        with pytest.raises(ParameterError, match="abort_distance must be > 0"):
+            sim.run(stop=0.05, abort_distance=-1.0)
+        assert len(sim.run(stop=0.05).result) == 6
+
+
+@pytest.mark.integration
 def test_replacing_the_plant_by_a_mismatched_fmu_names_every_connection(ssp, tmp_path):
     sensor = _sensor_fmu(tmp_path)
     with pytest.raises(SystemCheckError) as info:

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..closed_loop import ALGORITHMS, check_timing, run_closed_loop
+from ..closed_loop import ALGORITHMS, check_run, run_closed_loop
 from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_DERIVATIVE_NAMES, REFERENCE_NAMES,
                      STATE_NAMES)
 from ..records import Recorder, result_columns, result_dtype
@@ -332,10 +332,8 @@ class CoSimulation:
         if algorithm not in ALGORITHMS:
             raise CosimError(f"algorithm must be one of {', '.join(ALGORITHMS)}, "
                              f"got {algorithm!r}")
-        if record_every < 1:
-            raise CosimError(f"record_every must be >= 1, got {record_every!r}")
         delta = sc.delta
-        n = check_timing(delta, sc.stop)
+        n = check_run(delta, sc.stop, t0, record_every, abort_distance)
         p, c = self.plant, self.controller
         forced = any(np.any(sc.force(t0 + k * delta)) for k in (0, n // 2, n))
         with_force = all(name in p.vars and p.vars[name].causality == "input"

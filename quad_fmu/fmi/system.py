@@ -50,7 +50,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..closed_loop import ALGORITHMS, check_timing, lost
+from ..closed_loop import ALGORITHMS, check_run, lost
 from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_ACCEL_NAMES,
                      REFERENCE_DERIVATIVE_NAMES, REFERENCE_NAMES, REFERENCE_RATE_NAMES,
                      STATE_NAMES)
@@ -464,8 +464,6 @@ class SystemSimulation:
         if algorithm not in ALGORITHMS:
             raise CosimError(f"algorithm must be one of {', '.join(ALGORITHMS)}, "
                              f"got {algorithm!r}")
-        if record_every < 1:
-            raise CosimError(f"record_every must be >= 1, got {record_every!r}")
         h = step_size if step_size is not None else spec.step_size
         if h is None:
             raise CosimError(f"{self.where}: no communication step: the SSP has no "
@@ -475,7 +473,7 @@ class SystemSimulation:
             raise CosimError(f"{self.where}: no stop time: the SSP has no DefaultExperiment "
                              f"stopTime; give one")
         t0 = t0 if t0 is not None else (spec.start_time or 0.0)
-        n = check_timing(h, stop - t0)
+        n = check_run(h, stop - t0, t0, record_every, abort_distance)
         if scenario is None and spec.scenario in SCENARIOS:
             scenario = spec.scenario
         sc = named_scenario(scenario) if isinstance(scenario, str) else scenario
