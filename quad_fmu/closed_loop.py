@@ -24,8 +24,8 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 
 from .disturbances import no_force as _zero_force
-from .errors import ParameterError
-from .names import State
+from .errors import InputError, ParameterError
+from .names import FORCE_NAMES, OUTPUT_NAMES, State
 
 ALGORITHMS: tuple[str, ...] = ("jacobi", "gauss-seidel")
 DEFAULT_ALGORITHM = "jacobi"
@@ -115,6 +115,21 @@ def lost(x, r, abort_distance: float) -> bool:
     return math.dist((values[_X], values[_Y], values[_Z]), r[:3]) > abort_distance
 
 
+def check_signal(name: str, values, names: Sequence[str]) -> list:
+    """A signal's value at the start (``name`` the signal: "reference(0.0)"), as
+    floats; InputError naming it unless it is ``len(names)`` numbers. Checked once a
+    run: a function that gives the wrong shape gives it at every time."""
+    try:
+        floats = _floats(values)
+    except (TypeError, ValueError):
+        floats = None
+    if floats is None or len(floats) != len(names) \
+            or not all(isinstance(v, float) for v in floats):      # a (4, 1) array, say
+        raise InputError(f"{name} must give {len(names)} numbers ({', '.join(names)}), "
+                         f"got {values!r}")
+    return floats
+
+
 def _floats(values) -> list:
     """A signal's value (a float array, as the references and forces give, or any
     sequence of numbers) as a list of Python floats."""
@@ -150,6 +165,9 @@ def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
     if floats is None:
         def floats(t: float) -> list:
             return _floats(reference(t))
+    check_signal(f"reference({t0!r})", reference(t0), OUTPUT_NAMES)
+    if force is not None:
+        check_signal(f"force({t0!r})", force(t0), FORCE_NAMES)
     # The units' calls bound once: the loop runs them every period.
     plant_read, plant_set_inputs, plant_step = plant.read, plant.set_inputs, plant.step
     controller_read, controller_step = controller.read, controller.step

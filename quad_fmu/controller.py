@@ -33,6 +33,7 @@ of them off the controller is the paper's, operation for operation:
 from __future__ import annotations
 
 import copy
+import numbers
 from dataclasses import dataclass, field
 from functools import partial
 from enum import IntEnum
@@ -277,7 +278,11 @@ class RecedingHorizonController:
             raise ParameterError(f"integral_gain must be >= 0, got {self.integral_gain!r}")
         if not 0.0 <= self.thrust_floor <= 1.0:
             raise ParameterError(f"thrust_floor must be in [0, 1], got {self.thrust_floor!r}")
-        if not 1 <= int(self.governor_points) <= GOVERNOR_POINTS_MAX:
+        points = self.governor_points
+        if isinstance(points, bool) or not isinstance(points, numbers.Real) \
+                or not float(points).is_integer():
+            raise ParameterError(f"governor_points must be an integer, got {points!r}")
+        if not 1 <= int(points) <= GOVERNOR_POINTS_MAX:
             raise ParameterError(f"governor_points must be in [1, {GOVERNOR_POINTS_MAX}], "
                                  f"got {self.governor_points!r}")
         self._differentiator = ReferenceDifferentiator(self.delta, self.step_threshold)

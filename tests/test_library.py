@@ -1,6 +1,7 @@
 """Unit tier: the quad_fmu library on its own (no FMI)."""
 import dataclasses
 import math
+import re
 import warnings
 
 import numpy as np
@@ -601,6 +602,27 @@ def test_a_run_refuses_recording_and_early_stop_settings_by_name(record_every, a
     result = simulate(RecedingHorizonController(), REFERENCES["hover"].fn, stop=0.05,
                       record_every=np.int64(2), abort_distance=math.inf)
     assert result["time"].tolist() == pytest.approx([0.0, 0.02, 0.04, 0.05])
+
+
+@pytest.mark.parametrize("reference,force,match", [
+    (lambda t: np.zeros(3), None,
+     r"reference\(0.0\) must give 4 numbers \(x, y, z, psi\), got array\(\[0., 0., 0.\]\)"),
+    (lambda t: "abcd", None, r"reference\(0.0\) must give 4 numbers .*, got 'abcd'"),
+    (lambda t: np.zeros((4, 1)), None, r"reference\(0.0\) must give 4 numbers"),
+    (lambda t: np.zeros(4), lambda t: np.zeros(2),
+     r"force\(0.0\) must give 3 numbers \(Fx_ext, Fy_ext, Fz_ext\)"),
+])
+def test_a_signal_of_the_wrong_shape_is_refused_by_name(reference, force, match):
+    with pytest.raises(InputError, match=match):
+        simulate(RecedingHorizonController(), reference, force=force, stop=0.05)
+
+
+def test_governor_points_must_be_an_integer():
+    for bad in (2.5, True, "20", math.nan):
+        with pytest.raises(ParameterError, match=f"governor_points must be an integer, "
+                                                 f"got {re.escape(repr(bad))}"):
+            RecedingHorizonController(governor=True, governor_points=bad)
+    assert RecedingHorizonController(governor=True, governor_points=20.0).governor_points == 20
 
 
 def test_recorder_keeps_every_column_type_exactly_and_grows(tmp_path):
