@@ -67,6 +67,9 @@ def check_algorithm(algorithm: str) -> str:
 def check_timing(delta: float, stop: float, t0: float = 0.0) -> int:
     """Validate the period, the duration [s] and the start time [s]; returns the
     number of periods."""
+    for name, value in (("delta", delta), ("stop", stop), ("t0", t0)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise ParameterError(f"{name} must be a number, got {value!r}")
     if not (math.isfinite(delta) and delta > 0.0):
         raise ParameterError(f"delta must be positive and finite, got {delta!r}")
     if not (math.isfinite(stop) and stop >= 0.0):

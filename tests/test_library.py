@@ -584,6 +584,10 @@ def test_timing_counts_the_periods_and_refuses_what_no_float_holds():
                                              r"for a period of 0.01 s"):
         check_timing(0.01, 1.0, 1e300)
     assert check_timing(0.01, 1.0, 1e12) == 100
+    with pytest.raises(ParameterError, match="delta must be a number, got '0.01'"):
+        check_timing("0.01", 1.0)
+    with pytest.raises(ParameterError, match="stop must be a number, got None"):
+        check_timing(0.01, None)
 
 
 @pytest.mark.parametrize("record_every,abort_distance,match", [
