@@ -118,10 +118,10 @@ def lost(x, r, abort_distance: float) -> bool:
     return math.dist((values[_X], values[_Y], values[_Z]), r[:3]) > abort_distance
 
 
-def check_signal(name: str, values, names: Sequence[str]) -> list:
-    """A signal's value at the start (``name`` the signal: "reference(0.0)"), as
-    floats; InputError naming it unless it is ``len(names)`` numbers. Checked once a
-    run: a function that gives the wrong shape gives it at every time."""
+def check_signal(name: str, values, names: Sequence[str]) -> None:
+    """InputError naming the signal (``name``: "reference(0.0)") unless its value at
+    the start is ``len(names)`` numbers. Checked once a run: a function that gives
+    the wrong shape gives it at every time."""
     try:
         floats = _floats(values)
     except (TypeError, ValueError):
@@ -130,7 +130,6 @@ def check_signal(name: str, values, names: Sequence[str]) -> list:
             or not all(isinstance(v, float) for v in floats):      # a (4, 1) array, say
         raise InputError(f"{name} must give {len(names)} numbers ({', '.join(names)}), "
                          f"got {values!r}")
-    return floats
 
 
 def _floats(values) -> list:

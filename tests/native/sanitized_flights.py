@@ -4,8 +4,8 @@ sanitizer runtime preloaded; a report aborts the process with a non-zero status)
 
     python sanitized_flights.py PLANT.fmu CONTROLLER.fmu
 
-Every scenario with the paper's controller and with every addition on, both master
-algorithms, the three linear models, every fault on hover, and the settings that once
+Every scenario with the paper's controller and with every addition on, Gauss-Seidel
+and the other two linear models on fig3, every fault on hover, and the settings that once
 reached undefined behaviour or an overflow: a governor horizon of 1e308 s, the
 largest governor_points, a start 500 m from the reference. Prints one line a run and "flights: N".
 """
