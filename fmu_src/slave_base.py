@@ -15,7 +15,11 @@ parameter values (:meth:`SlaveBase.build`), how to advance it
   naming the variable) and the step is refused (the pythonfmu runtime then
   returns fmi2Discard), leaving the state as it was;
 - FMU state get/set/serialize covers the values and the complete internal
-  state of the library object, so a restored run continues bit for bit.
+  state of the library object, so a restored run continues bit for bit; a
+  serialized state is a pickle behind a checksum: bytes changed after
+  serialization are refused before they are unpickled, and a state that does
+  not restore leaves the instance as it was (a pickle runs code when loaded:
+  deserialize only states this FMU wrote).
 
 What works around pythonfmu's runtime is in :mod:`.pythonfmu_workarounds`.
 The build (``quad_fmu.fmi.bundle``) bundles this module into each FMU under the
@@ -26,6 +30,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import hashlib
 import math
 import pickle
 from typing import Any, Callable
@@ -56,6 +61,17 @@ def _raises_to_runtime(method):
             raise
 
     return wrapper
+
+
+#: The head of a serialized state: the format, then the checksum of the pickle behind it
+#: (bytes damaged on their way back, a file cut short or a flipped bit, are refused
+#: before they are unpickled).
+_SERIAL_MAGIC = b"quad-fmu state 2\n"
+_CHECKSUM_SIZE = 16
+
+
+def _checksum(payload: bytes) -> bytes:
+    return hashlib.blake2b(payload, digest_size=_CHECKSUM_SIZE).digest()
 
 
 class _InvalidState:
@@ -286,24 +302,41 @@ class SlaveBase(Fmi2Slave):
             raise QuadFmuError(f"cannot restore the FMU state: {state.reason}")
         if not isinstance(state, dict) or state.get("slave") != type(self).__name__:
             raise QuadFmuError(f"not a state of {type(self).__name__}")
-        self._values.update(state["values"])
+        # Built aside and committed whole: a state that does not restore changes nothing.
+        values = {**self._values, **state["values"]}
+        core = None
         if state["initialized"]:
-            core = self.build(self._values)
+            try:
+                core = self.build(values)
+            except QuadFmuError as exc:
+                raise QuadFmuError(f"cannot restore the FMU state: {exc}; the instance "
+                                   "is unchanged") from None
             core.set_state(copy.deepcopy(state["core"]))
+        self._values.update(values)
+        if core is not None:
             self._core = core
         self._initialized = state["initialized"]
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
         try:
-            return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+            payload = pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
         except Exception:
             return b""
+        return _SERIAL_MAGIC + _checksum(payload) + payload
 
     @staticmethod
     def _fmu_state_from_bytes(state: bytes):
+        state = bytes(state)
+        head = len(_SERIAL_MAGIC) + _CHECKSUM_SIZE
+        if len(state) <= head or not state.startswith(_SERIAL_MAGIC):
+            return _InvalidState(f"{len(state)} bytes are not a serialized state of this FMU")
+        if _checksum(state[head:]) != state[len(_SERIAL_MAGIC):head]:
+            return _InvalidState("the serialized state was changed after "
+                                 "fmi2SerializeFMUstate wrote it (its checksum does not "
+                                 "match); nothing restored")
         try:
-            return pickle.loads(state)
+            return pickle.loads(state[head:])
         except Exception as exc:
             return _InvalidState(f"unreadable serialized state ({type(exc).__name__})")
 

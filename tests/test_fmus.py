@@ -664,6 +664,46 @@ def test_a_state_of_the_other_fmu_is_refused(either_fmus):
         c.fmu.freeFMUstate(states["controller"])
 
 
+def test_a_damaged_serialized_state_is_refused_and_changes_nothing(either_fmus):
+    """A serialized state (plant with lag and limits; controller with every addition)
+    with any one byte flipped, cut short, one byte long, or random bytes of its length:
+    each is refused by fmi2DeSerializeFMUstate or fmi2SetFMUstate with a message, none
+    is restored (a native state is those bytes as memory: a changed array size once
+    crashed the host), and the instance then restores the undamaged bytes and continues
+    bit for bit. Bytes that match their checksum are refused too where their state is
+    unsound (native: a Riccati solver of another order; pythonfmu: a mass of -1, which
+    leaves the instance's values as they were). A native held-steps count past
+    2^31 - 1 reads as 2^31 - 1 (the cast would be undefined). In a process of its own
+    (tests/native/damaged_states.py)."""
+    script = Path(__file__).parent / "native" / "damaged_states.py"
+    proc = subprocess.run([sys.executable, str(script), str(either_fmus["plant"]),
+                           str(either_fmus["controller"])],
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    for role, got in out.items():
+        assert got["restored"] == 0, (role, got["restored"], got["bytes"])
+        assert got["undamaged_refused"] is None, (role, got["undamaged_refused"])
+        assert got["continues"], role
+        assert got["mass_kept"], role
+        if got["native"] and role == "controller":      # an int past 2^31 - 1, saturated
+            assert got["held_steps_3e9_reads"] == 2 ** 31 - 1
+        kinds = got["messages"]
+        forged = set() if got["native"] and role == "plant" else {"forged"}
+        assert set(kinds) == {"flipped byte", "one byte short", "half", "empty",
+                              "one byte too many", "random"} | forged, (role, kinds)
+        if forged:          # the checksum matches: the state's own check refuses it
+            assert ("Riccati solver has n = 100000" if got["native"]
+                    else "cannot restore the FMU state: m must be positive") \
+                in kinds["forged"][0], kinds["forged"]
+        for kind, messages in kinds.items():
+            if kind != "forged":
+                assert all("serialized state" in m for m in messages), (role, kind, messages)
+        # A flipped byte past the header is caught by the checksum, and said so.
+        assert any("checksum does not match" in m for m in kinds["flipped byte"]), \
+            (role, kinds["flipped byte"])
+
+
 def test_libcosim_flies_the_fmus_as_the_library_does(either_fmus):
     """libcosim, the Open Simulation Platform's C++ co-simulation library (through
     libcosimpy), a master outside this project: both FMUs as its slaves, the loop's

@@ -13,7 +13,8 @@
  *   cannot take (fmi2Error, naming the variable), leaving the state as it was;
  * - all state is in one instance struct (allocated by fmi2Instantiate, freed by
  *   fmi2FreeInstance); an FMU state is a copy of its qf_state part, and its
- *   serialization those bytes behind a header (same build and platform only).
+ *   serialization those bytes behind a header (same build and platform only) that
+ *   carries their checksum: bytes changed on the way back are refused, never read.
  * Every refused call logs through the host's logger and returns fmi2Error; the
  * instance stays usable for fmi2Terminate, fmi2Reset and fmi2FreeInstance.
  */
@@ -33,7 +34,7 @@
 
 #define QF_MSG 1024
 #define QF_SERIAL_MAGIC 0x554d4651u /* "QFMU" */
-#define QF_SERIAL_VERSION 1u
+#define QF_SERIAL_VERSION 2u
 
 /* Everything an FMU state holds; tag (QF_STATE_TAG) first, so that a state of
  * another FMU handed to fmi2SetFMUstate is recognized and refused. */
@@ -57,6 +58,7 @@ typedef struct {
 typedef struct {
     unsigned magic, version, size, n_variables;
     char model[16];
+    unsigned long long checksum;    /* checksum() of the qf_state bytes behind it */
 } qf_serial_header;
 
 typedef struct {
@@ -546,6 +548,16 @@ static fmi2Status check_vr(qf_instance *inst, const char *fn, fmi2ValueReference
     return fmi2OK;
 }
 
+/* A value of an Integer variable as fmi2Integer, saturated (a counter past 2^31 - 1 reads
+ * as 2^31 - 1, not as the undefined result of the cast). */
+static fmi2Integer int_value(double v)
+{
+    if (!(v == v)) return 0;
+    if (v >= 2147483647.0) return 2147483647;
+    if (v <= -2147483648.0) return -2147483647 - 1;
+    return (fmi2Integer)v;
+}
+
 static fmi2Status get_values(fmi2Component c, const char *fn, const fmi2ValueReference vr[],
                              size_t nvr, int type, fmi2Real *r, fmi2Integer *i, fmi2Boolean *b)
 {
@@ -559,7 +571,7 @@ static fmi2Status get_values(fmi2Component c, const char *fn, const fmi2ValueRef
         if (check_vr(inst, fn, vr[k], type) != fmi2OK) return fmi2Error;
         double v = inst->s.values[vr[k]];
         if (r) r[k] = v;
-        else if (i) i[k] = (fmi2Integer)v;
+        else if (i) i[k] = int_value(v);
         else b[k] = v != 0.0 ? fmi2True : fmi2False;
     }
     return fmi2OK;
@@ -684,6 +696,18 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
     return fmi2OK;
 }
 
+/* FNV-1a (64 bits) of n bytes: a serialized state damaged on its way back (a file cut
+ * short, a flipped bit) no longer matches the checksum written beside it. */
+static unsigned long long checksum(const unsigned char *p, size_t n)
+{
+    unsigned long long h = 14695981039346656037ull;
+    for (size_t k = 0; k < n; ++k) {
+        h ^= p[k];
+        h *= 1099511628211ull;
+    }
+    return h;
+}
+
 static void serial_header(qf_serial_header *h)
 {
     memset(h, 0, sizeof *h);
@@ -692,6 +716,29 @@ static void serial_header(qf_serial_header *h)
     h->size = (unsigned)sizeof(qf_state);
     h->n_variables = QF_N_VARIABLES;
     strncpy(h->model, QF_MODEL_IDENTIFIER, sizeof h->model - 1);
+}
+
+/* The fields of a state that size its arrays and loops hold values this build can
+ * make; else -1 with the field named. The checksum already refuses damaged bytes;
+ * this keeps bytes written to match it from reaching memory out of bounds. */
+static int state_sound(const qf_state *s, char *msg, size_t size)
+{
+    if (s->initialized != 0 && s->initialized != 1) {
+        snprintf(msg, size, "initialized is %d", s->initialized);
+        return -1;
+    }
+#ifdef QF_ROLE_CONTROLLER
+    const qf_riccati *r = &s->core.riccati;
+    if (!s->initialized) return 0;      /* the core is built by initialization */
+    if (r->n != QF_NX || r->m != QF_NU || r->have < 0 || r->have > 2 || r->max_iter < 1
+            || r->max_iter > 100) {
+        snprintf(msg, size, "its Riccati solver has n = %d, m = %d, have = %d, max_iter = %d",
+                 r->n, r->m, r->have, r->max_iter);
+        return -1;
+    }
+    if (qf_additions_check(&s->core.add, msg, size) != 0) return -1;
+#endif
+    return 0;
 }
 
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size)
@@ -718,6 +765,7 @@ fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate,
         return fmi2Error;
     }
     serial_header(&h);
+    h.checksum = checksum((const unsigned char *)FMUstate, sizeof(qf_state));
     memcpy(serializedState, &h, sizeof h);
     memcpy(serializedState + sizeof h, FMUstate, sizeof(qf_state));
     return fmi2OK;
@@ -727,14 +775,18 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                                    size_t size, fmi2FMUstate *FMUstate)
 {
     qf_serial_header h, expected;
+    qf_state *state;
+    char msg[QF_MSG];
     if (c == NULL || FMUstate == NULL) return fmi2Error;
     serial_header(&expected);
     if (serializedState == NULL || size != sizeof h + sizeof(qf_state)) {
         log_msg(c, fmi2Error, "fmi2DeSerializeFMUstate: %lu bytes are not a serialized state "
-                "of this %s build", (unsigned long)size, QF_MODEL_IDENTIFIER);
+                "of this %s build (%lu bytes)", (unsigned long)size, QF_MODEL_IDENTIFIER,
+                (unsigned long)(sizeof h + sizeof(qf_state)));
         return fmi2Error;
     }
     memcpy(&h, serializedState, sizeof h);
+    expected.checksum = h.checksum;
     unsigned tag;
     memcpy(&tag, serializedState + sizeof h, sizeof tag);
     if (memcmp(&h, &expected, sizeof h) != 0 || tag != QF_STATE_TAG) {
@@ -742,10 +794,31 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
                 "build", QF_MODEL_IDENTIFIER);
         return fmi2Error;
     }
-    qf_state *state = *FMUstate != NULL ? (qf_state *)*FMUstate : malloc(sizeof *state);
-    if (state == NULL) return fmi2Error;
+    if (checksum((const unsigned char *)serializedState + sizeof h, sizeof(qf_state))
+            != h.checksum) {
+        log_msg(c, fmi2Error, "fmi2DeSerializeFMUstate: the serialized state was changed "
+                "after fmi2SerializeFMUstate wrote it (its checksum does not match); "
+                "nothing restored");
+        return fmi2Error;
+    }
+    state = malloc(sizeof *state);
+    if (state == NULL) {
+        log_msg(c, fmi2Error, "fmi2DeSerializeFMUstate: out of memory");
+        return fmi2Error;
+    }
     memcpy(state, serializedState + sizeof h, sizeof *state);
-    *FMUstate = state;
+    if (state_sound(state, msg, sizeof msg) != 0) {
+        log_msg(c, fmi2Error, "fmi2DeSerializeFMUstate: not a serialized state this %s "
+                "build makes (%s); nothing restored", QF_MODEL_IDENTIFIER, msg);
+        free(state);
+        return fmi2Error;
+    }
+    if (*FMUstate != NULL) {
+        memcpy(*FMUstate, state, sizeof *state);
+        free(state);
+    } else {
+        *FMUstate = state;
+    }
     return fmi2OK;
 }
 

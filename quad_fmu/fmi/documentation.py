@@ -51,7 +51,9 @@ message naming it. The instance can still be terminated and freed.</li>
 <h2>FMU state</h2>
 <p><code>fmi2GetFMUstate</code>/<code>fmi2SetFMUstate</code> save and restore every value and
 the complete internal state, so a run restored at some time continues bit for bit. States
-can be serialized (Python pickle) and deserialized by an instance of the same FMU file.
+can be serialized (a Python pickle behind a checksum of its bytes) and deserialized by an
+instance of the same FMU file; bytes changed after serialization are refused, and restore
+nothing. A pickle runs code when it is loaded: deserialize only states you wrote.
 <code>fmi2Reset</code> returns to the state after instantiation (parameters at their
 defaults); initialize again after it.</p>
 """
@@ -90,7 +92,8 @@ a list of categories with <code>fmi2True</code> keeps only those, with
 the complete internal state (for the controller also the reference differentiator, the
 disturbance observer, the integrator, the governor and the Riccati warm start), so a run
 restored at some time continues bit for bit. Serialized states are the state's bytes
-behind a header: the same FMU build and platform only.</p>
+behind a header with their checksum: the same FMU build and platform only; bytes changed
+after serialization are refused, and restore nothing.</p>
 """
 
 
