@@ -22,7 +22,6 @@ import random
 import struct
 import sys
 
-import numpy as np
 from fmpy.fmi1 import FMICallException
 
 from quad_fmu.fmi.instance import FmuInstance
