@@ -19,6 +19,7 @@ import sys
 import textwrap
 import zipfile
 from contextlib import contextmanager
+from ctypes import byref
 from pathlib import Path
 
 import numpy as np
@@ -631,9 +632,10 @@ def test_a_bad_value_reference_type_or_causality_is_refused_naming_it(either_fmu
 
 
 def test_a_state_of_the_other_fmu_is_refused(either_fmus):
-    """fmi2SetFMUstate (and, native, fmi2SerializeFMUstate) with a state the other FMU
-    made: refused with a message saying so, not read as this FMU's memory. Native,
-    the instance then goes on with its own state."""
+    """fmi2SetFMUstate (and, native, fmi2SerializeFMUstate, and fmi2GetFMUstate and
+    fmi2DeSerializeFMUstate asked to overwrite it) with a state the other FMU made:
+    refused with a message saying so, not read or written as this FMU's memory. Native,
+    both instances then go on with their own states."""
     native = "native" in str(either_fmus["plant"])
     with FmuInstance(either_fmus["plant"], instance_name="p", keep_messages=None) as p, \
             FmuInstance(either_fmus["controller"], instance_name="c", keep_messages=None) as c:
@@ -654,6 +656,18 @@ def test_a_state_of_the_other_fmu_is_refused(either_fmus):
             if native:
                 with pytest.raises(FMICallException):
                     target.fmu.serializeFMUstate(states[other])
+                # The other's state to overwrite (smaller for the plant's): refused, and
+                # left as it was (its own FMU restores it below).
+                mine = target.fmu.getFMUstate()
+                own = target.fmu.serializeFMUstate(mine)
+                target.fmu.freeFMUstate(mine)
+                mark = target.logged
+                with pytest.raises(FMICallException):
+                    target.fmu.fmi2GetFMUstate(target.fmu.component, byref(states[other]))
+                with pytest.raises(FMICallException):
+                    target.fmu.deSerializeFMUstate(own, state=states[other])
+                assert target.messages_since(mark).count("the state to overwrite is not a "
+                                                         f"state of {model}") == 2
         if native:
             c.fmu.setFMUstate(states["controller"])
             p.fmu.setFMUstate(states["plant"])
