@@ -632,10 +632,10 @@ def test_a_bad_value_reference_type_or_causality_is_refused_naming_it(either_fmu
 
 
 def test_a_state_of_the_other_fmu_is_refused(either_fmus):
-    """fmi2SetFMUstate (and, native, fmi2SerializeFMUstate, and fmi2GetFMUstate and
-    fmi2DeSerializeFMUstate asked to overwrite it) with a state the other FMU made:
-    refused with a message saying so, not read or written as this FMU's memory. Native,
-    both instances then go on with their own states."""
+    """fmi2SetFMUstate (and, native, fmi2SerializeFMUstate, fmi2FreeFMUstate, and
+    fmi2GetFMUstate and fmi2DeSerializeFMUstate asked to overwrite it) with a state the
+    other FMU made: refused with a message saying so, not read, written or freed as
+    this FMU's memory. Native, both instances then go on with their own states."""
     native = "native" in str(either_fmus["plant"])
     with FmuInstance(either_fmus["plant"], instance_name="p", keep_messages=None) as p, \
             FmuInstance(either_fmus["controller"], instance_name="c", keep_messages=None) as c:
@@ -666,8 +666,11 @@ def test_a_state_of_the_other_fmu_is_refused(either_fmus):
                     target.fmu.fmi2GetFMUstate(target.fmu.component, byref(states[other]))
                 with pytest.raises(FMICallException):
                     target.fmu.deSerializeFMUstate(own, state=states[other])
-                assert target.messages_since(mark).count("the state to overwrite is not a "
-                                                         f"state of {model}") == 2
+                with pytest.raises(FMICallException):
+                    target.fmu.freeFMUstate(states[other])
+                text = target.messages_since(mark)
+                assert text.count(f"the state to overwrite is not a state of {model}") == 2
+                assert f"the state to free is not a state of {model}" in text
         if native:
             c.fmu.setFMUstate(states["controller"])
             p.fmu.setFMUstate(states["plant"])

@@ -655,13 +655,15 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 
 /* ---- FMU state ------------------------------------------------------------------------ */
 
-/* 1 if a state to overwrite is none (NULL) or one of this FMU's; else 0, logged: the
- * other FMU's state is another size, and writing this one's into it would overrun it. */
-static int own_state(const qf_instance *inst, const char *fn, const void *state)
+/* 1 if a state to overwrite or free is none (NULL) or one of this FMU's; else 0, logged
+ * (the other FMU's state is another size, which writing this one's into would overrun,
+ * and, on Windows, memory of another runtime's heap). */
+static int own_state(const qf_instance *inst, const char *fn, const void *state,
+                     const char *what)
 {
     if (state == NULL || ((const qf_state *)state)->tag == QF_STATE_TAG) return 1;
-    log_msg(inst, fmi2Error, "%s: the state to overwrite is not a state of %s (from another "
-            "FMU?); nothing written", fn, QF_MODEL_IDENTIFIER);
+    log_msg(inst, fmi2Error, "%s: the state to %s is not a state of %s (from another "
+            "FMU?); nothing done", fn, what, QF_MODEL_IDENTIFIER);
     return 0;
 }
 
@@ -669,7 +671,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     qf_instance *inst = c;
     if (inst == NULL || FMUstate == NULL) return fmi2Error;
-    if (!own_state(inst, "fmi2GetFMUstate", *FMUstate)) return fmi2Error;
+    if (!own_state(inst, "fmi2GetFMUstate", *FMUstate, "overwrite")) return fmi2Error;
     qf_state *copy = *FMUstate != NULL ? (qf_state *)*FMUstate : malloc(sizeof *copy);
     if (copy == NULL) {
         log_msg(inst, fmi2Error, "fmi2GetFMUstate: out of memory");
@@ -701,6 +703,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)
 {
     if (c == NULL) return fmi2Error;
     if (FMUstate != NULL) {
+        if (!own_state(c, "fmi2FreeFMUstate", *FMUstate, "free")) return fmi2Error;
         free(*FMUstate);
         *FMUstate = NULL;
     }
@@ -789,7 +792,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     qf_state *state;
     char msg[QF_MSG];
     if (c == NULL || FMUstate == NULL) return fmi2Error;
-    if (!own_state(c, "fmi2DeSerializeFMUstate", *FMUstate)) return fmi2Error;
+    if (!own_state(c, "fmi2DeSerializeFMUstate", *FMUstate, "overwrite")) return fmi2Error;
     serial_header(&expected);
     if (serializedState == NULL || size != sizeof h + sizeof(qf_state)) {
         log_msg(c, fmi2Error, "fmi2DeSerializeFMUstate: %lu bytes are not a serialized state "
