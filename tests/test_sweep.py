@@ -159,23 +159,47 @@ SMALL = {"plant.m": {"values": [0.9, 1.2], "scale": True},
 
 
 def _small(**sweep):
-    return _spec(SMALL, samples=2, seed=1, in_process=True,
-                 metrics=["rmse", "max_position_error", "diverged"], **sweep)
+    return _spec(SMALL, **{"samples": 2, "seed": 1, "in_process": True,
+                           "metrics": ["rmse", "max_position_error", "diverged"], **sweep})
 
 
 def test_a_sweep_in_process_and_on_a_two_worker_local_cluster_give_the_same_table(tmp_path):
-    spec = _small()
+    spec = _small(samples=10)                     # 4 grid points x 10 draws
     serial = run_sweep(spec, tmp_path / "serial", workers=0)
-    assert (serial.ran, serial.errors) == (8, 0)
+    assert (serial.ran, serial.errors) == (40, 0)
     dask = run_sweep(spec, tmp_path / "dask", workers=2)
-    assert dask.workers == 2 and dask.ran == 8
+    assert dask.workers == 2 and dask.ran == 40
     a, b = read_results(tmp_path / "serial"), read_results(tmp_path / "dask")
     assert a.column_names == b.column_names
     assert _rows(a) == _rows(b)
     assert len({r["worker"] for r in b.to_pylist()}) >= 1
-    assert [r["index"] for r in a.to_pylist()] == list(range(8))
+    assert [r["index"] for r in a.to_pylist()] == list(range(40))
     csv_rows = (tmp_path / "dask" / "results.csv").read_text().splitlines()
-    assert len(csv_rows) == 9
+    assert len(csv_rows) == 41
+    # 8 tasks a worker: in this process 8 tasks of 5 runs; on two workers tasks of 3
+    # runs, the last ones smaller (16 tasks, not 14)
+    assert (serial.batch_size, serial.tasks) == (5, 8)
+    assert (dask.batch_size, dask.tasks) == (3, 16)
+
+
+def test_the_last_tasks_of_a_sweep_on_several_workers_are_smaller():
+    """Guided self-scheduling: every run once, in order; no task holds more than a
+    quarter (two workers) of the runs not planned before it, so the sweep ends on
+    one-run tasks; one worker, or a batch size the spec fixes: equal tasks."""
+    from quad_fmu.sweep.runner import plan_batches
+    runs = list(range(200))
+    tasks = plan_batches(runs, 10, 2)
+    assert [r for t in tasks for r in t] == runs
+    planned = 0
+    for t in tasks:
+        assert 1 <= len(t) <= min(10, max(1, -(-(200 - planned) // 4)))
+        planned += len(t)
+    sizes = [len(t) for t in tasks]
+    assert sizes[:17] == [10] * 17 and sizes[-4:] == [1, 1, 1, 1]
+    assert sizes == sorted(sizes, reverse=True)
+    for fixed in (plan_batches(runs, 10, 1), plan_batches(runs, 10, 2, taper=False)):
+        assert [len(t) for t in fixed] == [10] * 20
+    assert [len(t) for t in plan_batches(runs[:7], 3, 1)] == [3, 3, 1]
 
 
 def test_resume_runs_only_the_missing_runs_and_gives_the_uninterrupted_table(tmp_path):

@@ -8,6 +8,8 @@ each worker loading the FMUs once, rows written as batches finish.
   worker's :class:`~quad_fmu.fmi.master.CoSimulation` is cached per FMU pair for
   the life of the worker process (:func:`cached_cosimulation`) and reset by
   every ``run``; a failing run is a row with its error text.
+- :func:`plan_batches`: the runs cut into tasks, the last ones smaller on several
+  workers (the workers finish together).
 - :func:`run_sweep`: plan, skip what is done (``resume``), batch, submit to a
   ``LocalCluster`` (one worker process a core, one thread each), or to the
   cluster at ``scheduler``, or run serially here (``workers=0``), append rows
@@ -178,6 +180,22 @@ def batch_size(spec: SweepSpec, n_runs: int, workers: int) -> int:
     return min(by_time, by_balance)
 
 
+def plan_batches(runs: list, size: int, workers: int, taper: bool = True) -> list[list]:
+    """The runs, in order, cut into tasks of ``size`` runs; with more than one worker
+    and ``taper``, the last tasks get smaller (guided self-scheduling: no task holds more
+    than 1 / (2 workers) of the runs not yet planned, so a worker that takes the last
+    big task is not left running it alone while the others wait). The tasks run in
+    the order they are submitted."""
+    out, i = [], 0
+    while i < len(runs):
+        n = size
+        if taper and workers > 1:
+            n = min(size, max(1, math.ceil((len(runs) - i) / (2 * workers))))
+        out.append(runs[i:i + n])
+        i += n
+    return out
+
+
 @dataclass
 class SweepOutcome:
     """What :func:`run_sweep` did."""
@@ -302,7 +320,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
                     own = client = Client(local_cluster(n))
             n_workers = max(1, len(client.scheduler_info()["workers"]))
         size = batch_size(spec, len(todo), n_workers)
-        batches = [todo[i:i + size] for i in range(0, len(todo), size)]
+        batches = plan_batches(todo, size, n_workers, taper=spec.batch_size is None)
         tasks = len(batches)
         bar = _progress(len(todo), progress)
         start = time.perf_counter()
