@@ -656,8 +656,8 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 /* ---- FMU state ------------------------------------------------------------------------ */
 
 /* 1 if a state to overwrite or free is none (NULL) or one of this FMU's; else 0, logged
- * (the other FMU's state is another size, which writing this one's into would overrun,
- * and, on Windows, memory of another runtime's heap). */
+ * (another FMU's state is another size, which writing this one's into would overrun,
+ * and its memory is that FMU's to free: its allocator may not be this one's). */
 static int own_state(const qf_instance *inst, const char *fn, const void *state,
                      const char *what)
 {
