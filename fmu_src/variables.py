@@ -152,8 +152,9 @@ ADDITION_VARIABLES: tuple[Var, ...] = (
         description="per-sample reference jump [m or rad] the feedforward takes as a step, "
                     "not a velocity (must be > 0)"),
     Var("observer_gain", "parameter", unit="1", start=0.0, min=0.0, max=1.0,
-        description="disturbance-observer gain k: d_hat += k (x - x_hat)[rates] / delta "
-                    "(0: off, the paper)"),
+        description="disturbance-observer gain k: d_hat += k (x - x_hat)[rates] / delta; "
+                    "a measurement equal to the last one is taken as held and x_hat "
+                    "stands in for it (0: off, the paper)"),
     Var("integral_gain", "parameter", unit="1/s", start=0.0, min=0.0,
         description="integral action on the output error (0: off, the paper)"),
     Var("computation_delay", "parameter", type="Boolean", start=True,
@@ -165,7 +166,8 @@ ADDITION_VARIABLES: tuple[Var, ...] = (
         description="with rotor limits: priority limiter (thrust, roll/pitch, yaw) instead "
                     "of clipping each rotor"),
     Var("governor", "parameter", type="Boolean", start=False,
-        description="reference governor keeping the predicted rotor speeds in [0, w_max]"),
+        description="with rotor limits: reference governor keeping the predicted rotor "
+                    "speeds in [0, w_max]"),
     Var("governor_horizon", "parameter", unit="s", start=1.0, min=0.0,
         description="prediction horizon of the reference governor (must be > 0)"),
     Var("governor_points", "parameter", type="Integer", start=20, min=1,

@@ -21,14 +21,15 @@ of them off the controller is the paper's, operation for operation:
 
 - ``feedforward``: the steady state follows the reference's velocity and
   acceleration, F [x_v; u_v] = [x_dot_des - e - d_hat; y_ref];
-- ``observer_gain``: a disturbance observer d_hat that enters e;
+- ``observer_gain``: a disturbance observer d_hat that enters e; its prediction
+  stands in for a held (repeated) measurement;
 - ``integral_gain``: integral action on the output error (the alternative to
   the observer);
 - ``thrust_floor``: the linearization thrust is at least this fraction of m g;
 - ``limiter``: with rotor limits, a priority limiter (thrust, roll/pitch, yaw)
   instead of per-rotor clipping;
-- ``governor``: a reference governor that keeps the predicted rotor speeds in
-  [0, w_max] (:mod:`quad_fmu.governor`).
+- ``governor``: with rotor limits, a reference governor that keeps the predicted
+  rotor speeds in [0, w_max] (:mod:`quad_fmu.governor`).
 """
 from __future__ import annotations
 
@@ -200,7 +201,11 @@ class RecedingHorizonController:
 
         x_hat_k the previous step's linear model (with d_hat) integrated over
         delta from x_(k-1) with the control applied over that period (second-order
-        Taylor); d_hat is added to e in the steady state and the prediction.
+        Taylor); d_hat is added to e in the steady state and the prediction. A
+        measurement equal to the previous one in all twelve states, to the bit, is
+        a held sample (a sensor that dropped out), not a measurement: the
+        controller takes x_hat_k in its place (dead reckoning) and d_hat does not
+        move.
     integral_gain : float
         Integral action [1/s] (default 0: off), the alternative to the observer:
         xi <- xi + integral_gain delta (y_ref - C x_k), and the steady state holds
@@ -217,10 +222,13 @@ class RecedingHorizonController:
         With rotor limits: replace per-rotor clipping by the priority limiter
         :func:`quad_fmu.rotor_map.desaturate` (thrust, then roll/pitch, then yaw).
     governor : bool
-        Reference governor (:mod:`quad_fmu.governor`): the reference given to the
-        steady state moves toward y_ref by the largest fraction kappa in [0, 1]
-        for which the predicted linear closed loop keeps every w_i^2 in
-        [0, w_max^2] over ``governor_horizon`` [s] (``governor_points`` samples).
+        With rotor limits: reference governor (:mod:`quad_fmu.governor`): the
+        reference given to the steady state moves toward y_ref by the largest
+        fraction kappa in [0, 1] for which the predicted linear closed loop keeps
+        every w_i^2 in [0, w_max^2] over ``governor_horizon`` [s]
+        (``governor_points`` samples). Without rotor limits the rotors have no
+        envelope to keep, and the reference is passed on as it is (as the limiter
+        acts only with rotor limits).
     """
 
     params: VehicleParams = VCCA2015
@@ -298,9 +306,15 @@ class RecedingHorizonController:
         self._differentiator.reset()
         self.d_hat = np.zeros(N_STATES)          # disturbance estimate (rate rows)
         self._prediction = None                  # x_hat_(k+1) from this step's model
+        self._measured = None                    # the last measurement (observer on)
         self.xi = np.zeros(N_OUTPUTS)            # integral-action state
         self.r_c = None                          # the governor's reference
         self.kappa = 1.0                         # the governor's last fraction
+
+    @property
+    def governs(self) -> bool:
+        """True if the reference governor acts: it is on and the rotors are limited."""
+        return bool(self.governor and self.rotor_limits)
 
     @property
     def additions(self) -> bool:
@@ -351,7 +365,8 @@ class RecedingHorizonController:
                 "additions": (self._differentiator.get_state(), self.d_hat.copy(),
                               None if self._prediction is None else self._prediction.copy(),
                               self.xi.copy(), None if self.r_c is None else self.r_c.copy(),
-                              self.kappa)}
+                              self.kappa,
+                              None if self._measured is None else self._measured.copy())}
 
     def set_state(self, state: dict) -> None:
         """Restore a state returned by :meth:`get_state`."""
@@ -359,13 +374,14 @@ class RecedingHorizonController:
         self.diagnostics = copy.copy(state["diagnostics"])
         self._riccati.set_state(state["riccati"])
         if "additions" in state:
-            diff, d_hat, pred, xi, r_c, kappa = state["additions"]
+            diff, d_hat, pred, xi, r_c, kappa, measured = state["additions"]
             self._differentiator.set_state(diff)
             self.d_hat = d_hat.copy()
             self._prediction = None if pred is None else pred.copy()
             self.xi = xi.copy()
             self.r_c = None if r_c is None else r_c.copy()
             self.kappa = kappa
+            self._measured = None if measured is None else measured.copy()
 
     def step(self, x: np.ndarray, y_ref: np.ndarray, y_ref_rate: np.ndarray | None = None,
              y_ref_accel: np.ndarray | None = None) -> ControlStep:
@@ -436,10 +452,18 @@ class RecedingHorizonController:
                 rate = finite_vector("y_ref_rate", y_ref_rate, N_OUTPUTS)
                 accel = (np.zeros(N_OUTPUTS) if y_ref_accel is None
                          else finite_vector("y_ref_accel", y_ref_accel, N_OUTPUTS))
-        # Disturbance observer: innovation of the last step's prediction.
+        # Disturbance observer: innovation of the last step's prediction; a held
+        # measurement (equal to the last one to the bit) is replaced by the prediction.
         if self.observer_gain > 0.0 and self._prediction is not None:
-            self.d_hat[_RATE_SLICE] += (self.observer_gain / self.delta) * (
-                x[_RATE_SLICE] - self._prediction[_RATE_SLICE])
+            if np.array_equal(x, self._measured):
+                self._measured = x.copy()
+                x = self._prediction
+            else:
+                self._measured = x.copy()
+                self.d_hat[_RATE_SLICE] += (self.observer_gain / self.delta) * (
+                    x[_RATE_SLICE] - self._prediction[_RATE_SLICE])
+        elif self.observer_gain > 0.0:
+            self._measured = x.copy()
         self._prediction = None
         if self.integral_gain > 0.0:
             self.xi += self.integral_gain * self.delta * (y_ref - x[_OUTPUT_ROWS])
@@ -458,7 +482,7 @@ class RecedingHorizonController:
             top[_OUTPUT_ROWS] += rate
             top[OUTPUT_RATE_ROWS] += accel
         target = y_ref + self.xi
-        if self.governor:
+        if self.governs:
             r_c = x[_OUTPUT_ROWS] + self.xi if self.r_c is None else self.r_c
             rhs = self._rhs2
             rhs[:N_STATES, 0] = top
@@ -479,7 +503,7 @@ class RecedingHorizonController:
         if sol is None:
             return self._hold(Status.RICCATI_FAILED_HELD)
         K = sol.K
-        if self.governor:
+        if self.governs:
             # r_c already at the reference (gap = 0): the change is 0, so b = 0, and
             # largest_fraction returns 1 whatever a is; the prediction is skipped.
             kappa = 1.0

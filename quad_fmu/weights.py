@@ -56,7 +56,7 @@ from .params import VehicleParams
 #: Target closed-loop poles of the tuned weight set (chosen on the vcca2015 bench,
 #: see docs section 12): frequencies [rad/s] and damping ratios per chain.
 TUNED_TARGETS = {"w_xy": 2.4, "zeta_xy": 0.75, "attitude_ratio": 1.6,
-                 "w_z": 5.3, "zeta_z": 0.75, "w_psi": 5.2, "zeta_psi": 0.75}
+                 "w_z": 7.0, "zeta_z": 0.75, "w_psi": 5.2, "zeta_psi": 0.75}
 
 
 def pair(w: float, zeta: float) -> np.ndarray:
@@ -142,7 +142,7 @@ def tuned_weights(params: VehicleParams, *, w_xy: float | None = None,
     >>> from quad_fmu.params import VCCA2015
     >>> w = tuned_weights(VCCA2015)
     >>> round(float(w.q[4]), 3)                 # q_z = m^2 w_z^4
-    1.973
+    6.003
     """
     t = TUNED_TARGETS
     w_xy = t["w_xy"] if w_xy is None else w_xy

@@ -43,7 +43,7 @@ def test_tuned_weights_place_the_hover_poles_on_both_vehicles(params):
     for pole in got:
         assert np.min(np.abs(want - pole)) < 1e-6 * abs(pole)
     # The chosen frequencies and damping ratios.
-    for chain, wn, zeta in (("z", 5.3, 0.75), ("psi", 5.2, 0.75)):
+    for chain, wn, zeta in (("z", 7.0, 0.75), ("psi", 5.2, 0.75)):
         p = w.poles[chain][0]
         assert abs(p) == pytest.approx(wn, rel=1e-9)
         assert -p.real / abs(p) == pytest.approx(zeta, rel=1e-9)
@@ -281,7 +281,8 @@ def test_governor_whose_prediction_overflows_holds_the_reference():
     """A horizon so long that (A - B K) h overflows gives no prediction: no move
     (kappa = 0), a finite control, and the controller goes on."""
     assert largest_fraction(np.array([2.0, 1.0]), np.array([np.nan, 1.0]), 4.0) == 0.0
-    c = RecedingHorizonController(VCCA2015, governor=True, governor_horizon=1e308)
+    c = RecedingHorizonController(VCCA2015, rotor_limits=True, governor=True,
+                                  governor_horizon=1e308)
     for _ in range(3):
         step = c.step(np.zeros(12), np.array((1.0, 0.0, 0.0, 0.0)))
         assert c.kappa == 0.0 and np.array_equal(c.r_c, np.zeros(4))
@@ -308,15 +309,29 @@ def test_governor_prediction_is_the_linear_closed_loop():
 
 def test_governor_keeps_the_first_command_inside_the_envelope():
     p = VCCA2015
-    c = RecedingHorizonController(p, governor=True)
+    c = RecedingHorizonController(p, rotor_limits=True, governor=True)
     step = c.step(np.zeros(12), np.array((5.0, 0, 0, 0)))     # a far step
     assert c.kappa < 1.0
     w2 = rotor_squares(step.u, p)
     top = p.max_rotor_speed ** 2
     assert np.all(w2 >= -1e-6 * top) and np.all(w2 <= top * (1 + 1e-6))
-    c2 = RecedingHorizonController(p, governor=True)
+    c2 = RecedingHorizonController(p, rotor_limits=True, governor=True)
     c2.step(np.zeros(12), np.array((1e-4, 0, 0, 0)))            # a tiny one fits
     assert c2.kappa == 1.0
+
+
+def test_governor_without_rotor_limits_passes_the_reference_on():
+    """Without rotor limits the rotors have no envelope to keep: the governor does not
+    act, and the far step that it holds back with rotor limits goes out as without it,
+    to the bit, with rotor squares far outside [0, w_max^2]."""
+    p = VCCA2015
+    ref = np.array((5.0, 0, 0, 0))
+    governed = RecedingHorizonController(p, governor=True, thrust_floor=0.2)
+    free = RecedingHorizonController(p, thrust_floor=0.2)
+    for _ in range(3):
+        a, b = governed.step(np.zeros(12), ref), free.step(np.zeros(12), ref)
+        assert np.array_equal(a.u, b.u) and governed.r_c is None and governed.kappa == 1.0
+    assert rotor_squares(a.u, p).min() < -0.5 * p.max_rotor_speed ** 2
 
 
 def test_governor_at_its_reference_takes_the_reference_as_it_is():
@@ -327,8 +342,9 @@ def test_governor_at_its_reference_takes_the_reference_as_it_is():
     ref = np.array((0.0, 0.0, 1.0, 0.0))
     x0 = np.zeros(12)
     x0[4] = 1.0                                           # hovering at the reference
-    governed = RecedingHorizonController(p, governor=True)
-    free = RecedingHorizonController(p, thrust_floor=1e-9)    # the same path, no governor
+    governed = RecedingHorizonController(p, rotor_limits=True, governor=True)
+    free = RecedingHorizonController(p, rotor_limits=True,   # the same path, no governor
+                                     thrust_floor=1e-9)
     governed.step(x0, ref)
     assert governed.kappa == 1.0 and np.array_equal(governed.r_c, ref)
     free.step(x0, ref)
@@ -516,7 +532,42 @@ def test_master_passes_the_reference_derivatives_to_both_controller_fmus(
     differenced = sc.with_overrides(reference_derivatives=False).simulate()
     for col in ("x", "y", "z", "psi", "u1", "u2", "u3", "u4"):
         np.testing.assert_allclose(run.result[col], ref[col], rtol=0, atol=1e-9, err_msg=col)
-    assert np.max(np.abs(ref["z"] - differenced["z"])) > 0.1
+    # the derivatives arrive: the differences (rate 0 on the first sample, acceleration
+    # 0 on the first two) fly the take-off differently, by 2.8 mm in x
+    assert np.max(np.abs(ref["x"] - differenced["x"])) > 1e-3
+
+
+def test_observer_steps_from_its_prediction_through_a_held_measurement():
+    """A measurement equal to the last one to the bit (a sensor holding its last
+    sample) is no measurement: the controller steps from its own prediction x_hat, as
+    one given x_hat does, and d_hat does not move."""
+    ref = np.array((1.0, 0.0, 1.0, 0.0))
+    held, given = (RecedingHorizonController(VCCA2015, observer_gain=0.15, thrust_floor=0.2)
+                   for _ in range(2))
+    x0 = np.zeros(12)
+    x0[5] = 0.5                                       # climbing at 0.5 m/s
+    held.step(x0, ref), given.step(x0, ref)
+    x_hat, d_hat = held._prediction.copy(), held.d_hat.copy()
+    assert x_hat[4] > 0.004                           # the model predicts the climb
+    for _ in range(3):
+        a, b = held.step(x0.copy(), ref), given.step(x_hat, ref)
+        assert np.array_equal(a.u, b.u)
+        assert np.array_equal(held.d_hat, d_hat)
+        x_hat = held._prediction.copy()
+
+
+def test_a_held_measurement_does_not_throw_the_tuned_vehicle():
+    """vcca2015-fig3 with the measurement held for 0.5 s from 3 s, right after a step:
+    flown blind on the observer's prediction, the tuned variant tracks within 5 % of
+    the run without the fault (without the prediction the commands computed from the
+    held state throw the vehicle over and the plant's step overflows)."""
+    sc = with_variant(SCENARIOS["vcca2015-fig3"], "tuned")
+
+    def rmse(s):
+        r = tracking_metrics(s.simulate(), s.ref.steps, stop=s.stop).rmse
+        return math.hypot(r["x"], r["y"], r["z"])
+    assert rmse(with_fault(sc, "sensor-dropout")) <= 1.05 * rmse(sc)
+
 
 
 @pytest.mark.parametrize("base", ["hover", "vcca2015-fig3"])

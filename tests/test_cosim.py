@@ -229,7 +229,8 @@ def test_cli_variant_and_reference_derivatives(built_fmus, native_fmus, tmp_path
         j = RESULT_COLUMNS.index(name)
         np.testing.assert_allclose([float(r[j]) for r in rows[1:]], expected[name],
                                    rtol=0, atol=1e-9, err_msg=name)
-    assert np.max(np.abs(expected["z"] - differenced["z"])) > 0.1
+    # the derivatives arrive: the take-off differs from the differenced one (2.8 mm in x)
+    assert np.max(np.abs(expected["x"] - differenced["x"])) > 1e-3
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["variant"] == "tuned" and metrics["reference_derivatives"] is True
     ssp = tmp_path / "tuned.ssp"

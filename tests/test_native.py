@@ -21,7 +21,7 @@ from quad_fmu.linear_models import bl1, bl2, sdc
 from quad_fmu.params import LUUKKONEN2011, VCCA2015
 from quad_fmu.plant import Actuator, Plant
 from quad_fmu.rotor_map import mixer, rotor_speeds_from_u
-from quad_fmu.scenarios import VARIANTS, scenario, with_variant
+from quad_fmu.scenarios import VARIANTS, scenario, with_fault, with_variant
 
 pytest.importorskip("ziglang")
 
@@ -39,7 +39,7 @@ EXPORT void shim_controller_sync(qf_controller *c, const double *u, const double
                                  int have_prev, const double *ref3, const int *valid,
                                  const double *d_hat, int have_pred, const double *pred,
                                  const double *xi, int have_r_c, const double *r_c,
-                                 double kappa)
+                                 double kappa, int have_meas, const double *meas)
 {
     for (int i = 0; i < 4; ++i) {
         c->u[i] = u[i]; c->w[i] = w[i];
@@ -47,8 +47,11 @@ EXPORT void shim_controller_sync(qf_controller *c, const double *u, const double
         c->ref_rate_valid[i] = valid[i];
         c->xi[i] = xi[i]; c->r_c[i] = r_c[i];
     }
-    for (int i = 0; i < 12; ++i) { c->d_hat[i] = d_hat[i]; c->prediction[i] = pred[i]; }
+    for (int i = 0; i < 12; ++i) {
+        c->d_hat[i] = d_hat[i]; c->prediction[i] = pred[i]; c->measured[i] = meas[i];
+    }
     c->have_prev = have_prev; c->have_prediction = have_pred; c->have_r_c = have_r_c;
+    c->have_measured = have_meas;
     c->kappa = kappa;
 }
 EXPORT int shim_additions_check(const qf_additions *a, char *msg, size_t size)
@@ -498,12 +501,13 @@ class CController:
         return self.lib.shim_controller_kappa(self.buf)
 
     def sync(self, state):
-        u, w, have_prev, ref3, valid, d_hat, have_pred, pred, xi, have_r_c, r_c, kappa = state
+        (u, w, have_prev, ref3, valid, d_hat, have_pred, pred, xi, have_r_c, r_c, kappa,
+         have_meas, meas) = state
         self.lib.shim_controller_sync(
             self.buf, ptr(arr(u)), ptr(arr(w)), int(have_prev), ptr(ref3),
             valid.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), ptr(arr(d_hat)),
             int(have_pred), ptr(pred), ptr(arr(xi)), int(have_r_c), ptr(r_c),
-            ctypes.c_double(kappa))
+            ctypes.c_double(kappa), int(have_meas), ptr(meas))
 
 
 class Recording:
@@ -542,7 +546,9 @@ class Recording:
                 np.ascontiguousarray(diff._rate_valid, dtype=np.intc), c.d_hat.copy(),
                 c._prediction is not None,
                 arr(np.zeros(12) if c._prediction is None else c._prediction), c.xi.copy(),
-                c.r_c is not None, arr(np.zeros(4) if c.r_c is None else c.r_c), c.kappa)
+                c.r_c is not None, arr(np.zeros(4) if c.r_c is None else c.r_c), c.kappa,
+                c._measured is not None,
+                arr(np.zeros(12) if c._measured is None else c._measured))
 
 
 SCENARIOS = [("vcca2015-fig3", {}), ("vcca2015-fig3", {"model": "SDC"}),
@@ -587,12 +593,18 @@ def boundary_tie(w, w_max, status_a, status_b, rel=1e-9) -> bool:
     return bool(np.any(np.minimum(w2, np.abs(top - w2)) <= rel * top))
 
 
+#: "name+fault": the scenario with that fault (the measurement held for 0.5 s: the
+#: observer's prediction stands in for it).
 VARIANT_SCENARIOS = ["vcca2015-fig3", "circle", "yaw180", "gust", "rotor-limits",
-                     "mass-mismatch"]
+                     "mass-mismatch", "vcca2015-fig3+sensor-dropout",
+                     "rotor-limits+sensor-dropout"]
 
 
-@pytest.mark.parametrize("variant", list(VARIANTS))
-@pytest.mark.parametrize("name", VARIANT_SCENARIOS)
+@pytest.mark.parametrize("name,variant", [
+    (name, variant) for name in VARIANT_SCENARIOS for variant in VARIANTS
+    # integral action has no prediction to fly on through a held measurement: the
+    # vehicle is thrown over and the plant refuses its step (docs section 12)
+    if not ("+sensor-dropout" in name and VARIANTS[variant]["observer_gain"] == 0)])
 def test_controller_variant_step_matches_along_the_run(lib, name, variant):
     """The additions (feedforward, observer or integral action, thrust floor, limiter,
     governor; scenarios.VARIANTS) along a closed-loop run of the Python controller:
@@ -609,7 +621,9 @@ def test_controller_variant_step_matches_along_the_run(lib, name, variant):
     about 100 steps in the Python controller itself, so a free-running replay tests
     that sensitivity, not the port. The closed loop through the FMUs
     (test_native_fmus.py) runs free."""
-    sc = with_variant(scenario(name), variant)
+    base, _, fault = name.partition("+")
+    sc = with_variant(scenario(base), variant)
+    sc = with_fault(sc, fault) if fault else sc
     rec = Recording(sc.make_controller())
     sc.simulate(rec)
     c = CController(lib, sc.make_controller())

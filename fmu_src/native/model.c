@@ -707,6 +707,8 @@ void qf_controller_reset(qf_controller *c)
     memset(c->d_hat, 0, sizeof c->d_hat);
     c->have_prediction = 0;
     memset(c->prediction, 0, sizeof c->prediction);
+    c->have_measured = 0;
+    memset(c->measured, 0, sizeof c->measured);
     memset(c->xi, 0, sizeof c->xi);
     c->have_r_c = 0;
     memset(c->r_c, 0, sizeof c->r_c);
@@ -846,22 +848,35 @@ static double governor_fraction(const qf_controller *c, const double *A, const d
     return fraction_result(&f);
 }
 
+/* numpy.array_equal of two n-vectors: every entry equal (== on doubles, as numpy:
+ * -0.0 equals 0.0, a NaN equals nothing; the controller's inputs are finite). */
+static int equal_vectors(const double *a, const double *b, int n)
+{
+    for (int i = 0; i < n; ++i)
+        if (!(a[i] == b[i])) return 0;
+    return 1;
+}
+
 int qf_controller_step(qf_controller *c, const double *x, const double *y_ref)
 {
     return qf_controller_step_rates(c, x, y_ref, NULL, NULL);
 }
 
-int qf_controller_step_rates(qf_controller *c, const double *x, const double *y_ref,
+int qf_controller_step_rates(qf_controller *c, const double *x_in, const double *y_ref,
                              const double *y_rate, const double *y_accel)
 {
+    double x[QF_NX];     /* the measurement, or the observer's prediction for a held one */
     double A[QF_NX * QF_NX], B[QF_NX * QF_NU], e[QF_NX], lu[NF * NF], rhs[NF], change[NF];
     double L[QF_NX * QF_NX], K[QF_NU * QF_NX], u[QF_NU], u_out[QF_NU], w[QF_NU], residual;
     double u_prev[QF_NU], u_v[QF_NU], rate[QF_NY], accel[QF_NY], r_c[QF_NY], gap[QF_NY];
     int piv[NF], sat = 0;
     const qf_additions *a = &c->add;
     const int extended = qf_additions_on(a);
+    /* the governor keeps the rotor envelope, so it acts only with rotor limits */
+    const int governs = extended && a->governor && c->rotor_limits;
     qf_diagnostics *d = &c->diag;
     ++d->steps;
+    memcpy(x, x_in, sizeof x);
     memcpy(u_prev, c->u, sizeof u_prev);
     memcpy(u_v, c->u, sizeof u_v);
     if (extended) {
@@ -874,12 +889,21 @@ int qf_controller_step_rates(qf_controller *c, const double *x, const double *y_
                     accel[i] = y_accel != NULL ? y_accel[i] : 0.0;
                 }
         }
-        /* disturbance observer: the innovation of the last step's prediction */
-        if (a->observer_gain > 0.0 && c->have_prediction)
-            for (int k = 0; k < 6; ++k) {
-                int i = RATE_ROWS[k];
-                c->d_hat[i] += (a->observer_gain / a->delta) * (x[i] - c->prediction[i]);
-            }
+        /* disturbance observer: the innovation of the last step's prediction; a held
+         * measurement (equal to the last one to the bit) is replaced by the prediction */
+        if (a->observer_gain > 0.0) {
+            const int held = c->have_prediction && c->have_measured
+                && equal_vectors(x, c->measured, QF_NX);
+            memcpy(c->measured, x, sizeof c->measured);
+            c->have_measured = 1;
+            if (held)
+                memcpy(x, c->prediction, sizeof x);
+            else if (c->have_prediction)
+                for (int k = 0; k < 6; ++k) {
+                    int i = RATE_ROWS[k];
+                    c->d_hat[i] += (a->observer_gain / a->delta) * (x[i] - c->prediction[i]);
+                }
+        }
         c->have_prediction = 0;
         if (a->integral_gain > 0.0)
             for (int i = 0; i < QF_NY; ++i)
@@ -905,7 +929,7 @@ int qf_controller_step_rates(qf_controller *c, const double *x, const double *y_
             rhs[OUTPUT_RATE_ROWS[i]] += accel[i];
         }
     for (int i = 0; i < QF_NY; ++i) rhs[QF_NX + i] = extended ? y_ref[i] + c->xi[i] : y_ref[i];
-    if (extended && a->governor) {
+    if (governs) {
         for (int i = 0; i < QF_NY; ++i) {
             r_c[i] = c->have_r_c ? c->r_c[i] : x[OUTPUT_ROWS[i]] + c->xi[i];
             gap[i] = rhs[QF_NX + i] - r_c[i];
@@ -931,7 +955,7 @@ int qf_controller_step_rates(qf_controller *c, const double *x, const double *y_
     d->riccati_residual = residual;
     if (residual > d->worst_riccati_residual) d->worst_riccati_residual = residual;
     /* 4b. the reference governor moves r_c toward the reference by kappa */
-    if (extended && a->governor) {
+    if (governs) {
         /* r_c already at the reference (gap = 0): change = 0, so b = 0 and the
          * fraction is 1 whatever a is; the prediction is skipped */
         int moved = 0;

@@ -115,7 +115,7 @@ typedef struct {
     int computation_delay;      /* the observer's prediction applies the previous u */
     double thrust_floor;        /* linearization thrust >= thrust_floor m g */
     int limiter;                /* priority limiter instead of per-rotor clipping */
-    int governor;               /* reference governor */
+    int governor;               /* reference governor (acts with rotor limits only) */
     double governor_horizon;    /* its prediction horizon [s] */
     int governor_points;        /* its sampled times */
 } qf_additions;
@@ -168,6 +168,8 @@ typedef struct {
     double d_hat[QF_NX];                            /* disturbance estimate (rate rows) */
     int have_prediction;
     double prediction[QF_NX];                       /* x_hat_(k+1) */
+    int have_measured;
+    double measured[QF_NX];                         /* the last measurement (observer) */
     double xi[QF_NY];                               /* integral-action state */
     int have_r_c;
     double r_c[QF_NY];                              /* the governor's reference */
