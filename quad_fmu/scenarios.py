@@ -231,8 +231,8 @@ ADDITIONS = {"feedforward": True, "observer_gain": 0.15, "thrust_floor": 0.2,
 #: ``"additions"`` keeps the scenario's weights (e.g. the paper's Q = I, R = I);
 #: ``"tuned"`` adds the tuned weights (:func:`quad_fmu.weights.tuned_weights`);
 #: ``"tuned-integral"`` is ``"tuned"`` with integral action instead of the observer;
-#: ``"tuned-no-governor"`` is ``"tuned"`` without the governor (commands may leave
-#: the rotor envelope: faster steps where the plant has no rotor limits).
+#: ``"tuned-no-governor"`` is ``"tuned"`` without the governor, which acts only under
+#: rotor limits (there the priority limiter alone then meets the rotor envelope).
 VARIANTS: dict[str, dict] = {
     "additions": dict(ADDITIONS),
     "tuned": {**ADDITIONS, "weights": "tuned"},
@@ -246,8 +246,8 @@ VARIANT_DESCRIPTIONS: dict[str, str] = {
                  "reference governor) with the scenario's weights",
     "tuned": "every addition with the tuned weights (the bench's RHC tuned)",
     "tuned-integral": "tuned, with integral action instead of the disturbance observer",
-    "tuned-no-governor": "tuned without the reference governor (commands may leave the "
-                         "rotor envelope)",
+    "tuned-no-governor": "tuned without the reference governor (the same as tuned "
+                         "without rotor limits)",
 }
 
 
