@@ -454,16 +454,14 @@ class RecedingHorizonController:
                          else finite_vector("y_ref_accel", y_ref_accel, N_OUTPUTS))
         # Disturbance observer: innovation of the last step's prediction; a held
         # measurement (equal to the last one to the bit) is replaced by the prediction.
-        if self.observer_gain > 0.0 and self._prediction is not None:
-            if np.array_equal(x, self._measured):
-                self._measured = x.copy()
+        if self.observer_gain > 0.0:
+            held = self._prediction is not None and np.array_equal(x, self._measured)
+            self._measured = x.copy()
+            if held:
                 x = self._prediction
-            else:
-                self._measured = x.copy()
+            elif self._prediction is not None:
                 self.d_hat[_RATE_SLICE] += (self.observer_gain / self.delta) * (
                     x[_RATE_SLICE] - self._prediction[_RATE_SLICE])
-        elif self.observer_gain > 0.0:
-            self._measured = x.copy()
         self._prediction = None
         if self.integral_gain > 0.0:
             self.xi += self.integral_gain * self.delta * (y_ref - x[_OUTPUT_ROWS])
