@@ -228,20 +228,12 @@ def test_native_cosimulation_equals_the_library_under_every_fault(native_fmus, a
     print(f"{algorithm}: " + ", ".join(f"{k} {e:.1e}" for k, e in worst.items()))
 
 
-#: Where the "tuned" loops part by more than rounding, the bound (a few times the
-#: measured 3.4e-9), and why: on mass-mismatch under gauss-seidel the governor's
-#: ratio test is active from about 3 s, and through the governed reference the loop
-#: amplifies rounding about a hundred-thousandfold in 2 s. Both runs are valid: the
-#: library's own run, started 1e-14 m off, parts from itself by 2.9e-9 in the same 5 s.
-TUNED_TIE_BOUNDS = {("mass-mismatch", "gauss-seidel"): 1e-8}
-
-
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_native_cosimulation_equals_the_library_tuned(native_fmus, algorithm):
     """The "tuned" variant (scenarios.VARIANTS: tuned weights, feedforward, observer,
     thrust floor, limiter, governor) of every named scenario, stop = 5 s (the first
     steps and the transients; the full 20 s only add time): every state within 1e-9
-    (but TUNED_TIE_BOUNDS) and every status equal. The governor puts commands on the
+    and every status equal. Under rotor limits the governor puts commands on the
     envelope, where the last bit would decide OK against SATURATED; the tolerance of
     the status (rotor_map.ENVELOPE_TOLERANCE, QF_ENVELOPE_TOLERANCE) keeps the two
     equal."""
@@ -253,10 +245,28 @@ def test_native_cosimulation_equals_the_library_tuned(native_fmus, algorithm):
             res, ref = cs.run(sc).result, sc.simulate()
             assert len(res) == len(ref), name
             err = _state_error(res, ref)
-            assert err <= TUNED_TIE_BOUNDS.get((name, algorithm), 1e-9), (name, err)
+            assert err <= 1e-9, (name, err)
             assert np.array_equal(res["status"], ref["status"]), name
             worst[name] = err
     print(f"{algorithm}: " + ", ".join(f"{k} {e:.1e}" for k, e in worst.items()))
+
+
+@pytest.mark.parametrize("kind", ["native", "python"])
+def test_a_held_measurement_through_the_fmus_is_the_library_run(native_fmus, built_fmus,
+                                                                 kind):
+    """vcca2015-fig3, tuned, with the measurement held from 3 s to 3.5 s (fault
+    sensor-dropout): the controller FMU of either kind takes the repeated inputs as a
+    held measurement and steps from its prediction, as the library does (every state
+    within 1e-9, statuses equal); without that the run is lost (test_control_quality)."""
+    fmus = native_fmus if kind == "native" else built_fmus
+    sc = with_fault(with_variant(scenario("vcca2015-fig3"), "tuned"),
+                    "sensor-dropout").with_overrides(stop=5.0)
+    with CoSimulation(fmus["plant"], fmus["controller"]) as cs:
+        res = cs.run(sc).result
+    ref = sc.simulate()
+    assert len(res) == len(ref)
+    assert _state_error(res, ref) <= 1e-9
+    assert np.array_equal(res["status"], ref["status"])
 
 
 def test_native_controller_state_restored_mid_run_reproduces_it(native_fmus):
