@@ -108,6 +108,14 @@ def speed_summary(speed: dict) -> list[str]:
         rows.append(["6", "controller step of the native FMU (setReal + doStep)", med, spr,
                      f"<= {nat['targets']['native_step_us']:g} us",
                      _met(nat["met"]["native_step_us"])])
+        if "native_tuned" in step:
+            med, spr = _spread(step["native_tuned"], " us",
+                               target=nat["targets"]["native_step_us"])
+            rows.append(["6", "controller step of the native FMU, every addition on (tuned), "
+                         "replaying the native FMUs' own tuned run (largest control "
+                         f"difference {_num(nat['native_tuned_replay_controls'])})", med, spr,
+                         f"<= {nat['targets']['native_step_us']:g} us",
+                         _met(nat["met"]["native_tuned_step_us"])])
         med, spr = _spread(step["python"], " us")
         rows.append(["6", "controller step of the pythonfmu FMU (setReal + doStep)", med, spr,
                      "report", "—"])

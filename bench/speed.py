@@ -376,31 +376,53 @@ def fmu_speed(plant_fmu, controller_fmu, repeats: int = 5, scenario: str = SCENA
 # ---------------------------------------------------------------- 6. native FMUs
 
 def controller_fmu_step(controller_fmu, scenario: str = SCENARIO, steps: int | None = None,
-                        repeats: int = 5) -> dict:
+                        repeats: int = 5, variant: str | None = None,
+                        loop: np.ndarray | None = None) -> dict:
     """Time of the controller FMU's step alone: the recorded measurements and references
     of a run replayed into ``fmi2SetReal`` + ``fmi2DoStep`` (both timed: the cost a
-    master pays a step), median over each replay, per step [us]."""
+    master pays a step), median over each replay, per step [us].
+
+    ``variant``: the controller's (:data:`quad_fmu.scenarios.VARIANTS`). ``loop``: the
+    result of a closed-loop run through FMUs to replay instead of the in-process run;
+    ``controls`` is then the largest difference of the replayed commands from that
+    run's (row k's command is the one computed at t_(k-1), under jacobi)."""
     from quad_fmu.fmi.instance import FmuInstance
     from quad_fmu.fmi.master import scenario_controller_parameters
 
     sc = _scenario(scenario)
-    X, Y = replay_inputs(scenario, steps)
-    per_step = []
+    sc = sc if variant is None else with_variant(sc, variant)
+    if loop is None:
+        X, Y = replay_inputs(scenario, steps)
+    else:
+        X = np.column_stack([loop[n] for n in STATE_NAMES])[:-1]
+        Y = np.column_stack([loop[n] for n in REFERENCE_NAMES])[:-1]
+        X, Y = (X, Y) if steps is None else (X[:steps], Y[:steps])
+    per_step, worst = [], 0.0
     with FmuInstance(controller_fmu, instance_name="timed") as fmu:
         write = fmu.writer(STATE_NAMES + REFERENCE_NAMES)
+        read = fmu.reader(INPUT_NAMES)
         do_step, component = fmu.raw("fmi2DoStep"), fmu.component
         h = ctypes.c_double(sc.delta)
         inputs = [list(x) + list(y) for x, y in zip(X, Y)]
         for _ in range(repeats):
             fmu.initialize(0.0, scenario_controller_parameters(sc))
             times = np.empty(len(inputs))
+            commands = np.empty((len(inputs), len(INPUT_NAMES)))
             for k, values in enumerate(inputs):
                 start = time.perf_counter()
                 write(values)
                 do_step(component, ctypes.c_double(k * sc.delta), h, 1)
                 times[k] = time.perf_counter() - start
+                commands[k] = read()
             per_step.append(float(np.median(times)) * 1e6)
-    return {"scenario": scenario, "steps": len(inputs), "us": spread(per_step)}
+            if loop is not None:
+                U = np.column_stack([loop[n] for n in INPUT_NAMES])[1:len(inputs)]
+                worst = max(worst, float(np.abs(commands[:len(U)] - U).max()))
+    out = {"scenario": scenario, "variant": variant, "steps": len(inputs),
+           "us": spread(per_step)}
+    if loop is not None:
+        out["controls"] = worst
+    return out
 
 
 def plant_fmu_step(plant_fmu, scenario: str = SCENARIO, steps: int | None = None,
@@ -474,6 +496,15 @@ def fmu_kinds_speed(native: tuple, python: tuple, repeats: int = 5,
     step_native = controller_fmu_step(native[1], scenario, repeats=3)
     step_python = controller_fmu_step(python[1], scenario, repeats=3)
     out["controller_step_us"] = {"native": step_native["us"], "python": step_python["us"]}
+    # Every addition on: replayed from the native FMUs' own closed loop of the tuned
+    # variant, which the replay flies again (a replay of the in-process run would part
+    # from it through the additions' recursions, which amplify rounding).
+    with CoSimulation(*native) as cs_native:
+        loop = cs_native.run(with_variant(sc, "tuned")).result
+    step_tuned = controller_fmu_step(native[1], scenario, repeats=3, variant="tuned",
+                                     loop=loop)
+    out["controller_step_us"]["native_tuned"] = step_tuned["us"]
+    out["native_tuned_replay_controls"] = step_tuned["controls"]
     # The native path's FMI overhead: a period's wall time minus the two units'
     # setReal + doStep, each measured apart on a replay of the same run; what is left
     # is the master's Python and its other FMI calls (reads, the Integer status).
@@ -489,6 +520,7 @@ def fmu_kinds_speed(native: tuple, python: tuple, repeats: int = 5,
                                               "python_real_time_factor")}
     out["met"] = {
         "native_step_us": step_native["us"]["median"] <= TARGETS["native_step_us"],
+        "native_tuned_step_us": step_tuned["us"]["median"] <= TARGETS["native_step_us"],
         "native_real_time_factor":
             out["real_time_factor"]["native"]["median"] >= TARGETS["native_real_time_factor"],
         "python_real_time_factor":

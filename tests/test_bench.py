@@ -181,16 +181,20 @@ def test_report_splits_the_native_period():
     spread = lambda v: {"median": v, "min": v, "max": v, "q1": v, "q3": v, "n": 3}
     nat = {"real_time_factor": {"native": spread(250.0), "python": spread(24.0),
                                 "in-process": spread(30.0)},
-           "controller_step_us": {"native": spread(22.7), "python": spread(250.0)},
+           "controller_step_us": {"native": spread(22.7), "python": spread(250.0),
+                                  "native_tuned": spread(41.0)},
+           "native_tuned_replay_controls": 0.0,
            "native_period_split_us": {"period": 40.0, "controller": 22.7, "plant": 3.1,
                                       "master": 14.2},
            "vs_in_process": {"native": {"state": 1e-14}, "python": {"state": 0.0}},
            "targets": {"native_step_us": 40.0, "native_real_time_factor": 250.0,
                        "python_real_time_factor": 55.0},
-           "met": {"native_step_us": True, "native_real_time_factor": True,
-                   "python_real_time_factor": False}}
+           "met": {"native_step_us": True, "native_tuned_step_us": False,
+                   "native_real_time_factor": True, "python_real_time_factor": False}}
     text = "\n".join(report.speed_summary({"native": nat}))
     assert "| 40.0 us | 22.7 + 3.1 + 14.2 us (master 36 %) |" in text
+    tuned = [line for line in text.splitlines() if "every addition on (tuned)" in line]
+    assert len(tuned) == 1 and "| 41 us |" in tuned[0] and "**NOT met**" in tuned[0]
 
 
 def test_quality_summary_judges_the_tuned_cells_against_the_targets():

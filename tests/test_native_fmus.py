@@ -779,6 +779,14 @@ def test_bench_replays_fly_the_recorded_run(native_fmus):
     assert plant["us"]["median"] > 0.0
     ctrl = controller_fmu_step(native_fmus["controller"], "vcca2015-fig3", steps=50, repeats=1)
     assert ctrl["steps"] == 50 and ctrl["us"]["median"] > 0.0
+    # The tuned step is timed on a replay of the native FMUs' own tuned loop, which the
+    # replayed controller flies again: its commands are the loop's, to the bit.
+    sc = with_variant(scenario("vcca2015-fig3"), "tuned").with_overrides(stop=1.0)
+    with CoSimulation(native_fmus["plant"], native_fmus["controller"]) as cs:
+        loop = cs.run(sc).result
+    tuned = controller_fmu_step(native_fmus["controller"], "vcca2015-fig3", repeats=1,
+                                variant="tuned", loop=loop)
+    assert tuned["steps"] == 100 and tuned["controls"] == 0.0
 
 
 @pytest.mark.parametrize("kind", ["native", "python"])
