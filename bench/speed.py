@@ -102,10 +102,10 @@ def fast_path_accuracy(scenario: str = SCENARIO) -> dict:
     return out
 
 
-def replay_inputs(scenario: str = SCENARIO, steps: int | None = None):
-    """States and references a controller sees over a closed-loop run: (X, Y)."""
-    sc = _scenario(scenario)
-    result = sc.simulate()
+def replay_inputs(scenario: str = SCENARIO, steps: int | None = None, result=None):
+    """States and references a controller sees over a closed-loop run: (X, Y); the
+    scenario's in-process run, or ``result`` (a recorded run) where given."""
+    result = _scenario(scenario).simulate() if result is None else result
     X = np.column_stack([result[n] for n in STATE_NAMES])[:-1]
     Y = np.column_stack([result[n] for n in REFERENCE_NAMES])[:-1]
     return (X, Y) if steps is None else (X[:steps], Y[:steps])
@@ -391,12 +391,10 @@ def controller_fmu_step(controller_fmu, scenario: str = SCENARIO, steps: int | N
 
     sc = _scenario(scenario)
     sc = sc if variant is None else with_variant(sc, variant)
-    if loop is None:
-        X, Y = replay_inputs(scenario, steps)
-    else:
-        X = np.column_stack([loop[n] for n in STATE_NAMES])[:-1]
-        Y = np.column_stack([loop[n] for n in REFERENCE_NAMES])[:-1]
-        X, Y = (X, Y) if steps is None else (X[:steps], Y[:steps])
+    X, Y = replay_inputs(scenario, steps, loop)
+    # row k + 1 of the loop holds the command computed at t_k
+    U = None if loop is None else \
+        np.column_stack([loop[n] for n in INPUT_NAMES])[1:len(X) + 1]
     per_step, worst = [], 0.0
     with FmuInstance(controller_fmu, instance_name="timed") as fmu:
         write = fmu.writer(STATE_NAMES + REFERENCE_NAMES)
@@ -415,8 +413,7 @@ def controller_fmu_step(controller_fmu, scenario: str = SCENARIO, steps: int | N
                 times[k] = time.perf_counter() - start
                 commands[k] = read()
             per_step.append(float(np.median(times)) * 1e6)
-            if loop is not None:
-                U = np.column_stack([loop[n] for n in INPUT_NAMES])[1:len(inputs)]
+            if U is not None:
                 worst = max(worst, float(np.abs(commands[:len(U)] - U).max()))
     out = {"scenario": scenario, "variant": variant, "steps": len(inputs),
            "us": spread(per_step)}
