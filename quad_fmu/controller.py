@@ -29,7 +29,9 @@ of them off the controller is the paper's, operation for operation:
 - ``limiter``: with rotor limits, a priority limiter (thrust, roll/pitch, yaw)
   instead of per-rotor clipping;
 - ``governor``: with rotor limits, a reference governor that keeps the predicted
-  rotor speeds in [0, w_max] (:mod:`quad_fmu.governor`).
+  rotor speeds in [0, w_max] (:mod:`quad_fmu.governor`);
+- ``step_rate_x`` .. ``step_rate_psi``: without rotor limits, the reference's steps
+  flown as smooth moves of their own pace (:mod:`quad_fmu.step_shaper`).
 """
 from __future__ import annotations
 
@@ -53,6 +55,7 @@ from .linear_models import MODELS, bl1, output_matrix
 from .names import N_INPUTS, N_OUTPUTS, N_STATES, OUTPUT_STATES, REFERENCE_NAMES, STATE_NAMES
 from .names import State as S
 from .reference_rates import DEFAULT_STEP_THRESHOLD, ReferenceDifferentiator
+from .step_shaper import STEP_RATE_NAMES, StepShaper
 from .params import VCCA2015, VehicleParams
 from .riccati import RiccatiError, RiccatiSolver
 
@@ -229,6 +232,13 @@ class RecedingHorizonController:
         (``governor_points`` samples). Without rotor limits the rotors have no
         envelope to keep, and the reference is passed on as it is (as the limiter
         acts only with rotor limits).
+    step_rate_x, step_rate_y, step_rate_z, step_rate_psi : float
+        Without rotor limits: step shaping (:mod:`quad_fmu.step_shaper`; default
+        0: off). A jump of that output's reference larger than ``step_threshold``
+        is flown as the step response of four first-order lags of this rate
+        [1/s], its velocity and acceleration going to the feedforward. With rotor
+        limits the governor moves the reference instead, by what the rotors allow,
+        and the steps pass unshaped.
     """
 
     params: VehicleParams = VCCA2015
@@ -251,6 +261,10 @@ class RecedingHorizonController:
     governor: bool = False
     governor_horizon: float = 1.0
     governor_points: int = 20
+    step_rate_x: float = 0.0
+    step_rate_y: float = 0.0
+    step_rate_z: float = 0.0
+    step_rate_psi: float = 0.0
     diagnostics: Diagnostics = field(init=False)
 
     def __post_init__(self) -> None:
@@ -294,6 +308,7 @@ class RecedingHorizonController:
             raise ParameterError(f"governor_points must be in [1, {GOVERNOR_POINTS_MAX}], "
                                  f"got {self.governor_points!r}")
         self._differentiator = ReferenceDifferentiator(self.delta, self.step_threshold)
+        self._shaper = StepShaper(self.delta, self.step_rates, self.step_threshold)
         self._M_inv = rotor_squares_map(self.params)
         self._top = np.square(self._w_max) * np.ones(N_INPUTS)
         self.reset()
@@ -304,6 +319,7 @@ class RecedingHorizonController:
         self._riccati.reset()
         self.diagnostics = Diagnostics()
         self._differentiator.reset()
+        self._shaper.reset()
         self.d_hat = np.zeros(N_STATES)          # disturbance estimate (rate rows)
         self._prediction = None                  # x_hat_(k+1) from this step's model
         self._measured = None                    # the last measurement (observer on)
@@ -320,17 +336,29 @@ class RecedingHorizonController:
     def additions(self) -> bool:
         """True if some addition beyond the paper is on."""
         return bool(self.feedforward or self.observer_gain > 0 or self.integral_gain > 0
-                    or self.thrust_floor > 0 or self.governor)
+                    or self.thrust_floor > 0 or self.governor or self.shapes)
+
+    @property
+    def step_rates(self) -> tuple[float, float, float, float]:
+        """The step shaper's rates (x, y, z, psi) [1/s]."""
+        return tuple(getattr(self, name) for name in STEP_RATE_NAMES)
+
+    @property
+    def shapes(self) -> bool:
+        """True if the step shaper acts: some step rate > 0 (and no rotor limits)."""
+        return bool(self._shaper.shapes and not self.rotor_limits)
 
     def period_users(self, differences: bool = True) -> tuple[str, ...]:
         """The additions switched on that take the steps to come every ``delta``
         seconds: the feedforward's backward differences (``differences``: the
         reference's derivatives are not passed to :meth:`step`), the observer's
-        one-step prediction, integral action. The paper's controller and the other
-        additions do not depend on the period."""
+        one-step prediction, integral action, the step shaper's lags. The paper's
+        controller and the other additions do not depend on the period."""
         users = (("feedforward", self.feedforward and differences),
                  ("observer_gain", self.observer_gain > 0.0),
-                 ("integral_gain", self.integral_gain > 0.0))
+                 ("integral_gain", self.integral_gain > 0.0),
+                 *((name, self.shapes and rate > 0.0)
+                   for name, rate in zip(STEP_RATE_NAMES, self.step_rates)))
         return tuple(name for name, on in users if on)
 
     def check_step_size(self, h: float, differences: bool = True) -> None:
@@ -366,7 +394,8 @@ class RecedingHorizonController:
                               None if self._prediction is None else self._prediction.copy(),
                               self.xi.copy(), None if self.r_c is None else self.r_c.copy(),
                               self.kappa,
-                              None if self._measured is None else self._measured.copy())}
+                              None if self._measured is None else self._measured.copy(),
+                              self._shaper.get_state())}
 
     def set_state(self, state: dict) -> None:
         """Restore a state returned by :meth:`get_state`."""
@@ -374,7 +403,7 @@ class RecedingHorizonController:
         self.diagnostics = copy.copy(state["diagnostics"])
         self._riccati.set_state(state["riccati"])
         if "additions" in state:
-            diff, d_hat, pred, xi, r_c, kappa, measured = state["additions"]
+            diff, d_hat, pred, xi, r_c, kappa, measured, shaper = state["additions"]
             self._differentiator.set_state(diff)
             self.d_hat = d_hat.copy()
             self._prediction = None if pred is None else pred.copy()
@@ -382,6 +411,7 @@ class RecedingHorizonController:
             self.r_c = None if r_c is None else r_c.copy()
             self.kappa = kappa
             self._measured = None if measured is None else measured.copy()
+            self._shaper.set_state(shaper)
 
     def step(self, x: np.ndarray, y_ref: np.ndarray, y_ref_rate: np.ndarray | None = None,
              y_ref_accel: np.ndarray | None = None) -> ControlStep:
@@ -452,6 +482,12 @@ class RecedingHorizonController:
                 rate = finite_vector("y_ref_rate", y_ref_rate, N_OUTPUTS)
                 accel = (np.zeros(N_OUTPUTS) if y_ref_accel is None
                          else finite_vector("y_ref_accel", y_ref_accel, N_OUTPUTS))
+        if self.shapes:
+            offset, offset_rate, offset_accel = self._shaper.update(y_ref)
+            y_ref = y_ref - offset
+            if self.feedforward:
+                rate = rate - offset_rate
+                accel = accel - offset_accel
         # Disturbance observer: innovation of the last step's prediction; a held
         # measurement (equal to the last one to the bit) is replaced by the prediction.
         if self.observer_gain > 0.0:

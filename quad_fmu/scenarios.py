@@ -17,13 +17,14 @@ from .controller import RecedingHorizonController
 from .disturbances import ConstantWind, GustPulse, SensorModel, Turbulence, no_force
 from .errors import ParameterError, ScenarioError
 from .linear_models import MODELS
-from .names import N_INPUTS, N_STATES
+from .names import N_INPUTS, N_OUTPUTS, N_STATES
 from .params import PRESETS, VehicleParams, preset
 from .plant import DEFAULT_MAX_STEP, Actuator, Plant
 from .references import Reference, reference
 from .closed_loop import check_algorithm, check_timing
 from .simulate import simulate
-from .weights import tuned_weights
+from .step_shaper import STEP_RATE_NAMES
+from .weights import TUNED_STEP_RATES, tuned_weights
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,9 @@ class Scenario:
         :class:`~quad_fmu.controller.RecedingHorizonController`). The
         variants of :data:`VARIANTS` switch them on together
         (:func:`with_variant`).
+    step_rates : tuple of 4 floats
+        The step shaper's rates (x, y, z, psi) [1/s] (0: off; the controller's
+        ``step_rate_x`` .. ``step_rate_psi``).
     reference_derivatives : bool
         With feedforward: the controller takes the reference's velocity and
         acceleration in closed form (:meth:`Reference.rates`), as a host that
@@ -111,6 +115,7 @@ class Scenario:
     thrust_floor: float = 0.0
     limiter: bool = False
     governor: bool = False
+    step_rates: tuple = (0.0,) * N_OUTPUTS
     reference_derivatives: bool = False
 
     def __post_init__(self) -> None:
@@ -181,7 +186,12 @@ class Scenario:
             feedforward=self.feedforward, observer_gain=self.observer_gain,
             integral_gain=self.integral_gain,
             computation_delay=self.algorithm == "jacobi", thrust_floor=self.thrust_floor,
-            limiter=self.limiter, governor=self.governor)
+            limiter=self.limiter, governor=self.governor, **self.step_rate_values)
+
+    @property
+    def step_rate_values(self) -> dict:
+        """The step shaper's rates by parameter name (``step_rate_x`` ..)."""
+        return dict(zip(STEP_RATE_NAMES, (float(a) for a in self.step_rates)))
 
     def make_plant(self, max_step: float = DEFAULT_MAX_STEP) -> Plant:
         p = self.plant_params
@@ -229,22 +239,25 @@ ADDITIONS = {"feedforward": True, "observer_gain": 0.15, "thrust_floor": 0.2,
 
 #: Named controller variants: scenario changes that switch the additions on.
 #: ``"additions"`` keeps the scenario's weights (e.g. the paper's Q = I, R = I);
-#: ``"tuned"`` adds the tuned weights (:func:`quad_fmu.weights.tuned_weights`);
+#: ``"tuned"`` adds the tuned weights (:func:`quad_fmu.weights.tuned_weights`) and the
+#: step shaper at the rates that go with them (:data:`quad_fmu.weights.TUNED_STEP_RATES`);
 #: ``"tuned-integral"`` is ``"tuned"`` with integral action instead of the observer;
 #: ``"tuned-no-governor"`` is ``"tuned"`` without the governor, which acts only under
 #: rotor limits (there the priority limiter alone then meets the rotor envelope).
+_TUNED = {**ADDITIONS, "weights": "tuned", "step_rates": TUNED_STEP_RATES}
 VARIANTS: dict[str, dict] = {
     "additions": dict(ADDITIONS),
-    "tuned": {**ADDITIONS, "weights": "tuned"},
-    "tuned-integral": {**ADDITIONS, "weights": "tuned", "observer_gain": 0.0,
-                       "integral_gain": 1.0},
-    "tuned-no-governor": {**ADDITIONS, "weights": "tuned", "governor": False},
+    "tuned": dict(_TUNED),
+    "tuned-integral": {**_TUNED, "observer_gain": 0.0, "integral_gain": 1.0},
+    "tuned-no-governor": {**_TUNED, "governor": False},
 }
 #: One line on each variant (``quad-fmu list``).
 VARIANT_DESCRIPTIONS: dict[str, str] = {
-    "additions": "every addition (feedforward, observer, thrust floor, priority limiter, "
-                 "reference governor) with the scenario's weights",
-    "tuned": "every addition with the tuned weights (the bench's RHC tuned)",
+    "additions": "feedforward, observer, thrust floor, priority limiter and reference "
+                 "governor with the scenario's weights (no step shaping: its rates go "
+                 "with the tuned poles)",
+    "tuned": "every addition, step shaping included, with the tuned weights (the "
+             "bench's RHC tuned)",
     "tuned-integral": "tuned, with integral action instead of the disturbance observer",
     "tuned-no-governor": "tuned without the reference governor (the same as tuned "
                          "without rotor limits)",

@@ -602,6 +602,10 @@ def test_only_the_period_dependent_additions_tie_the_step_size_to_delta():
     assert rhc(feedforward=True).period_users(differences=False) == ()
     assert rhc(observer_gain=0.1, integral_gain=0.2).period_users() == (
         "observer_gain", "integral_gain")
+    assert rhc(step_rate_x=8.0, step_rate_z=14.0).period_users() == (
+        "step_rate_x", "step_rate_z")
+    # under rotor limits the governor moves the reference, and the shaper rests
+    assert rhc(step_rate_x=8.0, rotor_limits=True).period_users() == ()
     rhc().check_step_size(0.001)                  # the paper's controller: any step
     c = rhc(observer_gain=0.1)
     c.check_step_size(0.01)

@@ -39,8 +39,14 @@ EXPORT void shim_controller_sync(qf_controller *c, const double *u, const double
                                  int have_prev, const double *ref3, const int *valid,
                                  const double *d_hat, int have_pred, const double *pred,
                                  const double *xi, int have_r_c, const double *r_c,
-                                 double kappa, int have_meas, const double *meas)
+                                 double kappa, int have_meas, const double *meas,
+                                 int have_shaper_prev, const double *shaper)
 {
+    for (int i = 0; i < 4; ++i) {
+        c->shaper_prev[i] = shaper[i];
+        for (int k = 0; k < 4; ++k) c->shaper_z[i][k] = shaper[4 + 4 * i + k];
+    }
+    c->have_shaper_prev = have_shaper_prev;
     for (int i = 0; i < 4; ++i) {
         c->u[i] = u[i]; c->w[i] = w[i];
         c->ref_prev[i] = ref3[i]; c->ref_rate[i] = ref3[4 + i];
@@ -125,13 +131,15 @@ class Diag(ctypes.Structure):
 
 
 class Additions(ctypes.Structure):
-    """qf_additions: RecedingHorizonController's fields delta .. governor_points."""
+    """qf_additions: RecedingHorizonController's fields delta .. step_rate_psi."""
     _fields_ = [("delta", ctypes.c_double), ("feedforward", ctypes.c_int),
                 ("step_threshold", ctypes.c_double), ("observer_gain", ctypes.c_double),
                 ("integral_gain", ctypes.c_double), ("computation_delay", ctypes.c_int),
                 ("thrust_floor", ctypes.c_double), ("limiter", ctypes.c_int),
                 ("governor", ctypes.c_int), ("governor_horizon", ctypes.c_double),
-                ("governor_points", ctypes.c_int)]
+                ("governor_points", ctypes.c_int), ("step_rate_x", ctypes.c_double),
+                ("step_rate_y", ctypes.c_double), ("step_rate_z", ctypes.c_double),
+                ("step_rate_psi", ctypes.c_double)]
 
 
 def additions(ctrl: RecedingHorizonController) -> Additions:
@@ -502,12 +510,13 @@ class CController:
 
     def sync(self, state):
         (u, w, have_prev, ref3, valid, d_hat, have_pred, pred, xi, have_r_c, r_c, kappa,
-         have_meas, meas) = state
+         have_meas, meas, have_shaper_prev, shaper) = state
         self.lib.shim_controller_sync(
             self.buf, ptr(arr(u)), ptr(arr(w)), int(have_prev), ptr(ref3),
             valid.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), ptr(arr(d_hat)),
             int(have_pred), ptr(pred), ptr(arr(xi)), int(have_r_c), ptr(r_c),
-            ctypes.c_double(kappa), int(have_meas), ptr(meas))
+            ctypes.c_double(kappa), int(have_meas), ptr(meas), int(have_shaper_prev),
+            ptr(shaper))
 
 
 class Recording:
@@ -548,7 +557,10 @@ class Recording:
                 arr(np.zeros(12) if c._prediction is None else c._prediction), c.xi.copy(),
                 c.r_c is not None, arr(np.zeros(4) if c.r_c is None else c.r_c), c.kappa,
                 c._measured is not None,
-                arr(np.zeros(12) if c._measured is None else c._measured))
+                arr(np.zeros(12) if c._measured is None else c._measured),
+                c._shaper._prev is not None,
+                arr(np.concatenate([np.zeros(4) if c._shaper._prev is None
+                                    else c._shaper._prev, c._shaper._z.ravel()])))
 
 
 SCENARIOS = [("vcca2015-fig3", {}), ("vcca2015-fig3", {"model": "SDC"}),
@@ -616,10 +628,10 @@ def test_controller_variant_step_matches_along_the_run(lib, name, variant):
 
     Each C step starts from the Python controller's state before that step (last
     control, differentiator history, observer estimate and prediction, integrator,
-    governor reference): replayed open loop (x recorded, not responding to u), the
-    governor's and the observer's recursions amplify a difference of 1e-14 to 0.1 in
-    about 100 steps in the Python controller itself, so a free-running replay tests
-    that sensitivity, not the port. The closed loop through the FMUs
+    governor reference, step shaper): replayed open loop (x recorded, not responding
+    to u), the governor's and the observer's recursions amplify a difference of 1e-14
+    to 0.1 in about 100 steps in the Python controller itself, so a free-running
+    replay tests that sensitivity, not the port. The closed loop through the FMUs
     (test_native_fmus.py) runs free."""
     base, _, fault = name.partition("+")
     sc = with_variant(scenario(base), variant)
@@ -727,7 +739,8 @@ def test_largest_fraction_matches(lib, a, b):
     ("delta", 0.0), ("delta", float("inf")), ("governor_horizon", -1.0),
     ("observer_gain", 1.5), ("observer_gain", -0.1), ("integral_gain", -1.0),
     ("thrust_floor", 2.0), ("governor_points", 0), ("governor_points", 10001),
-    ("step_threshold", 0.0)])
+    ("step_threshold", 0.0), ("step_rate_x", -1.0), ("step_rate_z", float("nan")),
+    ("step_rate_psi", float("inf"))])
 def test_additions_refused_with_the_library_message(lib, field, value):
     from quad_fmu.errors import ParameterError
     with pytest.raises(ParameterError) as info:

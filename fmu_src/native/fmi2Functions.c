@@ -34,7 +34,7 @@
 
 #define QF_MSG 1024
 #define QF_SERIAL_MAGIC 0x554d4651u /* "QFMU" */
-#define QF_SERIAL_VERSION 3u
+#define QF_SERIAL_VERSION 4u
 
 /* Everything an FMU state holds; tag (QF_STATE_TAG) first, so that a state of
  * another FMU handed to fmi2SetFMUstate is recognized and refused. */
@@ -343,6 +343,10 @@ static int build(qf_state *s, char *msg, size_t size)
     add.governor = v[VR_governor] != 0.0;
     add.governor_horizon = v[VR_governor_horizon];
     add.governor_points = (int)v[VR_governor_points];
+    add.step_rate_x = v[VR_step_rate_x];
+    add.step_rate_y = v[VR_step_rate_y];
+    add.step_rate_z = v[VR_step_rate_z];
+    add.step_rate_psi = v[VR_step_rate_psi];
     if (qf_additions_check(&add, msg, size)) return -1;
     if (check_bounds(v, msg, size)) return -1;
     for (int i = 0; i < 4; ++i) w_max[i] = p.w_max;
@@ -371,7 +375,7 @@ static int step(qf_state *s, double h, char *msg, size_t size)
     double x[QF_NX], y_ref[QF_NY] = {s->values[VR_x_ref], s->values[VR_y_ref],
                                      s->values[VR_z_ref], s->values[VR_psi_ref]};
     int differences = s->values[VR_reference_derivatives] == 0.0;
-    if (qf_check_step_size(&s->core.add, h, differences, msg, size) != 0) return -1;
+    if (qf_check_step_size(&s->core, h, differences, msg, size) != 0) return -1;
     for (int i = 0; i < QF_NX; ++i) x[i] = s->values[STATE_VR[i]];
     if (!differences) {
         double rate[QF_NY], accel[QF_NY];

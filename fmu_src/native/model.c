@@ -413,18 +413,43 @@ void qf_additions_defaults(qf_additions *a)
     a->governor = 0;
     a->governor_horizon = 1.0;
     a->governor_points = 20;
+    a->step_rate_x = a->step_rate_y = a->step_rate_z = a->step_rate_psi = 0.0;
 }
 
-int qf_check_step_size(const qf_additions *a, double h, int differences, char *msg,
+static const char *const STEP_RATE_NAMES[QF_NY] = {"step_rate_x", "step_rate_y",
+                                                   "step_rate_z", "step_rate_psi"};
+
+static void step_rates(const qf_additions *a, double *rates)
+{
+    rates[0] = a->step_rate_x;
+    rates[1] = a->step_rate_y;
+    rates[2] = a->step_rate_z;
+    rates[3] = a->step_rate_psi;
+}
+
+/* RecedingHorizonController.shapes: some step rate > 0, and no rotor limits. */
+static int shapes(const qf_controller *c)
+{
+    if (c->rotor_limits) return 0;
+    for (int i = 0; i < QF_NY; ++i)
+        if (c->shaper_rate[i] > 0.0) return 1;
+    return 0;
+}
+
+int qf_check_step_size(const qf_controller *c, double h, int differences, char *msg,
                        size_t size)
 {
-    const char *users[3];
+    const qf_additions *a = &c->add;
+    const char *users[3 + QF_NY];
     int n = 0;
     if (a->feedforward && differences) users[n++] = "feedforward";
     if (a->observer_gain > 0.0) users[n++] = "observer_gain";
     if (a->integral_gain > 0.0) users[n++] = "integral_gain";
+    if (shapes(c))
+        for (int i = 0; i < QF_NY; ++i)
+            if (c->shaper_rate[i] > 0.0) users[n++] = STEP_RATE_NAMES[i];
     if (n == 0 || fabs(h - a->delta) <= QF_PERIOD_TOLERANCE * a->delta) return 0;
-    char list[64] = "";
+    char list[128] = "";
     for (int i = 0; i < n; ++i) {
         if (i) strcat(list, ", ");
         strcat(list, users[i]);
@@ -467,6 +492,15 @@ int qf_additions_check(const qf_additions *a, char *msg, size_t size)
         snprintf(msg, size, "step_threshold must be positive and finite, got %.17g",
                  a->step_threshold);
         return -1;
+    }
+    double rates[QF_NY];
+    step_rates(a, rates);
+    for (int i = 0; i < QF_NY; ++i) {
+        if (!(isfinite(rates[i]) && rates[i] >= 0.0)) {
+            snprintf(msg, size, "%s must be finite and >= 0, got %.17g", STEP_RATE_NAMES[i],
+                     rates[i]);
+            return -1;
+        }
     }
     return 0;
 }
@@ -671,6 +705,16 @@ int qf_controller_init_full(qf_controller *c, const qf_vehicle *p, int model, co
     if (qf_inverse(4, c->M, c->Minv_num) != 0) return -1;   /* desaturate's np.linalg.inv */
     if (add != NULL) c->add = *add;
     else qf_additions_defaults(&c->add);
+    /* step_shaper.transition: exp(a J delta) has exp(-x) x^k / k! on its k-th subdiagonal */
+    step_rates(&c->add, c->shaper_rate);
+    for (int i = 0; i < QF_NY; ++i) {
+        const double x = c->shaper_rate[i] * c->add.delta;
+        double factorial = 1.0;
+        for (int k = 0; k < QF_SHAPER_ORDER; ++k) {
+            if (k > 0) factorial *= k;
+            c->shaper_c[i][k] = exp(-x) * pow(x, k) / factorial;
+        }
+    }
     if (qf_riccati_init(&c->riccati, QF_NX, QF_NU, Q, R) != 0) return -1;
     c->riccati.warm_start = warm_start ? 1 : 0;
     qf_controller_reset(c);
@@ -713,6 +757,9 @@ void qf_controller_reset(qf_controller *c)
     c->have_r_c = 0;
     memset(c->r_c, 0, sizeof c->r_c);
     c->kappa = 1.0;
+    c->have_shaper_prev = 0;
+    memset(c->shaper_prev, 0, sizeof c->shaper_prev);
+    memset(c->shaper_z, 0, sizeof c->shaper_z);
 }
 
 long qf_controller_held(const qf_controller *c)
@@ -798,6 +845,33 @@ static void differentiate(qf_controller *c, const double *y, double *rate, doubl
     c->have_prev = 1;
 }
 
+/* StepShaper.update: the chain advanced over delta, a jump of y added to every state of
+ * its output's chain; the offset o and its rate and acceleration. */
+static void shape_steps(qf_controller *c, const double *y, double *offset, double *rate,
+                        double *accel)
+{
+    for (int i = 0; i < QF_NY; ++i) {
+        double *z = c->shaper_z[i], zn[QF_SHAPER_ORDER];
+        for (int r = 0; r < QF_SHAPER_ORDER; ++r) {
+            double t = 0.0;
+            for (int j = 0; j <= r; ++j) t += c->shaper_c[i][r - j] * z[j];
+            zn[r] = t;
+        }
+        if (c->have_shaper_prev && c->shaper_rate[i] > 0.0) {
+            const double dy = y[i] - c->shaper_prev[i];
+            if (fabs(dy) > c->add.step_threshold)
+                for (int r = 0; r < QF_SHAPER_ORDER; ++r) zn[r] += dy;
+        }
+        memcpy(z, zn, sizeof zn);
+        const double a = c->shaper_rate[i];
+        offset[i] = z[3];
+        rate[i] = a * (z[2] - z[3]);
+        accel[i] = a * a * (z[1] - 2.0 * z[2] + z[3]);
+    }
+    memcpy(c->shaper_prev, y, sizeof c->shaper_prev);
+    c->have_shaper_prev = 1;
+}
+
 /* The reference governor (quad_fmu.governor): the largest kappa in [0, 1] keeping the
  * predicted w^2(t_j) = a_j + kappa b_j in [0, w_max^2], t_j = j T / N, j = 0 .. N, with
  * z_j = Phi^j (x - x_s0) and X_j = Phi^j X propagated one interval at a time. */
@@ -862,21 +936,24 @@ int qf_controller_step(qf_controller *c, const double *x, const double *y_ref)
     return qf_controller_step_rates(c, x, y_ref, NULL, NULL);
 }
 
-int qf_controller_step_rates(qf_controller *c, const double *x_in, const double *y_ref,
+int qf_controller_step_rates(qf_controller *c, const double *x_in, const double *y_in,
                              const double *y_rate, const double *y_accel)
 {
     double x[QF_NX];     /* the measurement, or the observer's prediction for a held one */
     double A[QF_NX * QF_NX], B[QF_NX * QF_NU], e[QF_NX], lu[NF * NF], rhs[NF], change[NF];
     double L[QF_NX * QF_NX], K[QF_NU * QF_NX], u[QF_NU], u_out[QF_NU], w[QF_NU], residual;
     double u_prev[QF_NU], u_v[QF_NU], rate[QF_NY], accel[QF_NY], r_c[QF_NY], gap[QF_NY];
+    double y_ref[QF_NY];      /* the reference, or with the step shaper its shaped value */
     int piv[NF], sat = 0;
     const qf_additions *a = &c->add;
-    const int extended = qf_additions_on(a);
+    const int shaping = shapes(c);
+    const int extended = qf_additions_on(a) || shaping;
     /* the governor keeps the rotor envelope, so it acts only with rotor limits */
     const int governs = extended && a->governor && c->rotor_limits;
     qf_diagnostics *d = &c->diag;
     ++d->steps;
     memcpy(x, x_in, sizeof x);
+    memcpy(y_ref, y_in, sizeof y_ref);
     memcpy(u_prev, c->u, sizeof u_prev);
     memcpy(u_v, c->u, sizeof u_v);
     if (extended) {
@@ -888,6 +965,18 @@ int qf_controller_step_rates(qf_controller *c, const double *x_in, const double 
                     rate[i] = y_rate[i];
                     accel[i] = y_accel != NULL ? y_accel[i] : 0.0;
                 }
+        }
+        /* step shaping: the shaped reference y - o, its derivatives less o', o'' */
+        if (shaping) {
+            double o[QF_NY], o_rate[QF_NY], o_accel[QF_NY];
+            shape_steps(c, y_ref, o, o_rate, o_accel);
+            for (int i = 0; i < QF_NY; ++i) {
+                y_ref[i] = y_ref[i] - o[i];
+                if (a->feedforward) {
+                    rate[i] = rate[i] - o_rate[i];
+                    accel[i] = accel[i] - o_accel[i];
+                }
+            }
         }
         /* disturbance observer: the innovation of the last step's prediction; a held
          * measurement (equal to the last one to the bit) is replaced by the prediction */

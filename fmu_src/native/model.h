@@ -105,7 +105,7 @@ typedef struct {
     long steps, saturated, singular_F, riccati_failed;
 } qf_diagnostics;
 
-/* RecedingHorizonController's fields delta .. governor_points (same defaults). */
+/* RecedingHorizonController's fields delta .. step_rate_psi (same defaults). */
 typedef struct {
     double delta;               /* sampling period [s] the additions assume */
     int feedforward;            /* reference feedforward */
@@ -118,6 +118,8 @@ typedef struct {
     int governor;               /* reference governor (acts with rotor limits only) */
     double governor_horizon;    /* its prediction horizon [s] */
     int governor_points;        /* its sampled times */
+    double step_rate_x, step_rate_y, step_rate_z, step_rate_psi;
+                                /* step shaper's rates [1/s] (0: off; no rotor limits) */
 } qf_additions;
 
 #define QF_DEFAULT_STEP_THRESHOLD 0.05
@@ -129,14 +131,11 @@ void qf_additions_defaults(qf_additions *a);
 /* 0 if a obeys RecedingHorizonController.__post_init__'s rules (and those of
  * ReferenceDifferentiator), else -1 with the same message. */
 int qf_additions_check(const qf_additions *a, char *msg, size_t size);
-/* True if some addition changing the step is on (RecedingHorizonController.additions). */
+/* True if some addition changing the step is on, the step shaper aside (it acts only
+ * without rotor limits: RecedingHorizonController.additions is this or the shaper). */
 int qf_additions_on(const qf_additions *a);
-/* RecedingHorizonController.check_step_size: 0 if steps of h seconds suit the additions
- * on (differences: the feedforward differences the reference), else -1 with the same
- * message. */
-#define QF_PERIOD_TOLERANCE 1e-6
-int qf_check_step_size(const qf_additions *a, double h, int differences, char *msg,
-                       size_t size);
+/* quad_fmu.step_shaper.ORDER: first-order lags of a shaped step. */
+#define QF_SHAPER_ORDER 4
 
 /* quad_fmu.rotor_map.desaturate: the priority limiter. Minv_num is M^-1 by LU (as
  * np.linalg.inv), w_max the four limits; u_out producible by rotors in [0, w_max]. */
@@ -174,6 +173,11 @@ typedef struct {
     int have_r_c;
     double r_c[QF_NY];                              /* the governor's reference */
     double kappa;                                   /* the governor's last fraction */
+    int have_shaper_prev;                           /* step shaper: a sample seen */
+    double shaper_prev[QF_NY];
+    double shaper_z[QF_NY][QF_SHAPER_ORDER];        /* per output, the chain's states */
+    /* the step shaper's rates and its transition's entries exp(-x) x^k / k! */
+    double shaper_rate[QF_NY], shaper_c[QF_NY][QF_SHAPER_ORDER];
     /* the last step's intermediate results (for tests and diagnostics) */
     double x_s[QF_NX], u_s[QF_NU];
     int method;
@@ -200,5 +204,11 @@ int qf_controller_step(qf_controller *c, const double *x, const double *y_ref);
 int qf_controller_step_rates(qf_controller *c, const double *x, const double *y_ref,
                              const double *y_rate, const double *y_accel);
 long qf_controller_held(const qf_controller *c);
+/* RecedingHorizonController.check_step_size: 0 if steps of h seconds suit the additions
+ * on (differences: the feedforward differences the reference), else -1 with the same
+ * message. */
+#define QF_PERIOD_TOLERANCE 1e-6
+int qf_check_step_size(const qf_controller *c, double h, int differences, char *msg,
+                       size_t size);
 
 #endif

@@ -76,7 +76,7 @@ def scenario_controller_parameters(sc: Scenario, algorithm: str | None = None) -
         literal=sc.literal, delta=sc.delta, feedforward=sc.feedforward,
         observer_gain=sc.observer_gain, integral_gain=sc.integral_gain,
         computation_delay=algorithm == "jacobi", thrust_floor=sc.thrust_floor,
-        limiter=sc.limiter, governor=sc.governor)
+        limiter=sc.limiter, governor=sc.governor, **sc.step_rate_values)
     if sc.reference_derivatives:        # only then, so that older controller FMUs still run
         values["reference_derivatives"] = True
     return values
