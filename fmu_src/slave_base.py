@@ -66,7 +66,7 @@ def _raises_to_runtime(method):
 #: The head of a serialized state: the format, then the checksum of the pickle behind it
 #: (bytes damaged on their way back, a file cut short or a flipped bit, are refused
 #: before they are unpickled).
-_SERIAL_MAGIC = b"quad-fmu state 2\n"
+_SERIAL_MAGIC = b"quad-fmu state 3\n"
 _CHECKSUM_SIZE = 16
 
 

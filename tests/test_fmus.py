@@ -169,7 +169,8 @@ def test_controller_variables_names_units_and_defaults(fmus):
     r = [f"r{i}" for i in range(1, 5)]
     additions = ["delta", "feedforward", "step_threshold", "observer_gain", "integral_gain",
                  "computation_delay", "thrust_floor", "limiter", "governor",
-                 "governor_horizon", "governor_points"]
+                 "governor_horizon", "governor_points", "step_rate_x", "step_rate_y",
+                 "step_rate_z", "step_rate_psi"]
     assert set(by_causality(md, "parameter")) == {"linear_model", *q, *r, "rotor_limits", "w_max",
                                                   "literal", *VEHICLE, *additions,
                                                   "reference_derivatives"}
@@ -177,6 +178,9 @@ def test_controller_variables_names_units_and_defaults(fmus):
     assert [v[n].start for n in ("feedforward", "limiter", "governor")] == ["false"] * 3
     assert [float(v[n].start) for n in ("observer_gain", "integral_gain", "thrust_floor")] \
         == [0.0] * 3
+    rates = ["step_rate_x", "step_rate_y", "step_rate_z", "step_rate_psi"]
+    assert [(float(v[n].start), v[n].unit, float(v[n].min)) for n in rates] == \
+        [(0.0, "1/s", 0.0)] * 4
     assert [v[n].unit for n in STATE_NAMES] == list(STATE_UNITS)
     assert [v[n].unit for n in REFERENCE_NAMES] == list(OUTPUT_UNITS) == ["m", "m", "m", "rad"]
     assert [v[n].unit for n in INPUT_NAMES] == list(INPUT_UNITS)

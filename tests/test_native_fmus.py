@@ -794,6 +794,7 @@ def test_bench_replays_fly_the_recorded_run(native_fmus):
     ({"observer_gain": 0.1}, "observer_gain"),
     ({"feedforward": True}, "feedforward"),
     ({"integral_gain": 0.5, "observer_gain": 0.1}, "observer_gain, integral_gain"),
+    ({"step_rate_x": 6.0, "step_rate_psi": 3.0}, "step_rate_x, step_rate_psi"),
 ])
 def test_a_step_size_other_than_delta_is_refused_where_an_addition_assumes_it(
         native_fmus, built_fmus, kind, parameters, users):
@@ -829,6 +830,7 @@ def test_a_step_size_other_than_delta_is_refused_where_an_addition_assumes_it(
     ({"observer_gain": 0.1, "delta": 0.001}, 0.001),            # delta set to the step
     ({"feedforward": True, "reference_derivatives": True}, 0.02),   # no differences
     ({"governor": True, "thrust_floor": 0.2}, 0.005),           # not period dependent
+    ({"step_rate_x": 6.0, "rotor_limits": True}, 0.005),        # the shaper rests
 ])
 def test_steps_that_suit_the_additions_are_taken(native_fmus, built_fmus, kind, parameters,
                                                   h):
