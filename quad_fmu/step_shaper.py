@@ -80,41 +80,51 @@ class StepShaper:
         self.delta = float(delta)
         self.rates = rates
         self.step_threshold = float(step_threshold)
-        self._shaped = rates > 0.0
-        self._E = np.array([transition(a, delta) for a in rates])    # (4, 4, 4)
+        # The outputs shaped, each with its transition's entries exp(-x) x^k / k!: the
+        # other outputs' chains stay at zero, and their offsets are zero.
+        self._outputs = [i for i, a in enumerate(rates.tolist()) if a > 0.0]
+        self._entries = [transition(a, delta)[:, 0].tolist() for a in rates.tolist()]
         self.reset()
 
     @property
     def shapes(self) -> bool:
         """True if some output's steps are shaped (a rate > 0)."""
-        return bool(self._shaped.any())
+        return bool(self._outputs)
 
     def reset(self) -> None:
         """No step under way."""
         self._prev = None
-        self._z = np.zeros((N_OUTPUTS, ORDER))      # per output, the chain's states
+        self._z = [[0.0] * ORDER for _ in range(N_OUTPUTS)]   # per output, the chain
 
     def get_state(self) -> tuple:
-        return (None if self._prev is None else self._prev.copy(), self._z.copy())
+        return (None if self._prev is None else list(self._prev),
+                [list(z) for z in self._z])
 
     def set_state(self, state: tuple) -> None:
         prev, z = state
-        self._prev = None if prev is None else prev.copy()
-        self._z = z.copy()
+        self._prev = None if prev is None else [float(v) for v in prev]
+        self._z = [[float(v) for v in row] for row in z]
 
     def update(self, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Take the sample y_k; return the offset o and its rate and acceleration,
         each (4,): the controller flies y_k - o with the feedforward's derivatives
         less o' and o''."""
-        z = np.einsum("oij,oj->oi", self._E, self._z)
-        if self._prev is not None:
-            dy = y - self._prev
-            jump = self._shaped & (np.abs(dy) > self.step_threshold)
-            z[jump] += dy[jump, None]
-        self._prev = np.array(y, dtype=float)
-        self._z = z
-        a = self.rates
-        offset = z[:, 3].copy()
-        rate = a * (z[:, 2] - z[:, 3])
-        accel = a * a * (z[:, 1] - 2.0 * z[:, 2] + z[:, 3])
-        return offset, rate, accel
+        y = [float(v) for v in y]
+        prev, threshold = self._prev, self.step_threshold
+        offset, rate, accel = [0.0] * N_OUTPUTS, [0.0] * N_OUTPUTS, [0.0] * N_OUTPUTS
+        for i in self._outputs:             # plain floats: a few operations per output
+            c0, c1, c2, c3 = self._entries[i]
+            z0, z1, z2, z3 = self._z[i]
+            z = [c0 * z0, c1 * z0 + c0 * z1, c2 * z0 + c1 * z1 + c0 * z2,
+                 c3 * z0 + c2 * z1 + c1 * z2 + c0 * z3]        # exp(a J delta) z
+            if prev is not None:
+                dy = y[i] - prev[i]
+                if abs(dy) > threshold:
+                    z = [zk + dy for zk in z]
+            self._z[i] = z
+            a = float(self.rates[i])
+            offset[i] = z[3]
+            rate[i] = a * (z[2] - z[3])
+            accel[i] = a * a * (z[1] - 2.0 * z[2] + z[3])
+        self._prev = y
+        return np.array(offset), np.array(rate), np.array(accel)

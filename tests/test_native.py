@@ -560,7 +560,7 @@ class Recording:
                 arr(np.zeros(12) if c._measured is None else c._measured),
                 c._shaper._prev is not None,
                 arr(np.concatenate([np.zeros(4) if c._shaper._prev is None
-                                    else c._shaper._prev, c._shaper._z.ravel()])))
+                                    else c._shaper._prev, np.ravel(c._shaper._z)])))
 
 
 SCENARIOS = [("vcca2015-fig3", {}), ("vcca2015-fig3", {"model": "SDC"}),
