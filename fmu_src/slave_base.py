@@ -165,6 +165,11 @@ class SlaveBase(Fmi2Slave):
 
     def _set_real(self, vrs, values):
         inputs, store = self._input_vrs, self._values
+        try:                            # the per-step path: Real inputs only
+            store.update({inputs[vr]: float(value) for vr, value in zip(vrs, values)})
+            return
+        except KeyError:
+            pass
         for vr, value in zip(vrs, values):
             name = inputs.get(vr)
             if name is None:            # parameters and errors: the checked path
@@ -258,11 +263,12 @@ class SlaveBase(Fmi2Slave):
                                 f"got {step_size!r}")
                 return False
             values = self._values
-            for name in self._real_inputs:
-                if not math.isfinite(values[name]):
-                    self._log_error(f"input {name} must be finite, got {values[name]!r}; "
-                                    f"step from t = {current_time!r} refused")
-                    return False
+            if not all(map(math.isfinite, map(values.__getitem__, self._real_inputs))):
+                for name in self._real_inputs:
+                    if not math.isfinite(values[name]):
+                        self._log_error(f"input {name} must be finite, got {values[name]!r}; "
+                                        f"step from t = {current_time!r} refused")
+                        return False
             self.step(self._core, values, current_time, step_size)
             self._publish()
             return True

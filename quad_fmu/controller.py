@@ -354,12 +354,16 @@ class RecedingHorizonController:
         reference's derivatives are not passed to :meth:`step`), the observer's
         one-step prediction, integral action, the step shaper's lags. The paper's
         controller and the other additions do not depend on the period."""
-        users = (("feedforward", self.feedforward and differences),
-                 ("observer_gain", self.observer_gain > 0.0),
-                 ("integral_gain", self.integral_gain > 0.0),
-                 *((name, self.shapes and rate > 0.0)
-                   for name, rate in zip(STEP_RATE_NAMES, self.step_rates)))
-        return tuple(name for name, on in users if on)
+        users = []                      # (called every doStep of the controller FMU)
+        if self.feedforward and differences:
+            users.append("feedforward")
+        if self.observer_gain > 0.0:
+            users.append("observer_gain")
+        if self.integral_gain > 0.0:
+            users.append("integral_gain")
+        if self.shapes:
+            users += [name for name, rate in zip(STEP_RATE_NAMES, self.step_rates) if rate > 0.0]
+        return tuple(users)
 
     def check_step_size(self, h: float, differences: bool = True) -> None:
         """Raise InputError if steps of h seconds break what :meth:`period_users`

@@ -24,7 +24,7 @@ from .references import Reference, reference
 from .closed_loop import check_algorithm, check_timing
 from .simulate import simulate
 from .step_shaper import STEP_RATE_NAMES
-from .weights import TUNED_STEP_RATES, tuned_weights
+from .weights import tuned_weights
 
 
 @dataclass(frozen=True)
@@ -234,30 +234,30 @@ SCENARIOS: dict[str, Scenario] = {s.name: s for s in _SCENARIOS}
 
 
 #: The controller's additions at the settings of the bench (docs section 12).
+#: The step rates: without rotor limits, an x or y step is flown in about 4 / 6 = 0.7 s;
+#: the z and psi pairs of the tuned weights are fast enough on their own, and their steps
+#: pass unshaped (docs section 12, with the sweep).
 ADDITIONS = {"feedforward": True, "observer_gain": 0.15, "thrust_floor": 0.2,
-             "limiter": True, "governor": True}
+             "limiter": True, "governor": True, "step_rates": (6.0, 6.0, 0.0, 0.0)}
 
 #: Named controller variants: scenario changes that switch the additions on.
 #: ``"additions"`` keeps the scenario's weights (e.g. the paper's Q = I, R = I);
-#: ``"tuned"`` adds the tuned weights (:func:`quad_fmu.weights.tuned_weights`) and the
-#: step shaper at the rates that go with them (:data:`quad_fmu.weights.TUNED_STEP_RATES`);
+#: ``"tuned"`` adds the tuned weights (:func:`quad_fmu.weights.tuned_weights`);
 #: ``"tuned-integral"`` is ``"tuned"`` with integral action instead of the observer;
 #: ``"tuned-no-governor"`` is ``"tuned"`` without the governor, which acts only under
 #: rotor limits (there the priority limiter alone then meets the rotor envelope).
-_TUNED = {**ADDITIONS, "weights": "tuned", "step_rates": TUNED_STEP_RATES}
 VARIANTS: dict[str, dict] = {
     "additions": dict(ADDITIONS),
-    "tuned": dict(_TUNED),
-    "tuned-integral": {**_TUNED, "observer_gain": 0.0, "integral_gain": 1.0},
-    "tuned-no-governor": {**_TUNED, "governor": False},
+    "tuned": {**ADDITIONS, "weights": "tuned"},
+    "tuned-integral": {**ADDITIONS, "weights": "tuned", "observer_gain": 0.0,
+                       "integral_gain": 1.0},
+    "tuned-no-governor": {**ADDITIONS, "weights": "tuned", "governor": False},
 }
 #: One line on each variant (``quad-fmu list``).
 VARIANT_DESCRIPTIONS: dict[str, str] = {
-    "additions": "feedforward, observer, thrust floor, priority limiter and reference "
-                 "governor with the scenario's weights (no step shaping: its rates go "
-                 "with the tuned poles)",
-    "tuned": "every addition, step shaping included, with the tuned weights (the "
-             "bench's RHC tuned)",
+    "additions": "every addition (feedforward, observer, thrust floor, priority limiter, "
+                 "reference governor, step shaping) with the scenario's weights",
+    "tuned": "every addition with the tuned weights (the bench's RHC tuned)",
     "tuned-integral": "tuned, with integral action instead of the disturbance observer",
     "tuned-no-governor": "tuned without the reference governor (the same as tuned "
                          "without rotor limits)",

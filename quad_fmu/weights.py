@@ -58,12 +58,6 @@ from .params import VehicleParams
 TUNED_TARGETS = {"w_xy": 2.4, "zeta_xy": 0.75, "attitude_ratio": 1.6,
                  "w_z": 7.0, "zeta_z": 0.75, "w_psi": 5.2, "zeta_psi": 0.75}
 
-#: Step-shaper rates (x, y, z, psi) [1/s] that go with the tuned poles (chosen on the
-#: vcca2015 bench, docs section 12). The x and y poles are held at w_xy by the rotor
-#: limits; without them the shaper flies an x or y step in about 4 / 6 = 0.7 s. The z
-#: and psi pairs are fast enough on their own, and their steps pass unshaped.
-TUNED_STEP_RATES = (6.0, 6.0, 0.0, 0.0)
-
 
 def pair(w: float, zeta: float) -> np.ndarray:
     """Coefficients (highest power first) of s^2 + 2 zeta w s + w^2."""
