@@ -273,7 +273,8 @@ def test_native_controller_state_restored_mid_run_reproduces_it(native_fmus):
     """The controller FMU with the "tuned" variant, fed the measurements of an
     in-process run: a state saved (and serialized) at 2 s and restored gives the
     following 2 s of outputs bit for bit (differentiator history, observer estimate
-    and prediction, governor reference, Riccati warm start are all in the state)."""
+    and prediction, governor reference, the step shaper's chains with the x step under
+    way, Riccati warm start are all in the state)."""
     from quad_fmu.fmi.master import scenario_controller_parameters
     from quad_fmu.names import INPUT_NAMES, REFERENCE_NAMES, ROTOR_NAMES
 

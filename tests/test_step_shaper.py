@@ -132,3 +132,22 @@ def test_step_shaping_lifts_the_tuned_steps_without_rotor_limits():
     b = circle.simulate(controller=dataclasses.replace(
         circle.make_controller(), step_rate_x=0.0, step_rate_y=0.0))
     np.testing.assert_array_equal(a["x"], b["x"])
+
+
+def test_a_state_taken_during_a_shaped_step_continues_bit_for_bit():
+    """get_state during the x step (the chain under way), set_state on a fresh
+    controller of the same parameters: the same commands from there on."""
+    sc = with_variant(SCENARIOS["vcca2015-fig3"], "tuned").with_overrides(stop=3.0)
+    rows = sc.simulate()
+    X = np.column_stack([rows[n] for n in ("x", "x_dot", "y", "y_dot", "z", "z_dot", "phi",
+                                           "phi_dot", "theta", "theta_dot", "psi",
+                                           "psi_dot")])
+    Y = np.column_stack([rows[n] for n in ("x_ref", "y_ref", "z_ref", "psi_ref")])
+    a = sc.make_controller()
+    for k in range(150):                      # the x step at 1 s is half flown at 1.5 s
+        a.step(X[k], Y[k])
+    assert any(abs(v) > 0.1 for v in np.ravel(a.get_state()["additions"][7][1]))
+    b = sc.make_controller()
+    b.set_state(a.get_state())
+    for k in range(150, 300):
+        np.testing.assert_array_equal(a.step(X[k], Y[k]).u, b.step(X[k], Y[k]).u)

@@ -90,8 +90,8 @@ a list of categories with <code>fmi2True</code> keeps only those, with
 <h2>FMU state</h2>
 <p><code>fmi2GetFMUstate</code>/<code>fmi2SetFMUstate</code> save and restore every value and
 the complete internal state (for the controller also the reference differentiator, the
-disturbance observer, the integrator, the governor and the Riccati warm start), so a run
-restored at some time continues bit for bit. Serialized states are the state's bytes
+disturbance observer, the integrator, the governor, the step shaper and the Riccati warm
+start), so a run restored at some time continues bit for bit. Serialized states are the state's bytes
 behind a header with their checksum: the same FMU build and platform only; bytes changed
 after serialization are refused, and restore nothing.</p>
 """
