@@ -25,7 +25,7 @@ from quad_fmu.controller import RecedingHorizonController, Status
 from quad_fmu.dynamics import hover_input
 from quad_fmu.errors import ParameterError
 from quad_fmu.governor import GOVERNOR_POINTS_MAX
-from quad_fmu.step_shaper import STEP_RATE_NAMES
+from quad_fmu.step_shaper import STEP_RATE_MAX, STEP_RATE_NAMES
 from quad_fmu.names import (FORCE_NAMES, FORCE_UNIT, INPUT_DESCRIPTIONS, INPUT_NAMES,
                             INPUT_UNITS, OUTPUT_NAMES, OUTPUT_UNITS, REFERENCE_ACCEL_NAMES,
                             REFERENCE_ACCEL_UNITS, REFERENCE_NAMES, REFERENCE_RATE_NAMES,
@@ -174,7 +174,7 @@ ADDITION_VARIABLES: tuple[Var, ...] = (
     Var("governor_points", "parameter", type="Integer", start=20, min=1,
         max=GOVERNOR_POINTS_MAX,
         description="sampled times of the governor's prediction over its horizon"),
-    *(Var(name, "parameter", unit="1/s", start=0.0, min=0.0,
+    *(Var(name, "parameter", unit="1/s", start=0.0, min=0.0, max=STEP_RATE_MAX,
           description=f"without rotor limits: a step of the reference {ref} (a jump above "
                       f"step_threshold) is flown as the step response of four first-order "
                       f"lags of this rate, through the feedforward (0: off, the paper)")

@@ -33,14 +33,20 @@ from .names import N_OUTPUTS
 ORDER = 4
 #: The controller's parameters holding the rates, per output (x, y, z, psi).
 STEP_RATE_NAMES = ("step_rate_x", "step_rate_y", "step_rate_z", "step_rate_psi")
+#: Largest rate [1/s]: a step flown in 0.4 ms, far faster than any sampling resolves
+#: (and a^2 in the acceleration stays far from overflow).
+STEP_RATE_MAX = 1e4
 
 
 def transition(rate: float, delta: float) -> np.ndarray:
     """exp(a J delta) of the chain (module docstring), (4, 4)."""
     x = rate * delta
+    e = math.exp(-x)
     E = np.zeros((ORDER, ORDER))
     for k in range(ORDER):
-        c = math.exp(-x) * x ** k / math.factorial(k)
+        # where exp(-x) underflows to 0 (x > 745) the chain forgets a step within one
+        # sample, and x^k could overflow: the entries are 0
+        c = 0.0 if e == 0.0 else e * x ** k / math.factorial(k)
         for i in range(k, ORDER):
             E[i, i - k] = c
     return E
@@ -75,8 +81,9 @@ class StepShaper:
         if rates.shape != (N_OUTPUTS,):
             raise ParameterError(f"step rates must be four values, got {rates!r}")
         for name, rate in zip(STEP_RATE_NAMES, rates.tolist()):
-            if not (math.isfinite(rate) and rate >= 0.0):
-                raise ParameterError(f"{name} must be finite and >= 0, got {rate!r}")
+            if not 0.0 <= rate <= STEP_RATE_MAX:
+                raise ParameterError(f"{name} must be in [0, {STEP_RATE_MAX:g}] 1/s, "
+                                     f"got {rate!r}")
         self.delta = float(delta)
         self.rates = rates
         self.step_threshold = float(step_threshold)

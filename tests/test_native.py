@@ -740,7 +740,7 @@ def test_largest_fraction_matches(lib, a, b):
     ("observer_gain", 1.5), ("observer_gain", -0.1), ("integral_gain", -1.0),
     ("thrust_floor", 2.0), ("governor_points", 0), ("governor_points", 10001),
     ("step_threshold", 0.0), ("step_rate_x", -1.0), ("step_rate_z", float("nan")),
-    ("step_rate_psi", float("inf"))])
+    ("step_rate_psi", float("inf")), ("step_rate_y", 1.0001e4)])
 def test_additions_refused_with_the_library_message(lib, field, value):
     from quad_fmu.errors import ParameterError
     with pytest.raises(ParameterError) as info:

@@ -75,9 +75,24 @@ def test_a_rate_of_zero_leaves_the_steps_alone_and_bad_rates_are_refused():
     shaper.update(np.zeros(4))
     assert not shaper.update(np.ones(4))[0].any()
     for name, value in (("step_rate_x", -1.0), ("step_rate_z", math.nan),
-                        ("step_rate_psi", math.inf)):
+                        ("step_rate_psi", math.inf), ("step_rate_y", 1.0001e4)):
         with pytest.raises(ParameterError, match=name):
             RecedingHorizonController(VCCA2015, **{name: value})
+
+
+def test_the_fastest_rate_at_the_longest_period_flies_a_step_as_a_step():
+    """a delta far beyond 1 / a: exp(-a delta) underflows and the chain forgets a step
+    within one sample (no overflow of (a delta)^k); the step is then flown unshaped."""
+    np.testing.assert_array_equal(StepShaper(1e300, (1e4,) * 4, 0.05)._entries[0],
+                                  [0.0, 0.0, 0.0, 0.0])
+    c = RecedingHorizonController(VCCA2015, feedforward=True, step_rate_x=1e4, delta=1e3)
+    plain = RecedingHorizonController(VCCA2015, feedforward=True, delta=1e3)
+    for k, y in enumerate((np.zeros(4), np.array([1.0, 0, 0, 0]), np.array([1.0, 0, 0, 0]))):
+        u, u_plain = c.step(_x(k), y).u, plain.step(_x(k), y).u
+        assert np.isfinite(u).all()
+    # the sample after the step: flown unshaped (to the rounding of the Riccati warm
+    # start, whose history differs by the sample of the step)
+    np.testing.assert_allclose(u, u_plain, rtol=1e-9, atol=1e-12)
 
 
 def _x(k: int) -> np.ndarray:

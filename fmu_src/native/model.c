@@ -496,9 +496,9 @@ int qf_additions_check(const qf_additions *a, char *msg, size_t size)
     double rates[QF_NY];
     step_rates(a, rates);
     for (int i = 0; i < QF_NY; ++i) {
-        if (!(isfinite(rates[i]) && rates[i] >= 0.0)) {
-            snprintf(msg, size, "%s must be finite and >= 0, got %.17g", STEP_RATE_NAMES[i],
-                     rates[i]);
+        if (!(rates[i] >= 0.0 && rates[i] <= QF_STEP_RATE_MAX)) {
+            snprintf(msg, size, "%s must be in [0, %g] 1/s, got %.17g", STEP_RATE_NAMES[i],
+                     QF_STEP_RATE_MAX, rates[i]);
             return -1;
         }
     }
@@ -705,14 +705,15 @@ int qf_controller_init_full(qf_controller *c, const qf_vehicle *p, int model, co
     if (qf_inverse(4, c->M, c->Minv_num) != 0) return -1;   /* desaturate's np.linalg.inv */
     if (add != NULL) c->add = *add;
     else qf_additions_defaults(&c->add);
-    /* step_shaper.transition: exp(a J delta) has exp(-x) x^k / k! on its k-th subdiagonal */
+    /* step_shaper.transition: exp(a J delta) has exp(-x) x^k / k! on its k-th subdiagonal
+     * (0 where exp(-x) underflows to 0, so that x^k cannot overflow) */
     step_rates(&c->add, c->shaper_rate);
     for (int i = 0; i < QF_NY; ++i) {
-        const double x = c->shaper_rate[i] * c->add.delta;
+        const double x = c->shaper_rate[i] * c->add.delta, e = exp(-x);
         double factorial = 1.0;
         for (int k = 0; k < QF_SHAPER_ORDER; ++k) {
             if (k > 0) factorial *= k;
-            c->shaper_c[i][k] = exp(-x) * pow(x, k) / factorial;
+            c->shaper_c[i][k] = e == 0.0 ? 0.0 : e * pow(x, k) / factorial;
         }
     }
     if (qf_riccati_init(&c->riccati, QF_NX, QF_NU, Q, R) != 0) return -1;

@@ -134,8 +134,9 @@ int qf_additions_check(const qf_additions *a, char *msg, size_t size);
 /* True if some addition changing the step is on, the step shaper aside (it acts only
  * without rotor limits: RecedingHorizonController.additions is this or the shaper). */
 int qf_additions_on(const qf_additions *a);
-/* quad_fmu.step_shaper.ORDER: first-order lags of a shaped step. */
+/* quad_fmu.step_shaper.ORDER: first-order lags of a shaped step; STEP_RATE_MAX [1/s]. */
 #define QF_SHAPER_ORDER 4
+#define QF_STEP_RATE_MAX 1e4
 
 /* quad_fmu.rotor_map.desaturate: the priority limiter. Minv_num is M^-1 by LU (as
  * np.linalg.inv), w_max the four limits; u_out producible by rotors in [0, w_max]. */
