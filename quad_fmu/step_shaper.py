@@ -38,18 +38,14 @@ STEP_RATE_NAMES = ("step_rate_x", "step_rate_y", "step_rate_z", "step_rate_psi")
 STEP_RATE_MAX = 1e4
 
 
-def transition(rate: float, delta: float) -> np.ndarray:
-    """exp(a J delta) of the chain (module docstring), (4, 4)."""
+def transition_entries(rate: float, delta: float) -> list[float]:
+    """exp(-x) x^k / k! for k = 0 .. 3, x = rate delta: the k-th subdiagonal of the
+    chain's transition exp(a J delta) (module docstring). Where exp(-x) underflows to
+    0 (x > 745) the chain forgets a step within one sample, and x^k could overflow:
+    the entries are 0."""
     x = rate * delta
     e = math.exp(-x)
-    E = np.zeros((ORDER, ORDER))
-    for k in range(ORDER):
-        # where exp(-x) underflows to 0 (x > 745) the chain forgets a step within one
-        # sample, and x^k could overflow: the entries are 0
-        c = 0.0 if e == 0.0 else e * x ** k / math.factorial(k)
-        for i in range(k, ORDER):
-            E[i, i - k] = c
-    return E
+    return [0.0 if e == 0.0 else e * x ** k / math.factorial(k) for k in range(ORDER)]
 
 
 def shaped_step(t: float, rate: float) -> tuple[float, float, float]:
@@ -90,7 +86,8 @@ class StepShaper:
         # The outputs shaped, each with its transition's entries exp(-x) x^k / k!: the
         # other outputs' chains stay at zero, and their offsets are zero.
         self._outputs = [i for i, a in enumerate(rates.tolist()) if a > 0.0]
-        self._entries = [transition(a, delta)[:, 0].tolist() for a in rates.tolist()]
+        self._rates = rates.tolist()
+        self._entries = [transition_entries(a, delta) for a in self._rates]
         self.reset()
 
     @property
@@ -129,7 +126,7 @@ class StepShaper:
                 if abs(dy) > threshold:
                     z = [zk + dy for zk in z]
             self._z[i] = z
-            a = float(self.rates[i])
+            a = self._rates[i]
             offset[i] = z[3]
             rate[i] = a * (z[2] - z[3])
             accel[i] = a * a * (z[1] - 2.0 * z[2] + z[3])

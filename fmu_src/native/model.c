@@ -705,7 +705,7 @@ int qf_controller_init_full(qf_controller *c, const qf_vehicle *p, int model, co
     if (qf_inverse(4, c->M, c->Minv_num) != 0) return -1;   /* desaturate's np.linalg.inv */
     if (add != NULL) c->add = *add;
     else qf_additions_defaults(&c->add);
-    /* step_shaper.transition: exp(a J delta) has exp(-x) x^k / k! on its k-th subdiagonal
+    /* step_shaper.transition_entries: exp(-x) x^k / k!, the k-th subdiagonal of exp(a J delta)
      * (0 where exp(-x) underflows to 0, so that x^k cannot overflow) */
     step_rates(&c->add, c->shaper_rate);
     for (int i = 0; i < QF_NY; ++i) {
