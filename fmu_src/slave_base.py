@@ -66,7 +66,7 @@ def _raises_to_runtime(method):
 #: The head of a serialized state: the format, then the checksum of the pickle behind it
 #: (bytes damaged on their way back, a file cut short or a flipped bit, are refused
 #: before they are unpickled).
-_SERIAL_MAGIC = b"quad-fmu state 3\n"
+_SERIAL_MAGIC = b"quad-fmu state 4\n"
 _CHECKSUM_SIZE = 16
 
 
@@ -166,7 +166,7 @@ class SlaveBase(Fmi2Slave):
     def _set_real(self, vrs, values):
         inputs, store = self._input_vrs, self._values
         try:                            # the per-step path: Real inputs only
-            store.update({inputs[vr]: float(value) for vr, value in zip(vrs, values)})
+            store.update(zip(map(inputs.__getitem__, vrs), map(float, values)))
             return
         except KeyError:
             pass
@@ -263,7 +263,9 @@ class SlaveBase(Fmi2Slave):
                                 f"got {step_size!r}")
                 return False
             values = self._values
-            if not all(map(math.isfinite, map(values.__getitem__, self._real_inputs))):
+            # The sum is finite if every input is (it overflows only with inputs
+            # near 1e308, which the loop then passes).
+            if not math.isfinite(sum(map(values.__getitem__, self._real_inputs))):
                 for name in self._real_inputs:
                     if not math.isfinite(values[name]):
                         self._log_error(f"input {name} must be finite, got {values[name]!r}; "

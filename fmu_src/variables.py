@@ -300,8 +300,7 @@ def build_plant(values: dict) -> Plant:
 
 def plant_outputs(plant: Plant) -> dict:
     """The plant FMU's output values, by name."""
-    return {**dict(zip(STATE_NAMES, plant.x.tolist())),
-            **dict(zip(ROTOR_NAMES, plant.rotor_speeds.tolist()))}
+    return dict(zip(PLANT_OUTPUTS, plant.x.tolist() + plant.rotor_speeds.tolist()))
 
 
 def controller_parameters(params: VehicleParams = VCCA2015, *, model: str = "BL1",
@@ -352,9 +351,8 @@ def build_controller(values: dict) -> RecedingHorizonController:
 def controller_outputs(controller: RecedingHorizonController) -> dict:
     """The controller FMU's output values, by name."""
     last = controller.last
-    return {**dict(zip(INPUT_NAMES, last.u.tolist())),
-            **dict(zip(ROTOR_NAMES, last.w.tolist())),
-            "status": int(last.status), "held_steps": int(controller.diagnostics.held)}
+    return dict(zip(CONTROLLER_OUTPUTS, last.u.tolist() + last.w.tolist()
+                    + [int(last.status), int(controller.diagnostics.held)]))
 
 
 # --- the README's tables ------------------------------------------------------------------

@@ -6,9 +6,9 @@
 :class:`RiccatiSolver` is what the controller calls every step: a Newton-Kleinman
 iteration warm-started from the previous step's solution, checked (converged,
 finite, stabilizing), falling back to the Schur method when a check fails.
-Between two sampling instants A and B change little, so from the extrapolation
-of the last two solutions one Newton step usually reaches the Schur solution to
-the residual tolerance.
+Between two sampling instants A and B change little, so from the quadratic
+extrapolation of the last three solutions one Newton step usually reaches the
+Schur solution to the residual tolerance.
 """
 from __future__ import annotations
 
@@ -131,6 +131,7 @@ class RiccatiSolver:
     _Q_norm: float = field(init=False, repr=False)
     _L: np.ndarray | None = field(default=None, init=False, repr=False)
     _L_prev: np.ndarray | None = field(default=None, init=False, repr=False)
+    _L_prev2: np.ndarray | None = field(default=None, init=False, repr=False)
     newton_steps: int = field(default=0, init=False)
     schur_fallbacks: int = field(default=0, init=False)
 
@@ -142,6 +143,7 @@ class RiccatiSolver:
         """Forget the warm start and the counters."""
         self._L = None
         self._L_prev = None
+        self._L_prev2 = None
         self.newton_steps = 0
         self.schur_fallbacks = 0
 
@@ -154,36 +156,43 @@ class RiccatiSolver:
     def warm(self, L: np.ndarray | None) -> None:
         self._L = None if L is None else np.array(L, dtype=float)
         self._L_prev = None
+        self._L_prev2 = None
 
     def get_state(self) -> tuple:
         """Everything the next solve depends on, and the counters (copies)."""
         copy = (lambda M: None if M is None else M.copy())
-        return (copy(self._L), copy(self._L_prev), self.newton_steps, self.schur_fallbacks)
+        return (copy(self._L), copy(self._L_prev), copy(self._L_prev2), self.newton_steps,
+                self.schur_fallbacks)
 
     def set_state(self, state: tuple) -> None:
-        L, L_prev, self.newton_steps, self.schur_fallbacks = state
-        self._L = None if L is None else L.copy()
-        self._L_prev = None if L_prev is None else L_prev.copy()
+        copy = (lambda M: None if M is None else M.copy())
+        L, L_prev, L_prev2, self.newton_steps, self.schur_fallbacks = state
+        self._L, self._L_prev, self._L_prev2 = copy(L), copy(L_prev), copy(L_prev2)
 
     def solve(self, A: np.ndarray, B: np.ndarray) -> RiccatiSolution:
         """The stabilizing solution for (A, B); raises RiccatiError if none.
 
-        Newton starts from the linear extrapolation 2 L_k - L_(k-1) of the last
-        two solutions (A and B drift smoothly between sampling instants, so this
-        start is one order closer), else from the last solution; the Schur
-        method from scratch is the fallback.
+        Newton starts from the quadratic extrapolation 3 L_k - 3 L_(k-1) + L_(k-2)
+        of the last three solutions (A and B drift smoothly between sampling
+        instants, so each earlier solution taken in makes the start one order
+        closer), from the linear one 2 L_k - L_(k-1) while only two exist; from
+        the last solution if that fails; the Schur method from scratch is the
+        fallback.
         """
         sol = None
         if self.warm_start and self._L is not None:
-            if self._L_prev is not None:
-                sol = self._newton(A, B, 2.0 * self._L - self._L_prev)
+            L, L_prev = self._L, self._L_prev
+            if L_prev is not None:
+                start = 2.0 * L - L_prev if self._L_prev2 is None else \
+                    3.0 * (L - L_prev) + self._L_prev2
+                sol = self._newton(A, B, start)
             if sol is None:
                 sol = self._newton(A, B, self._L)
             if sol is None:
                 self.schur_fallbacks += 1
         if sol is None:
             sol = solve_care_schur(A, B, self.Q, self.R)
-        self._L_prev, self._L = self._L, sol.L
+        self._L_prev2, self._L_prev, self._L = self._L_prev, self._L, sol.L
         return sol
 
     def _newton(self, A, B, L) -> RiccatiSolution | None:

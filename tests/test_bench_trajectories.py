@@ -6,7 +6,12 @@ tuned RHC and the cascaded PID) were recorded again when the limiter was made
 continuous at the envelope (quad_fmu.rotor_map.priority_scales); every cell of the
 tuned RHC again when its target poles and observer gain were chosen from the sweep of
 docs section 12 and a command within rounding of the envelope stopped counting as
-saturated (quad_fmu.rotor_map.ENVELOPE_TOLERANCE).
+saturated (quad_fmu.rotor_map.ENVELOPE_TOLERANCE). Four cells (yaw180 with BL1, the
+tuned RHC on both rotor-limit scenarios, the weak-rotor fault) were recorded again when
+the Riccati solver's warm start became the quadratic extrapolation of its last three
+solutions: Newton then stops at another iterate within the residual tolerance, which
+moved them by at most 3e-8 relative (an RMSE by at most 2e-9), and entries below 1e-13
+by their rounding.
 
 The recorded runs are in-process; the FMU path is checked against the in-process
 one trajectory by trajectory in the integration tier (test_cosim.py).

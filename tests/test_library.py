@@ -544,9 +544,11 @@ def test_warm_start_needs_few_newton_steps_and_no_fallback():
     ctrl = sc.make_controller()
     sc.simulate(ctrl)
     # The extrapolated warm start lands within the residual tolerance after one
-    # Newton step at most sampling instants (deterministic counts, not timings).
+    # Newton step at most sampling instants (deterministic counts, not timings): 2221
+    # steps for 2000 instants from the quadratic extrapolation of the last three
+    # solutions, 2429 from the linear one of the last two.
     assert ctrl.schur_fallbacks == 0
-    assert ctrl.newton_steps < 1.3 * ctrl.diagnostics.steps
+    assert ctrl.newton_steps < 1.15 * ctrl.diagnostics.steps
 
 
 def test_a_copy_with_another_vehicle_gets_that_vehicles_rotor_limit():

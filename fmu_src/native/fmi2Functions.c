@@ -34,7 +34,7 @@
 
 #define QF_MSG 1024
 #define QF_SERIAL_MAGIC 0x554d4651u /* "QFMU" */
-#define QF_SERIAL_VERSION 4u
+#define QF_SERIAL_VERSION 5u
 
 /* Everything an FMU state holds; tag (QF_STATE_TAG) first, so that a state of
  * another FMU handed to fmi2SetFMUstate is recognized and refused. */

@@ -779,9 +779,13 @@ int qf_riccati_solve(qf_riccati *s, const double *A, const double *B, double *L,
 {
     int n = s->n, m = s->m, rc = -1;
     if (s->warm_start && s->have >= 1) {
-        if (s->have >= 2) {
+        if (s->have >= 2) {            /* the extrapolation of the last three, or two */
             double E[QF_NMAX * QF_NMAX];
-            for (int i = 0; i < n * n; ++i) E[i] = 2.0 * s->L[i] - s->L_prev[i];
+            if (s->have >= 3)
+                for (int i = 0; i < n * n; ++i)
+                    E[i] = 3.0 * (s->L[i] - s->L_prev[i]) + s->L_prev2[i];
+            else
+                for (int i = 0; i < n * n; ++i) E[i] = 2.0 * s->L[i] - s->L_prev[i];
             rc = newton(s, A, B, E, L, residual);
         }
         if (rc != 0) rc = newton(s, A, B, s->L, L, residual);
@@ -797,8 +801,9 @@ int qf_riccati_solve(qf_riccati *s, const double *A, const double *B, double *L,
     double BR[QF_NMAX * QF_MMAX];
     matmul_sparse(n, m, m, B, s->Rinv, BR);
     matmul_tn_sparse(m, n, n, BR, L, K);
+    memcpy(s->L_prev2, s->L_prev, sizeof(double) * (size_t)(n * n));
     memcpy(s->L_prev, s->L, sizeof(double) * (size_t)(n * n));
     memcpy(s->L, L, sizeof(double) * (size_t)(n * n));
-    if (s->have < 2) ++s->have;
+    if (s->have < 3) ++s->have;
     return 0;
 }

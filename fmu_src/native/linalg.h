@@ -69,9 +69,9 @@ typedef struct {
     double tol;
     int max_iter;
     int warm_start;
-    /* warm start: have = number of earlier solutions kept (0, 1 or 2) */
+    /* warm start: have = number of earlier solutions kept (0 to 3) */
     int have;
-    double L[QF_NMAX * QF_NMAX], L_prev[QF_NMAX * QF_NMAX];
+    double L[QF_NMAX * QF_NMAX], L_prev[QF_NMAX * QF_NMAX], L_prev2[QF_NMAX * QF_NMAX];
     /* counters, as the Python solver's */
     long newton_steps, schur_fallbacks;
 } qf_riccati;

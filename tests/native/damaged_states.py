@@ -76,7 +76,7 @@ def forged_riccati_order(blob: bytes) -> bytes | None:
 
 
 #: The pythonfmu format: this head, the BLAKE2b-128 digest of the pickle, the pickle.
-PYTHON_MAGIC = b"quad-fmu state 3\n"
+PYTHON_MAGIC = b"quad-fmu state 4\n"
 
 
 def forged_mass(blob: bytes, slave: str) -> bytes | None:
