@@ -8,8 +8,10 @@ the controller variants with the additions beyond the paper (quad_fmu.scenarios.
 feedforward, observer, integral action, thrust floor, limiter, governor).
 """
 import ctypes
+import json
 import math
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -278,6 +280,35 @@ def test_lyapunov_matches_scipy_and_detects_instability(lib):
         assert np.abs(X - X_ref).max() <= 1e-10 * np.abs(X_ref).max()
         unstable = arr(A + (np.abs(np.linalg.eigvals(A).real).max() + 0.1) * np.eye(n))
         assert lib.shim_lyapunov(n, ptr(unstable), ptr(W), ptr(X)) != 0
+
+
+def test_lyapunov_converges_on_clustered_and_defective_eigenvalues(lib):
+    """Closed loops of a flight can have a cluster of eigenvalues with a near-defective
+    pair (the gust scenario: -1.0000076 twice, -1.0002 and -1.0013 in one matrix), where
+    the QR iteration's standard shifts converge only linearly: the exceptional shifts
+    must move it on, so the solve succeeds and matches scipy."""
+    rng = np.random.default_rng(11)
+    for trial in range(40):
+        n = 12
+        J = np.diag(np.concatenate([[-1.0, -1.0, -1.0002, -1.00125],
+                                    -rng.uniform(2.0, 50.0, n - 4)]))
+        J[0, 1] = rng.uniform(0.5, 2.0)                 # a Jordan block: defective
+        J[1, 2] = rng.uniform(0.0, 1e-3) * (trial % 2)  # sometimes a longer chain
+        S = rng.standard_normal((n, n)) + 3.0 * np.eye(n)
+        A = S @ J @ np.linalg.inv(S)
+        W = np.eye(n)
+        X = np.zeros((n, n))
+        assert lib.shim_lyapunov(n, ptr(arr(A)), ptr(W), ptr(X)) == 0, trial
+        X_ref = scipy.linalg.solve_continuous_lyapunov(A.T, -W)
+        assert np.abs(X - X_ref).max() <= 1e-9 * np.abs(X_ref).max(), trial
+    # The matrix of the gust scenario on which exceptional shifts around 0 stalled.
+    data = json.loads((Path(__file__).parent / "data" / "clustered_closed_loop.json")
+                      .read_text())
+    A, W = arr(data["A"]), arr(data["W"])
+    X = np.zeros((12, 12))
+    assert lib.shim_lyapunov(12, ptr(A), ptr(W), ptr(X)) == 0
+    X_ref = scipy.linalg.solve_continuous_lyapunov(A.T, -W)
+    assert np.abs(X - X_ref).max() <= 1e-9 * np.abs(X_ref).max()
 
 
 def _badly_scaled(rng, n: int, decades: float) -> np.ndarray:
@@ -588,6 +619,10 @@ def test_controller_step_matches_along_the_run(lib, name, changes):
     d, py = c.diag, rec.ctrl.diagnostics
     assert (d.steps, d.saturated, d.singular_F, d.riccati_failed) == \
         (py.steps, py.saturated, py.singular_F, py.riccati_failed)
+    # The same iteration from the same warm starts: the Newton step counts agree but
+    # where an iterate's residual lands within rounding of the tolerance.
+    c_newton = lib.shim_controller_newton(c.buf)
+    assert abs(c_newton - rec.ctrl.newton_steps) <= max(3, 0.002 * rec.ctrl.newton_steps)
     print(f"{name} {changes}: {len(rec.calls)} steps {statuses}, worst u difference "
           f"{worst:.2e}, Newton steps C {lib.shim_controller_newton(c.buf)} "
           f"Python {rec.ctrl.newton_steps}")

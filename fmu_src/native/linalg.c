@@ -440,10 +440,16 @@ static int real_schur(int n, double *a, double *u)
         if (l >= hi - 1) { hi = l - 1; iter = 0; continue; }   /* a 1 x 1 or 2 x 2 block */
         if (++iter > SCHUR_MAX_ITER) return -1;
         double sum, prod;                          /* of the two shifts */
-        if (iter % 10 == 0) {                      /* exceptional shift */
+        if (iter % 10 == 0) {
+            /* Exceptional shifts: a complex pair at distance about e from A(hi, hi),
+             * where the eigenvalues of the unconverged block are. (A pair around 0
+             * instead would not move a cluster of eigenvalues away from 0, such as a
+             * near-defective pair at -1, which the standard shifts converge to only
+             * linearly.) */
             double e = fabs(A_(hi, hi - 1)) + fabs(A_(hi - 1, hi - 2));
-            sum = 1.5 * e;
-            prod = e * e;
+            double h = A_(hi, hi) + 0.75 * e;
+            sum = 2.0 * h;
+            prod = h * h + 0.4375 * e * e;
         } else {
             sum = A_(hi - 1, hi - 1) + A_(hi, hi);
             prod = A_(hi - 1, hi - 1) * A_(hi, hi) - A_(hi - 1, hi) * A_(hi, hi - 1);

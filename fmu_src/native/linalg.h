@@ -19,7 +19,8 @@
  *   on the number the Python controller computes, to rounding.
  * - Lyapunov solver (dgees + dtrsyl, Bartels-Stewart): the same method. The real
  *   Schur form comes from a Householder Hessenberg reduction and the Francis
- *   double-shift QR iteration, unblocked; the quasi-triangular equation is solved
+ *   double-shift QR iteration, unblocked, with exceptional shifts near the bottom
+ *   of the block every tenth sweep; the quasi-triangular equation is solved
  *   block by block (1 x 1 and 2 x 2 blocks, systems of order at most 4). The Schur
  *   diagonal blocks give the Hurwitz test.
  * - Riccati from scratch (scipy solve_continuous_are, Schur method): the sign
