@@ -748,8 +748,8 @@ static int state_sound(const qf_state *s, char *msg, size_t size)
 #ifdef QF_ROLE_CONTROLLER
     const qf_riccati *r = &s->core.riccati;
     if (!s->initialized) return 0;      /* the core is built by initialization */
-    if (r->n != QF_NX || r->m != QF_NU || r->have < 0 || r->have > 2 || r->max_iter < 1
-            || r->max_iter > 100) {
+    if (r->n != QF_NX || r->m != QF_NU || r->have < 0 || r->have > QF_RICCATI_KEPT
+            || r->max_iter < 1 || r->max_iter > 100) {
         snprintf(msg, size, "its Riccati solver has n = %d, m = %d, have = %d, max_iter = %d",
                  r->n, r->m, r->have, r->max_iter);
         return -1;

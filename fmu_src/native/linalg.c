@@ -810,6 +810,6 @@ int qf_riccati_solve(qf_riccati *s, const double *A, const double *B, double *L,
     memcpy(s->L_prev2, s->L_prev, sizeof(double) * (size_t)(n * n));
     memcpy(s->L_prev, s->L, sizeof(double) * (size_t)(n * n));
     memcpy(s->L, L, sizeof(double) * (size_t)(n * n));
-    if (s->have < 3) ++s->have;
+    if (s->have < QF_RICCATI_KEPT) ++s->have;
     return 0;
 }

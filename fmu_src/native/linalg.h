@@ -63,6 +63,9 @@ int qf_care_scratch(int n, int m, const double *A, const double *B, const double
                     const double *R, const double *Rinv, int max_iter, double tol,
                     double *L, double *residual);
 
+/* Earlier solutions the warm start keeps: L, L_prev, L_prev2. */
+#define QF_RICCATI_KEPT 3
+
 /* The warm-started solver of quad_fmu.riccati.RiccatiSolver. */
 typedef struct {
     int n, m;
@@ -70,7 +73,7 @@ typedef struct {
     double tol;
     int max_iter;
     int warm_start;
-    /* warm start: have = number of earlier solutions kept (0 to 3) */
+    /* warm start: have = number of earlier solutions kept (0 .. QF_RICCATI_KEPT) */
     int have;
     double L[QF_NMAX * QF_NMAX], L_prev[QF_NMAX * QF_NMAX], L_prev2[QF_NMAX * QF_NMAX];
     /* counters, as the Python solver's */
