@@ -282,25 +282,43 @@ def test_lyapunov_matches_scipy_and_detects_instability(lib):
         assert lib.shim_lyapunov(n, ptr(unstable), ptr(W), ptr(X)) != 0
 
 
+def _clustered(rng, n: int, lam: float) -> np.ndarray:
+    """A random (n, n) matrix with a cluster of 3 to 6 eigenvalues at lam (spread
+    1e-9 to 1e-5, with Jordan couplings: a perturbed defective block) and the others
+    in [-60, -0.1]."""
+    k = int(rng.integers(3, 7))
+    ev = np.concatenate([lam + rng.normal(0.0, 10.0 ** rng.uniform(-9, -5), k),
+                         -rng.uniform(0.1, 60.0, n - k)])
+    J = np.diag(ev)
+    for i in range(k - 1):
+        J[i, i + 1] = rng.uniform(0.0, 2.0) * (rng.random() < 0.7)
+    S = rng.standard_normal((n, n)) + 3.0 * np.eye(n)
+    return S @ J @ np.linalg.inv(S)
+
+
 def test_lyapunov_converges_on_clustered_and_defective_eigenvalues(lib):
     """Closed loops of a flight can have a cluster of eigenvalues with a near-defective
-    pair (the gust scenario: -1.0000076 twice, -1.0002 and -1.0013 in one matrix), where
-    the QR iteration's standard shifts converge only linearly: the exceptional shifts
-    must move it on, so the solve succeeds and matches scipy."""
+    pair (the gust scenario: -1.0000076 twice, -1.0002 and -1.0013 in one matrix). On
+    such clusters the QR iteration's shifts converge only linearly, and on a tight
+    cluster of three or more (a perturbed Jordan block) the subdiagonal can stay near
+    sqrt(eps) for hundreds of sweeps; the solve then goes on by the sign function. It
+    succeeds on every matrix, with a backward error at rounding and scipy's solution to
+    the conditioning of the equation, and still refuses a cluster in the right half
+    plane."""
     rng = np.random.default_rng(11)
-    for trial in range(40):
-        n = 12
-        J = np.diag(np.concatenate([[-1.0, -1.0, -1.0002, -1.00125],
-                                    -rng.uniform(2.0, 50.0, n - 4)]))
-        J[0, 1] = rng.uniform(0.5, 2.0)                 # a Jordan block: defective
-        J[1, 2] = rng.uniform(0.0, 1e-3) * (trial % 2)  # sometimes a longer chain
-        S = rng.standard_normal((n, n)) + 3.0 * np.eye(n)
-        A = S @ J @ np.linalg.inv(S)
-        W = np.eye(n)
+    n = 12
+    W = np.eye(n)
+    for trial in range(300):
+        A = _clustered(rng, n, -rng.uniform(0.3, 3.0))
         X = np.zeros((n, n))
         assert lib.shim_lyapunov(n, ptr(arr(A)), ptr(W), ptr(X)) == 0, trial
+        residual = A.T @ X + X @ A + W
+        assert np.abs(residual).max() <= 1e-12 * (2 * np.abs(A).max() * np.abs(X).max()
+                                                  * n + 1.0), trial
         X_ref = scipy.linalg.solve_continuous_lyapunov(A.T, -W)
-        assert np.abs(X - X_ref).max() <= 1e-9 * np.abs(X_ref).max(), trial
+        assert np.abs(X - X_ref).max() <= 1e-7 * np.abs(X_ref).max(), trial
+        unstable = arr(_clustered(rng, n, rng.uniform(0.3, 3.0)))
+        assert lib.shim_lyapunov(n, ptr(unstable), ptr(W), ptr(X)) != 0, trial
     # The matrix of the gust scenario on which exceptional shifts around 0 stalled.
     data = json.loads((Path(__file__).parent / "data" / "clustered_closed_loop.json")
                       .read_text())

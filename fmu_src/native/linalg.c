@@ -569,6 +569,33 @@ static double block_abscissa(int n, const double *t, int i0, int p)
     return disc > 0.0 ? half + sqrt(disc) : half;
 }
 
+/* A' X + X A + W = 0 from the sign function of M = [[A', W], [0, -A]] (order 2 n):
+ * for a Hurwitz A, sign(M) = [[-I, 2 X], [0, I]]. qf_lyapunov's fallback where the QR
+ * iteration does not converge (a tight cluster of eigenvalues, such as a perturbed
+ * Jordan block, can keep its subdiagonal entries near sqrt(eps) for hundreds of
+ * sweeps). 0, or -1 if the iteration fails or A is not Hurwitz (the first block of
+ * sign(M), sign(A'), is not -I). */
+static int lyapunov_sign(int n, const double *A, const double *W, double *X)
+{
+    int N = 2 * n;
+    double z[N2MAX * N2MAX];
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) {
+            z[i * N + j] = A[j * n + i];
+            z[i * N + n + j] = W[i * n + j];
+            z[(n + i) * N + j] = 0.0;
+            z[(n + i) * N + n + j] = -A[i * n + j];
+        }
+    if (sign_iterate(N, z) != 0) return -1;
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j)
+            if (!(fabs(z[i * N + j] + (i == j ? 1.0 : 0.0)) <= 1e-6)) return -1;
+    for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j) X[i * n + j] = 0.5 * z[i * N + n + j];
+    symmetrize(n, X);
+    return all_finite(n * n, X) ? 0 : -1;
+}
+
 int qf_lyapunov(int n, const double *A, const double *W, double *X)
 {
     double t[QF_NMAX * QF_NMAX], u[QF_NMAX * QF_NMAX];
@@ -576,7 +603,7 @@ int qf_lyapunov(int n, const double *A, const double *W, double *X)
     int start[QF_NMAX + 1], size[QF_NMAX], blocks = 0;
     if (n < 1 || n > QF_NMAX) return -1;
     memcpy(t, A, sizeof(double) * (size_t)(n * n));
-    if (real_schur(n, t, u) != 0) return -1;
+    if (real_schur(n, t, u) != 0) return lyapunov_sign(n, A, W, X);
     for (int i = 0; i < n; i += size[blocks++]) {
         start[blocks] = i;
         size[blocks] = (i + 1 < n && t[(i + 1) * n + i] != 0.0) ? 2 : 1;

@@ -22,7 +22,9 @@
  *   double-shift QR iteration, unblocked, with exceptional shifts near the bottom
  *   of the block every tenth sweep; the quasi-triangular equation is solved
  *   block by block (1 x 1 and 2 x 2 blocks, systems of order at most 4). The Schur
- *   diagonal blocks give the Hurwitz test.
+ *   diagonal blocks give the Hurwitz test. Where the QR iteration does not split a
+ *   block (a tight cluster of eigenvalues), the sign function of
+ *   [[A', W], [0, -A]] solves the equation instead.
  * - Riccati from scratch (scipy solve_continuous_are, Schur method): the sign
  *   function of the Hamiltonian, the stable subspace from a Householder least
  *   squares solve, then Newton-Kleinman polishing to full accuracy.
