@@ -282,6 +282,35 @@ def test_lyapunov_matches_scipy_and_detects_instability(lib):
         assert lib.shim_lyapunov(n, ptr(unstable), ptr(W), ptr(X)) != 0
 
 
+def test_schur_form_is_orthogonal_quasi_triangular_and_splits_near_defective_pairs(lib):
+    """qf_real_schur gives T = U' A U, U orthogonal and T quasi-triangular to rounding,
+    within its 60 sweeps a block, on the closed loop of the gust scenario (a
+    near-defective pair at -1.0000076 beside -1.0002 and -1.0013, on which exceptional
+    shifts about 0 left a block unsplit) and on random matrices with a near-defective
+    pair (the exceptional shifts are a pair about the bottom diagonal entry)."""
+    data = json.loads((Path(__file__).parent / "data" / "clustered_closed_loop.json")
+                      .read_text())
+    cases = [arr(data["A"])]
+    rng = np.random.default_rng(21)
+    for _ in range(100):
+        n = int(rng.integers(4, 17))
+        lam = -rng.uniform(0.3, 3.0)
+        J = np.diag(np.concatenate([lam + rng.normal(0.0, 1e-6, 2),
+                                    -rng.uniform(0.1, 60.0, n - 2)]))
+        J[0, 1] = rng.uniform(0.5, 2.0)
+        S = rng.standard_normal((n, n)) + 3.0 * np.eye(n)
+        cases.append(arr(S @ J @ np.linalg.inv(S)))
+    for A in cases:
+        n = len(A)
+        T, U = A.copy(), np.zeros((n, n))
+        assert lib.qf_real_schur(n, ptr(T), ptr(U)) == 0
+        assert np.abs(U.T @ U - np.eye(n)).max() <= 1e-13 * n
+        assert np.abs(U @ T @ U.T - A).max() <= 1e-13 * n * np.abs(A).max()
+        assert not np.tril(T, -2).any()
+        sub = np.diag(T, -1) != 0.0
+        assert not (sub[1:] & sub[:-1]).any(), "two adjacent 2 x 2 blocks overlap"
+
+
 def _clustered(rng, n: int, lam: float) -> np.ndarray:
     """A random (n, n) matrix with a cluster of 3 to 6 eigenvalues at lam (spread
     1e-9 to 1e-5, with Jordan couplings: a perturbed defective block) and the others

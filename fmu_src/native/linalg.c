@@ -379,7 +379,7 @@ static int sign_iterate(int n, double *z)
 /* U is accumulated transposed (ut = U'), so that applying a reflector to its columns
  * is a row update, which vectorizes; every entry gets the same operations, in the
  * same order, as in the column form. */
-static int real_schur(int n, double *a, double *u)
+int qf_real_schur(int n, double *a, double *u)
 {
     double ut[QF_NMAX * QF_NMAX];
     for (int i = 0; i < n * n; ++i) ut[i] = 0.0;
@@ -603,7 +603,7 @@ int qf_lyapunov(int n, const double *A, const double *W, double *X)
     int start[QF_NMAX + 1], size[QF_NMAX], blocks = 0;
     if (n < 1 || n > QF_NMAX) return -1;
     memcpy(t, A, sizeof(double) * (size_t)(n * n));
-    if (real_schur(n, t, u) != 0) return lyapunov_sign(n, A, W, X);
+    if (qf_real_schur(n, t, u) != 0) return lyapunov_sign(n, A, W, X);
     for (int i = 0; i < n; i += size[blocks++]) {
         start[blocks] = i;
         size[blocks] = (i + 1 < n && t[(i + 1) * n + i] != 0.0) ? 2 : 1;

@@ -50,8 +50,14 @@ int qf_inverse(int n, const double *a, double *inv);
 /* 0 if the symmetric a is positive definite (a Cholesky factorization succeeds). */
 int qf_cholesky_ok(int n, const double *a);
 
-/* X with A' X + X A + W = 0 (W symmetric), X symmetrized. Returns 0, or -1 if A
- * is not Hurwitz (or the QR iteration does not converge, or a value is not finite). */
+/* The real Schur form: a (n x n) is overwritten by T = U' a U, upper quasi-triangular
+ * (1 x 1 and 2 x 2 diagonal blocks, the latter not standardized), and u receives U.
+ * Returns 0, or -1 if a block is not split after 60 QR sweeps. */
+int qf_real_schur(int n, double *a, double *u);
+/* X with A' X + X A + W = 0 (W symmetric), X symmetrized: Bartels-Stewart on the real
+ * Schur form, or the sign function where the QR iteration does not split a block.
+ * Returns 0, or -1 if A is not Hurwitz (or neither method converges, or a value is
+ * not finite). */
 int qf_lyapunov(int n, const double *A, const double *W, double *X);
 
 /* ||A'L + LA - L B Rinv B' L + Q||_F / (2||A'L||_F + ||L B Rinv B' L||_F + ||Q||_F),
