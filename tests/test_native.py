@@ -282,15 +282,21 @@ def test_lyapunov_matches_scipy_and_detects_instability(lib):
         assert lib.shim_lyapunov(n, ptr(unstable), ptr(W), ptr(X)) != 0
 
 
+def _gust_closed_loop() -> tuple[np.ndarray, np.ndarray]:
+    """A - B K and Q + K' R K of a Newton iterate of the gust scenario (t = 1.03 s), on
+    which exceptional shifts about 0 leave the QR iteration unsplit."""
+    data = json.loads((Path(__file__).parent / "data" / "clustered_closed_loop.json")
+                      .read_text())
+    return arr(data["A"]), arr(data["W"])
+
+
 def test_schur_form_is_orthogonal_quasi_triangular_and_splits_near_defective_pairs(lib):
     """qf_real_schur gives T = U' A U, U orthogonal and T quasi-triangular to rounding,
     within its 60 sweeps a block, on the closed loop of the gust scenario (a
     near-defective pair at -1.0000076 beside -1.0002 and -1.0013, on which exceptional
     shifts about 0 left a block unsplit) and on random matrices with a near-defective
     pair (the exceptional shifts are a pair about the bottom diagonal entry)."""
-    data = json.loads((Path(__file__).parent / "data" / "clustered_closed_loop.json")
-                      .read_text())
-    cases = [arr(data["A"])]
+    cases = [_gust_closed_loop()[0]]
     rng = np.random.default_rng(21)
     for _ in range(100):
         n = int(rng.integers(4, 17))
@@ -348,10 +354,7 @@ def test_lyapunov_converges_on_clustered_and_defective_eigenvalues(lib):
         assert np.abs(X - X_ref).max() <= 1e-7 * np.abs(X_ref).max(), trial
         unstable = arr(_clustered(rng, n, rng.uniform(0.3, 3.0)))
         assert lib.shim_lyapunov(n, ptr(unstable), ptr(W), ptr(X)) != 0, trial
-    # The matrix of the gust scenario on which exceptional shifts around 0 stalled.
-    data = json.loads((Path(__file__).parent / "data" / "clustered_closed_loop.json")
-                      .read_text())
-    A, W = arr(data["A"]), arr(data["W"])
+    A, W = _gust_closed_loop()
     X = np.zeros((12, 12))
     assert lib.shim_lyapunov(12, ptr(A), ptr(W), ptr(X)) == 0
     X_ref = scipy.linalg.solve_continuous_lyapunov(A.T, -W)
