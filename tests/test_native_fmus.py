@@ -4,7 +4,8 @@ Built once per session into a temporary folder (binaries for linux64, win64 and
 darwin64 with zig cc): fmpy's validator, the same variables as the pythonfmu FMUs,
 the closed loop through quad_fmu.fmi.master.CoSimulation against the in-process
 library run, a C host with no Python (and under valgrind), bad inputs and parameters,
-and the FMUs' sources rebuilt with AddressSanitizer and UBSan.
+and the FMUs' sources rebuilt with AddressSanitizer and UBSan, flown and driven by random
+sequences of FMI calls.
 """
 import ctypes
 import importlib.util
@@ -39,6 +40,7 @@ pytestmark = pytest.mark.integration
 
 HOST = Path(__file__).resolve().parent / "native" / "host.c"
 FLIGHTS = Path(__file__).resolve().parent / "native" / "sanitized_flights.py"
+CALLS = Path(__file__).resolve().parent / "native" / "call_sequences.py"
 
 
 def _variables(fmu):
@@ -731,8 +733,24 @@ def _sanitized_fmus(cc: str, native_fmus, tmp_path: Path) -> dict:
     return out
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="builds the linux64 binary")
-def test_native_fmus_fly_clean_under_address_and_undefined_behaviour_sanitizers(native_fmus,
+@pytest.fixture(scope="module")
+def sanitized(native_fmus, tmp_path_factory):
+    """(cc, fmus, env): the sanitizing compiler, the native FMUs rebuilt with it, and the
+    environment of a Python process that loads them (the runtimes preloaded)."""
+    if not sys.platform.startswith("linux"):
+        pytest.skip("builds the linux64 binary")
+    tmp = tmp_path_factory.mktemp("sanitized")
+    cc = _sanitizing_compiler(tmp)
+    fmus = _sanitized_fmus(cc, native_fmus, tmp / "fmus")
+    runtimes = [subprocess.run([cc, f"-print-file-name={name}"], capture_output=True,
+                               text=True).stdout.strip()
+                for name in ("libasan.so", "libstdc++.so.6")]
+    env = {**os.environ, **SANITIZER_OPTIONS, "LD_PRELOAD": " ".join(runtimes),
+           "OPENBLAS_NUM_THREADS": "1"}
+    return cc, fmus, env
+
+
+def test_native_fmus_fly_clean_under_address_and_undefined_behaviour_sanitizers(sanitized,
                                                                                  tmp_path):
     """The FMUs' C, built with AddressSanitizer and UBSan, any report fatal: the flights
     of tests/native/sanitized_flights.py (every scenario, paper and tuned, every fault,
@@ -741,12 +759,7 @@ def test_native_fmus_fly_clean_under_address_and_undefined_behaviour_sanitizers(
     valgrind (above) sees invalid memory use; these also see an out-of-bounds access
     inside a stack array and undefined arithmetic, such as a float cast to int that
     does not fit."""
-    cc = _sanitizing_compiler(tmp_path)
-    fmus = _sanitized_fmus(cc, native_fmus, tmp_path / "fmus")
-    runtimes = [subprocess.run([cc, f"-print-file-name={name}"], capture_output=True,
-                               text=True).stdout.strip()
-                for name in ("libasan.so", "libstdc++.so.6")]
-    env = {**os.environ, **SANITIZER_OPTIONS, "LD_PRELOAD": " ".join(runtimes)}
+    cc, fmus, env = sanitized
     proc = subprocess.run([sys.executable, str(FLIGHTS), str(fmus["plant"]),
                            str(fmus["controller"])], capture_output=True, text=True,
                           timeout=600, env=env)
@@ -766,6 +779,39 @@ def test_native_fmus_fly_clean_under_address_and_undefined_behaviour_sanitizers(
                           env={**os.environ, **SANITIZER_OPTIONS})
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-6000:]
     assert "all checks passed" in proc.stdout
+
+
+#: Programs of random FMI calls and the seed of the first (each program has its own).
+CALL_PROGRAMS, CALL_SEED = 2000, 2015
+
+
+def test_any_sequence_of_fmi_calls_is_answered_under_the_sanitizers(sanitized):
+    """tests/native/call_sequences.py: random programs of FMI calls in any order on two
+    instances of each sanitized native FMU in one process (set-up, initialization,
+    terminate and reset anywhere, steps of any size, gets and sets of any value
+    reference, states got, set, freed, serialized and deserialized from good, damaged
+    and foreign bytes, and handed to the other FMU, instances freed and made again):
+    every call answers with a status, no sanitizer report, no hang, and the rules of
+    that script hold call by call (an uninitialized instance does not step, the other
+    FMU's state and changed bytes are refused)."""
+    _, fmus, env = sanitized
+    proc = subprocess.run([sys.executable, str(CALLS), str(fmus["plant"]),
+                           str(fmus["controller"]), str(CALL_SEED), str(CALL_PROGRAMS)],
+                          capture_output=True, text=True, timeout=900, env=env)
+    lines = proc.stdout.strip().splitlines()
+    if not lines or not lines[-1].startswith("{"):
+        pytest.fail(f"the host ended with {proc.returncode} before the end:\n"
+                    f"{proc.stderr[-6000:]}")
+    out = json.loads(lines[-1])
+    assert not out["violations"], "\n".join(out["violations"][:20])
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    calls = out["calls"]
+    # Not vacuous: steps taken and refused, states restored from memory and from bytes,
+    # and refusals of the other FMU's states and of changed bytes among the calls.
+    for name in ("fmi2DoStep", "fmi2SetFMUstate", "fmi2DeSerializeFMUstate",
+                 "fmi2FreeFMUstate", "fmi2SerializeFMUstate", "fmi2ExitInitializationMode"):
+        assert calls.get(f"{name} 0", 0) >= 20, (name, calls)
+        assert calls.get(f"{name} 3", 0) >= 5, (name, calls)
 
 
 def test_bench_replays_fly_the_recorded_run(native_fmus):
