@@ -15,6 +15,10 @@ test instead of taking pytest down:
 - hypothesis: random values in random sets of inputs and parameters, random
   step sizes (zero, negative, huge, NaN, +-inf among them) over a few steps,
   and sometimes a reset and a fresh initialization at the end.
+- and, straight through ctypes rather than FMPy, random programs of FMI calls
+  in any order on the pythonfmu FMUs (tests/call_sequences.py, with the rules
+  it states; test_native_fmus.py runs it on the native FMUs under the
+  sanitizers).
 
 Every call must either succeed or raise ``FMICallException`` with status
 discard, error or fatal, having logged in that call a message that names, as a
@@ -385,6 +389,36 @@ def test_every_call_returns_a_status_and_the_process_survives(request, role, kin
     else:                                   # every refusal is fmi2Error
         assert out["discard"] == 0 and out["fatal"] == 0 and out["error"] > 0, out
 
+
+
+#: tests/call_sequences.py: random programs of FMI calls in any order.
+CALL_SEQUENCES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "call_sequences.py")
+
+
+def test_any_sequence_of_fmi_calls_is_answered_by_the_pythonfmu_fmus(built_fmus):
+    """400 random programs of FMI calls in any order on two instances of each pythonfmu
+    FMU in one process, with what pythonfmu 0.7.0's runtime can be given (see that
+    script; the native FMUs get more, under the sanitizers, in test_native_fmus.py):
+    no crash, no hang, every status an fmi2Status, no step of an instance that is not
+    initialized or of a bad step size, and no state from changed or foreign bytes set."""
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONWARNINGS="ignore")
+    proc = subprocess.run([sys.executable, CALL_SEQUENCES, str(built_fmus["plant"]),
+                           str(built_fmus["controller"]), "2015", "400", "pythonfmu"],
+                          capture_output=True, text=True, timeout=PROCESS_TIMEOUT, env=env)
+    lines = proc.stdout.strip().splitlines()
+    if not lines or not lines[-1].startswith("{"):
+        pytest.fail(f"the host ended with {proc.returncode} before the end:\n"
+                    f"{proc.stderr[-6000:]}")
+    out = json.loads(lines[-1])
+    assert not out["violations"], "\n".join(out["violations"][:20])
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    calls = out["calls"]
+    # Not vacuous: steps taken and refused (fmi2Discard), states set and refused
+    # (fmi2Fatal: the damaged ones among them), states restored from bytes.
+    for name, refused in (("fmi2DoStep", FMI_DISCARD), ("fmi2SetFMUstate", FMI_FATAL)):
+        assert calls.get(f"{name} 0", 0) >= 50, (name, calls)
+        assert calls.get(f"{name} {refused}", 0) >= 20, (name, calls)
+    assert calls.get("fmi2DeSerializeFMUstate 0", 0) >= 50, calls
 
 def test_nan_force_is_one_error_naming_the_plant_the_input_and_the_time(either_fmus, tmp_path):
     """A force that turns NaN at 0.3 s reaches the plant's Fx_ext: the master stops

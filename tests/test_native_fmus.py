@@ -40,7 +40,7 @@ pytestmark = pytest.mark.integration
 
 HOST = Path(__file__).resolve().parent / "native" / "host.c"
 FLIGHTS = Path(__file__).resolve().parent / "native" / "sanitized_flights.py"
-CALLS = Path(__file__).resolve().parent / "native" / "call_sequences.py"
+CALLS = Path(__file__).resolve().parent / "call_sequences.py"
 
 
 def _variables(fmu):
@@ -786,7 +786,7 @@ CALL_PROGRAMS, CALL_SEED = 2000, 2015
 
 
 def test_any_sequence_of_fmi_calls_is_answered_under_the_sanitizers(sanitized):
-    """tests/native/call_sequences.py: random programs of FMI calls in any order on two
+    """tests/call_sequences.py: random programs of FMI calls in any order on two
     instances of each sanitized native FMU in one process (set-up, initialization,
     terminate and reset anywhere, steps of any size, gets and sets of any value
     reference, states got, set, freed, serialized and deserialized from good, damaged

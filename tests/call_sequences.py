@@ -1,8 +1,9 @@
-"""Random sequences of FMI 2.0 calls, in any order, on the two native FMUs loaded in one
-process (tests/test_native_fmus.py runs this on binaries built with AddressSanitizer and
-UBSan, their runtime preloaded: a report aborts the process with a non-zero status).
+"""Random sequences of FMI 2.0 calls, in any order, on the two FMUs of one kind loaded in
+one process (tests/test_native_fmus.py runs this on native binaries built with
+AddressSanitizer and UBSan, their runtime preloaded: a report aborts the process with a
+non-zero status; tests/test_fmi_boundary.py on the pythonfmu FMUs).
 
-    python call_sequences.py PLANT.fmu CONTROLLER.fmu SEED PROGRAMS
+    python call_sequences.py PLANT.fmu CONTROLLER.fmu SEED PROGRAMS [native|pythonfmu]
 
 Each program drives two instances of each FMU through calls drawn at random from the
 whole co-simulation interface: set-up, initialization, terminate, reset, steps of any
@@ -23,6 +24,18 @@ these rules, checked call by call:
   fmi2SerializeFMUstate and by fmi2GetFMUstate asked to overwrite it;
 - bytes changed after fmi2SerializeFMUstate wrote them, or cut short, are refused;
 - after any program every instance terminates and is freed, and every state is freed.
+
+The pythonfmu FMUs (``pythonfmu``) get the calls a host may make of pythonfmu 0.7.0's
+runtime, and these rules: no crash, no hang, every status an fmi2Status; no step of an
+instance that is not initialized, nor of a step size that is not finite or is negative;
+no state made from changed, cut or foreign bytes that fmi2SetFMUstate takes (the runtime
+deserializes any bytes; the FMUs refuse them when they are set). Left out, as the README
+says: resource URIs other than ``file:///`` and a NULL category (the runtime crashes or
+aborts on them), another FMU's state (the runtime takes any pointer for one of its own
+Python objects), the rule that a refusal logs a message (the runtime passes none unless
+logging is on), that fmi2FreeFMUstate sets the pointer to NULL and that
+fmi2SerializeFMUstate refuses a buffer smaller than fmi2SerializedFMUstateSize (it fills
+the buffer with the start of the state, which deserialization then refuses).
 
 A call that takes longer than CALL_TIMEOUT seconds ends the process (faulthandler) as
 hung. Prints one JSON line: the calls made by function and status, and the violations.
@@ -69,16 +82,17 @@ class Callbacks(ctypes.Structure):
 class Fmu:
     """One native FMU: its library, variables, live instances and live states."""
 
-    def __init__(self, path: Path, role: str, messages: list) -> None:
-        self.role = role
+    def __init__(self, path: Path, role: str, messages: list, native: bool = True) -> None:
+        self.role, self.native = role, native
         folder = Path(mkdtemp(prefix=f"calls-{role}-"))
         with zipfile.ZipFile(path) as zf:
             zf.extractall(folder)
         md = read_model_description(str(path))
         self.guid = md.guid.encode()
-        self.uris = [(folder / "resources").as_uri().encode(),
-                     b"file:" + str(folder / "resources").encode(), b"http://example.org/",
-                     b"file:///does/not/exist", b"", None]
+        self.uris = [(folder / "resources").as_uri().encode()]
+        if native:
+            self.uris += [b"file:" + str(folder / "resources").encode(),
+                          b"http://example.org/", b"file:///does/not/exist", b"", None]
         self.lib = ctypes.CDLL(str(folder / "binaries" / "linux64"
                                    / f"{md.coSimulation.modelIdentifier}.so"))
         self.types = {v.valueReference: v.type for v in md.modelVariables}
@@ -90,7 +104,7 @@ class Fmu:
                              messages.append((status, text)))
         self.callbacks = Callbacks(self.logger, None, None, None, None)
         self.instances: list[dict] = []
-        self.states: list[dict] = []       # {"ptr", "initialized"}
+        self.states: list[dict] = []       # {"ptr", "initialized", "damaged"}
         self.blobs: list[tuple[bytes, bool]] = []   # serialized bytes, initialized
         V, D, N, I = ctypes.c_void_p, ctypes.c_double, ctypes.c_size_t, ctypes.c_int
         sig = {
@@ -145,7 +159,8 @@ class Program:
         self.calls[f"{name} {status}"] += 1
         if status not in (OK, WARNING, DISCARD, ERROR, FATAL):
             self.violate(fmu, name, f"returned {status}, not an fmi2Status")
-        elif status >= ERROR and not any(s >= ERROR for s, _ in self.messages[mark:]):
+        elif status >= ERROR and fmu.native and \
+                not any(s >= ERROR for s, _ in self.messages[mark:]):
             self.violate(fmu, name, f"returned {status} and logged no error")
         return status
 
@@ -227,7 +242,7 @@ class Program:
             foreign = None
             if fmu.states and rng.random() < 0.4:
                 state = V(rng.choice(fmu.states)["ptr"])
-            elif other.states and rng.random() < 0.2:
+            elif other.states and fmu.native and rng.random() < 0.2:
                 foreign = rng.choice(other.states)
                 state = V(foreign["ptr"])
             before = state.value
@@ -236,25 +251,29 @@ class Program:
                 if status <= WARNING:
                     self.violate(fmu, "fmi2GetFMUstate", "overwrote the other FMU's state")
             elif status <= WARNING:
+                got = {"ptr": state.value, "initialized": inst["initialized"],
+                       "damaged": False}
                 if before is None:
-                    fmu.states.append({"ptr": state.value, "initialized": inst["initialized"]})
-                else:
-                    next(s for s in fmu.states if s["ptr"] == before)["initialized"] = \
-                        inst["initialized"]
+                    fmu.states.append(got)
+                else:                       # the same state, possibly moved
+                    next(s for s in fmu.states if s["ptr"] == before).update(got)
         elif r < 0.70:
-            own = fmu.states and rng.random() < 0.8
-            pool = fmu.states if own else other.states
+            own = fmu.states and (rng.random() < 0.8 or not fmu.native)
+            pool = fmu.states if own else other.states if fmu.native else []
             if not pool:
                 return
             state = rng.choice(pool)
             status = self.call(fmu, "fmi2SetFMUstate", c, V(state["ptr"]))
             if not own and status <= WARNING:
                 self.violate(fmu, "fmi2SetFMUstate", "set the other FMU's state")
+            if own and state["damaged"] and status <= WARNING:
+                self.violate(fmu, "fmi2SetFMUstate", "set a state deserialized from "
+                             f"{state['damaged']} bytes")
             if own and status <= WARNING:
                 inst["initialized"] = state["initialized"]
         elif r < 0.74:
-            own = fmu.states and rng.random() < 0.8
-            pool = fmu.states if own else other.states
+            own = fmu.states and (rng.random() < 0.8 or not fmu.native)
+            pool = fmu.states if own else other.states if fmu.native else []
             if not pool:
                 self.call(fmu, "fmi2FreeFMUstate", c, ctypes.byref(V()))
                 return
@@ -263,7 +282,7 @@ class Program:
             status = self.call(fmu, "fmi2FreeFMUstate", c, ctypes.byref(ptr))
             if own and status <= WARNING:
                 pool.remove(state)
-                if ptr.value is not None:
+                if ptr.value is not None and fmu.native:
                     self.violate(fmu, "fmi2FreeFMUstate", "left the freed state's pointer set")
             if not own and status <= WARNING:
                 pool.remove(state)          # freed with the wrong allocator: noted below
@@ -274,7 +293,8 @@ class Program:
             self.deserialize(fmu, other, c)
         elif r < 0.92:
             n = rng.choice((0, 1, 2, 3))
-            names = [rng.choice(CATEGORIES) for _ in range(n)]
+            names = [rng.choice(CATEGORIES if fmu.native else CATEGORIES[:-1])
+                     for _ in range(n)]
             array = (ctypes.c_char_p * max(1, n))(*names)
             self.call(fmu, "fmi2SetDebugLogging", c, rng.choice((0, 1)), N(n), array)
         elif r < 0.96:
@@ -302,8 +322,8 @@ class Program:
 
     def serialize(self, fmu: Fmu, other: Fmu, c) -> None:
         rng = self.rng
-        own = fmu.states and rng.random() < 0.85
-        pool = fmu.states if own else other.states
+        own = fmu.states and (rng.random() < 0.85 or not fmu.native)
+        pool = fmu.states if own else other.states if fmu.native else []
         if not pool:
             return
         state = rng.choice(pool)
@@ -318,9 +338,9 @@ class Program:
                            buf, ctypes.c_size_t(n))
         if not own and status <= WARNING:
             self.violate(fmu, "fmi2SerializeFMUstate", "serialized the other FMU's state")
-        if n < size.value and status <= WARNING:
+        if n < size.value and status <= WARNING and fmu.native:
             self.violate(fmu, "fmi2SerializeFMUstate", f"wrote into {n} of {size.value} bytes")
-        if own and n == size.value and status <= WARNING:
+        if own and n == size.value and status <= WARNING and not state["damaged"]:
             fmu.blobs.append((buf.raw[:n], state["initialized"]))
             del fmu.blobs[:-8]
 
@@ -345,15 +365,17 @@ class Program:
         state = ctypes.c_void_p(target["ptr"] if into else None)
         status = self.call(fmu, "fmi2DeSerializeFMUstate", c, data, ctypes.c_size_t(len(data)),
                            ctypes.byref(state))
-        if damage != "none" and status <= WARNING:
+        if damage != "none" and status <= WARNING and fmu.native:
             self.violate(fmu, "fmi2DeSerializeFMUstate", f"restored {damage} bytes")
         if damage == "none" and status > WARNING:
             self.violate(fmu, "fmi2DeSerializeFMUstate", "refused bytes it wrote itself")
         if status <= WARNING:
+            got = {"ptr": state.value, "initialized": initialized,
+                   "damaged": damage if damage != "none" else False}
             if into:
-                target["initialized"] = initialized
+                target.update(got)
             else:
-                fmu.states.append({"ptr": state.value, "initialized": initialized})
+                fmu.states.append(got)
 
     def initialize(self, fmu: Fmu, inst: dict) -> None:
         """The usual start: set-up, initialization mode in and out, the default parameters."""
@@ -385,10 +407,12 @@ class Program:
                 self.free_instance(fmu, inst)
 
 
-def main(plant: str, controller: str, seed: int, programs: int) -> int:
+def main(plant: str, controller: str, seed: int, programs: int, kind: str = "native") -> int:
     faulthandler.enable()
     messages: list = []
-    fmus = [Fmu(Path(plant), "plant", messages), Fmu(Path(controller), "controller", messages)]
+    native = {"native": True, "pythonfmu": False}[kind]
+    fmus = [Fmu(Path(plant), "plant", messages, native),
+            Fmu(Path(controller), "controller", messages, native)]
     calls: Counter = Counter()
     violations: list[str] = []
     for k in range(programs):
@@ -413,4 +437,5 @@ def main(plant: str, controller: str, seed: int, programs: int) -> int:
 
 if __name__ == "__main__":
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    sys.exit(main(sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])))
+    sys.exit(main(sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4]),
+                  *sys.argv[5:6]))
