@@ -407,6 +407,31 @@ class Program:
                 self.free_instance(fmu, inst)
 
 
+def run_programs(plant, controller, seed: int, programs: int, kind: str = "native",
+                 env: dict | None = None, timeout: float = 900.0) -> dict:
+    """This script in a process of its own (so that a crash is a failure, not the end of
+    the caller): the calls made, ``{"<function> <status>": count}``.
+
+    Raises AssertionError, with the process's last output, if it crashed, hung or found
+    a violation of the rules."""
+    import subprocess
+    try:
+        proc = subprocess.run([sys.executable, __file__, str(plant), str(controller),
+                               str(seed), str(programs), kind], capture_output=True,
+                              text=True, timeout=timeout, env=env)
+    except subprocess.TimeoutExpired as exc:
+        raise AssertionError(f"no end after {timeout:g} s:\n"
+                             f"{(exc.stderr or b'')[-4000:]}") from None
+    lines = proc.stdout.strip().splitlines()
+    if not lines or not lines[-1].startswith("{"):
+        raise AssertionError(f"the host ended with {proc.returncode} before the end:\n"
+                             f"{proc.stderr[-6000:]}")
+    out = json.loads(lines[-1])
+    assert not out["violations"], "\n".join(out["violations"][:20])
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return out["calls"]
+
+
 def main(plant: str, controller: str, seed: int, programs: int, kind: str = "native") -> int:
     faulthandler.enable()
     messages: list = []

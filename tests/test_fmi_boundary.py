@@ -391,28 +391,17 @@ def test_every_call_returns_a_status_and_the_process_survives(request, role, kin
 
 
 
-#: tests/call_sequences.py: random programs of FMI calls in any order.
-CALL_SEQUENCES = os.path.join(os.path.dirname(os.path.abspath(__file__)), "call_sequences.py")
-
-
 def test_any_sequence_of_fmi_calls_is_answered_by_the_pythonfmu_fmus(built_fmus):
     """400 random programs of FMI calls in any order on two instances of each pythonfmu
     FMU in one process, with what pythonfmu 0.7.0's runtime can be given (see that
     script; the native FMUs get more, under the sanitizers, in test_native_fmus.py):
     no crash, no hang, every status an fmi2Status, no step of an instance that is not
     initialized or of a bad step size, and no state from changed or foreign bytes set."""
+    from call_sequences import run_programs
+
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", PYTHONWARNINGS="ignore")
-    proc = subprocess.run([sys.executable, CALL_SEQUENCES, str(built_fmus["plant"]),
-                           str(built_fmus["controller"]), "2015", "400", "pythonfmu"],
-                          capture_output=True, text=True, timeout=PROCESS_TIMEOUT, env=env)
-    lines = proc.stdout.strip().splitlines()
-    if not lines or not lines[-1].startswith("{"):
-        pytest.fail(f"the host ended with {proc.returncode} before the end:\n"
-                    f"{proc.stderr[-6000:]}")
-    out = json.loads(lines[-1])
-    assert not out["violations"], "\n".join(out["violations"][:20])
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    calls = out["calls"]
+    calls = run_programs(built_fmus["plant"], built_fmus["controller"], 2015, 400,
+                         "pythonfmu", env, PROCESS_TIMEOUT)
     # Not vacuous: steps taken and refused (fmi2Discard), states set and refused
     # (fmi2Fatal: the damaged ones among them), states restored from bytes.
     for name, refused in (("fmi2DoStep", FMI_DISCARD), ("fmi2SetFMUstate", FMI_FATAL)):

@@ -35,12 +35,12 @@ from quad_fmu.names import STATE_NAMES  # noqa: E402
 from quad_fmu.scenarios import FAULTS, SCENARIOS, scenario, with_fault, with_variant  # noqa
 
 from binaries import read_macho, read_pe  # noqa: E402
+from call_sequences import run_programs  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
 HOST = Path(__file__).resolve().parent / "native" / "host.c"
 FLIGHTS = Path(__file__).resolve().parent / "native" / "sanitized_flights.py"
-CALLS = Path(__file__).resolve().parent / "call_sequences.py"
 
 
 def _variables(fmu):
@@ -795,17 +795,8 @@ def test_any_sequence_of_fmi_calls_is_answered_under_the_sanitizers(sanitized):
     that script hold call by call (an uninitialized instance does not step, the other
     FMU's state and changed bytes are refused)."""
     _, fmus, env = sanitized
-    proc = subprocess.run([sys.executable, str(CALLS), str(fmus["plant"]),
-                           str(fmus["controller"]), str(CALL_SEED), str(CALL_PROGRAMS)],
-                          capture_output=True, text=True, timeout=900, env=env)
-    lines = proc.stdout.strip().splitlines()
-    if not lines or not lines[-1].startswith("{"):
-        pytest.fail(f"the host ended with {proc.returncode} before the end:\n"
-                    f"{proc.stderr[-6000:]}")
-    out = json.loads(lines[-1])
-    assert not out["violations"], "\n".join(out["violations"][:20])
-    assert proc.returncode == 0, proc.stderr[-4000:]
-    calls = out["calls"]
+    calls = run_programs(fmus["plant"], fmus["controller"], CALL_SEED, CALL_PROGRAMS,
+                         "native", env)
     # Not vacuous: steps taken and refused, states restored from memory and from bytes,
     # and refusals of the other FMU's states and of changed bytes among the calls.
     for name in ("fmi2DoStep", "fmi2SetFMUstate", "fmi2DeSerializeFMUstate",
