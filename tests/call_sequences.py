@@ -48,6 +48,7 @@ import json
 import math
 import os
 import random
+import shutil
 import sys
 import zipfile
 from collections import Counter
@@ -68,7 +69,6 @@ STEP_SIZES = (0.01, 0.01, 0.01, 0.005, 0.02, 0.0, -0.0, -0.01, math.nan, math.in
 CATEGORIES = (b"logStatusWarning", b"logStatusDiscard", b"logStatusError", b"logStatusFatal",
               b"logAll", b"logEvents", b"", None)
 
-Component = ctypes.c_void_p
 LOGGER = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int,
                           ctypes.c_char_p, ctypes.c_char_p)
 
@@ -80,11 +80,12 @@ class Callbacks(ctypes.Structure):
 
 
 class Fmu:
-    """One native FMU: its library, variables, live instances and live states."""
+    """One FMU, extracted into ``folder``: its library, variables, live instances and
+    live states."""
 
-    def __init__(self, path: Path, role: str, messages: list, native: bool = True) -> None:
+    def __init__(self, path: Path, role: str, messages: list, folder: Path,
+                 native: bool = True) -> None:
         self.role, self.native = role, native
-        folder = Path(mkdtemp(prefix=f"calls-{role}-"))
         with zipfile.ZipFile(path) as zf:
             zf.extractall(folder)
         md = read_model_description(str(path))
@@ -436,8 +437,9 @@ def main(plant: str, controller: str, seed: int, programs: int, kind: str = "nat
     faulthandler.enable()
     messages: list = []
     native = {"native": True, "pythonfmu": False}[kind]
-    fmus = [Fmu(Path(plant), "plant", messages, native),
-            Fmu(Path(controller), "controller", messages, native)]
+    folder = Path(mkdtemp(prefix="call-sequences-"))
+    fmus = [Fmu(Path(plant), "plant", messages, folder / "plant", native),
+            Fmu(Path(controller), "controller", messages, folder / "controller", native)]
     calls: Counter = Counter()
     violations: list[str] = []
     for k in range(programs):
@@ -457,6 +459,7 @@ def main(plant: str, controller: str, seed: int, programs: int, kind: str = "nat
         violations += [f"program {k} (seed {seed}): {v}" for v in program.violations]
         del messages[:]
     print(json.dumps({"calls": dict(sorted(calls.items())), "violations": violations}))
+    shutil.rmtree(folder, ignore_errors=True)     # the libraries stay loaded
     return 1 if violations else 0
 
 
