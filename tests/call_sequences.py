@@ -191,6 +191,14 @@ class Program:
             return rng.choice(SPECIAL_INTEGERS)
         return rng.choice((0, 1, 1, 2, -1))
 
+    def pick_state(self, fmu: Fmu, other: Fmu, p_own: float):
+        """(own, state): one of this FMU's states with probability p_own, else one of the
+        other FMU's (native FMUs only: pythonfmu's runtime takes any pointer for its own
+        object); state is None where the pool is empty."""
+        own = bool(fmu.states) and (self.rng.random() < p_own or not fmu.native)
+        pool = fmu.states if own else other.states if fmu.native else []
+        return own, (self.rng.choice(pool) if pool else None)
+
     # -- one random call --------------------------------------------------------------------
 
     def step(self) -> None:
@@ -259,11 +267,9 @@ class Program:
                 else:                       # the same state, possibly moved
                     next(s for s in fmu.states if s["ptr"] == before).update(got)
         elif r < 0.70:
-            own = fmu.states and (rng.random() < 0.8 or not fmu.native)
-            pool = fmu.states if own else other.states if fmu.native else []
-            if not pool:
+            own, state = self.pick_state(fmu, other, 0.8)
+            if state is None:
                 return
-            state = rng.choice(pool)
             status = self.call(fmu, "fmi2SetFMUstate", c, V(state["ptr"]))
             if not own and status <= WARNING:
                 self.violate(fmu, "fmi2SetFMUstate", "set the other FMU's state")
@@ -273,12 +279,11 @@ class Program:
             if own and status <= WARNING:
                 inst["initialized"] = state["initialized"]
         elif r < 0.74:
-            own = fmu.states and (rng.random() < 0.8 or not fmu.native)
-            pool = fmu.states if own else other.states if fmu.native else []
-            if not pool:
+            own, state = self.pick_state(fmu, other, 0.8)
+            if state is None:
                 self.call(fmu, "fmi2FreeFMUstate", c, ctypes.byref(V()))
                 return
-            state = rng.choice(pool)
+            pool = fmu.states if own else other.states
             ptr = V(state["ptr"])
             status = self.call(fmu, "fmi2FreeFMUstate", c, ctypes.byref(ptr))
             if own and status <= WARNING:
@@ -323,11 +328,9 @@ class Program:
 
     def serialize(self, fmu: Fmu, other: Fmu, c) -> None:
         rng = self.rng
-        own = fmu.states and (rng.random() < 0.85 or not fmu.native)
-        pool = fmu.states if own else other.states if fmu.native else []
-        if not pool:
+        own, state = self.pick_state(fmu, other, 0.85)
+        if state is None:
             return
-        state = rng.choice(pool)
         size = ctypes.c_size_t()
         status = self.call(fmu, "fmi2SerializedFMUstateSize", c, ctypes.c_void_p(state["ptr"]),
                            ctypes.byref(size))

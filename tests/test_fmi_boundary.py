@@ -390,7 +390,6 @@ def test_every_call_returns_a_status_and_the_process_survives(request, role, kin
         assert out["discard"] == 0 and out["fatal"] == 0 and out["error"] > 0, out
 
 
-
 def test_any_sequence_of_fmi_calls_is_answered_by_the_pythonfmu_fmus(built_fmus):
     """400 random programs of FMI calls in any order on two instances of each pythonfmu
     FMU in one process, with what pythonfmu 0.7.0's runtime can be given (see that
@@ -408,6 +407,7 @@ def test_any_sequence_of_fmi_calls_is_answered_by_the_pythonfmu_fmus(built_fmus)
         assert calls.get(f"{name} 0", 0) >= 50, (name, calls)
         assert calls.get(f"{name} {refused}", 0) >= 20, (name, calls)
     assert calls.get("fmi2DeSerializeFMUstate 0", 0) >= 50, calls
+
 
 def test_nan_force_is_one_error_naming_the_plant_the_input_and_the_time(either_fmus, tmp_path):
     """A force that turns NaN at 0.3 s reaches the plant's Fx_ext: the master stops
