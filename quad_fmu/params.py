@@ -1,4 +1,5 @@
-"""Vehicle parameters of the quadrotor and its two presets (docs/model-and-algorithm.md)."""
+"""Vehicle parameters of the quadrotor and its presets, with their sources
+(docs/model-and-algorithm.md, "Vehicle presets")."""
 from __future__ import annotations
 
 import math
@@ -123,7 +124,77 @@ LUUKKONEN2011 = VehicleParams(
     b=2.98e-6, l=0.225, d=1.14e-7, m=0.468, g=9.81, Ix=4.856e-3, Iy=4.856e-3, Iz=8.801e-3
 )
 
-PRESETS: dict[str, VehicleParams] = {"vcca2015": VCCA2015, "luukkonen2011": LUUKKONEN2011}
+#: Bitcraze Crazyflie 2.x: RotorPy's ``crazyflie_params`` (mass and inertia after
+#: Förster, "System identification of the Crazyflie 2.0 nano quadrocopter", ETH
+#: Zurich, 2015; lift from 14.5 g at 2500 rad/s).
+CRAZYFLIE2 = VehicleParams(b=2.3e-8, l=0.043, d=7.8e-10, m=0.030, g=9.81,
+                           Ix=1.43e-5, Iy=1.43e-5, Iz=2.89e-5, w_max=2500.0)
+
+#: AscTec Hummingbird: RotorPy's ``hummingbird_params``.
+HUMMINGBIRD = VehicleParams(b=5.57e-6, l=0.17, d=1.36e-7, m=0.5, g=9.81,
+                            Ix=3.65e-3, Iy=3.68e-3, Iz=7.03e-3, w_max=1500.0)
+
+PRESETS: dict[str, VehicleParams] = {"vcca2015": VCCA2015, "luukkonen2011": LUUKKONEN2011,
+                                     "crazyflie2": CRAZYFLIE2, "hummingbird": HUMMINGBIRD}
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A preset with what the paper's model does not hold: its motors, frame and sources.
+
+    Attributes
+    ----------
+    name : str
+    params : VehicleParams
+    tau_motor : float
+        Motor time constant [s] (first-order lag of each rotor speed).
+    real : bool
+        A real quadrotor: flown with rotor limits at its w_max and its motor lag
+        (the bench's cells and :func:`quad_fmu.scenarios.on_vehicle`). False for the
+        paper's vehicle, which keeps the paper's unconstrained case.
+    frame : {"+", "x"}
+        The rotor layout of the vehicle itself. The paper's model (eq. 4) is the +
+        layout: rotors on the body axes at distance l. An x vehicle is the same rigid
+        body with its body x axis turned 45 degrees onto a rotor arm: with Ix = Iy the
+        inertia tensor does not change under that turn (and the small Ix - Iy of a real
+        frame leaves a product of inertia (Iy - Ix) / 2 that the paper's model omits),
+        and l stays the centre-to-rotor distance. The torques u2, u3 are then about the
+        turned axes.
+    sources : str
+        Where each value comes from.
+    """
+
+    name: str
+    params: VehicleParams
+    tau_motor: float
+    real: bool
+    frame: str
+    sources: str
+
+
+VEHICLES: dict[str, Vehicle] = {v.name: v for v in (
+    Vehicle("vcca2015", VCCA2015, 0.0, False, "+",
+            "the paper's simulation (VCCA 2015, section 3): b, l, d, m, g, Ix, Iy, Iz. "
+            "No rotor limit or motor lag is given: w_max = 2 x hover is the project's "
+            "default (W_MAX_HOVER_RATIO), no lag. Its inertia (radius of gyration 1.4 m "
+            "at 50 g) is not a real vehicle's"),
+    Vehicle("luukkonen2011", LUUKKONEN2011, 0.02, True, "+",
+            "Luukkonen, 'Modelling and control of quadcopter', Aalto University, 2011: "
+            "b (k), l, d (b there), m, Ix, Iy, Iz. The report gives no rotor limit or motor "
+            "lag: w_max = 2 x hover (1241 rad/s) and tau_motor = 0.02 s are the project's "
+            "assumptions for a 0.5 kg quadrotor's brushless motors"),
+    Vehicle("crazyflie2", CRAZYFLIE2, 0.072, True, "x",
+            "RotorPy (spencerfolk/rotorpy, rotorpy/vehicles/crazyflie_params.py): m, Ixx, "
+            "Iyy, Izz after Förster 2015; k_eta = b, k_m = d, arm 0.043 m, "
+            "rotor_speed_max 2500 rad/s, tau_m 0.072 s"),
+    Vehicle("hummingbird", HUMMINGBIRD, 0.005, True, "x",
+            "RotorPy (spencerfolk/rotorpy, rotorpy/vehicles/hummingbird_params.py): the AscTec "
+            "Hummingbird's m, Ixx, Iyy, Izz, k_eta = b, k_m = d, arm 0.17 m, "
+            "rotor_speed_max 1500 rad/s, tau_m 0.005 s (RotorPy places its rotors at 45 "
+            "degrees: flown here as the + model with the body axes turned; the product "
+            "of inertia this leaves is 1.5e-5 kg m^2, 0.4 % of Ixx)"),
+)}
+assert set(VEHICLES) == set(PRESETS)
 
 #: Units of the parameters, in FMI unit syntax.
 PARAMETER_UNITS: dict[str, str] = {
@@ -144,10 +215,16 @@ PARAMETER_DESCRIPTIONS: dict[str, str] = {
 
 
 def preset(name: str) -> VehicleParams:
-    """The preset of that name (``vcca2015`` or ``luukkonen2011``)."""
+    """The preset of that name (a key of :data:`PRESETS`)."""
     try:
         return PRESETS[name]
     except KeyError:
         raise ParameterError(
             f"unknown preset {name!r}; known: {', '.join(PRESETS)}"
         ) from None
+
+
+def vehicle(name: str) -> Vehicle:
+    """The :class:`Vehicle` of that preset name; ParameterError listing the names."""
+    preset(name)
+    return VEHICLES[name]
