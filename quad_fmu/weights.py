@@ -39,8 +39,26 @@ D(s) = (s^2 + 2 zeta w s + w^2)(s^2 + 2 zeta n w s + (n w)^2): an outer
 
 The weights found for normalized inputs are mapped back to the vehicle with
 R_phys = G R_norm G (Q is unchanged, the states are the same): the same poles
-on any vehicle. With r_norm = (m^2, Ix^2, Iy^2, Iz^2) (the default) R_phys = I,
-the paper's R, and only Q changes.
+at hover on any vehicle, whatever r_norm is.
+
+Away from hover the chains couple (a tilted thrust accelerates x and y, a tilt
+changes the vertical acceleration), and then the input weights of the chains
+against each other decide how the optimum trades one chain for another. In
+normalized inputs the model is the same for every vehicle (the inertia ratios
+of the gyroscopic terms aside, which act only on products of rates and are
+bounded by 1 in size for any rigid body), so with r_norm the same constants for
+every vehicle the whole normalized LQR problem, at hover and away from it, is
+the same on every vehicle: so are its poles. The default is
+
+    r_norm = (1, l_tilt^2, l_tilt^2, l_yaw^2)     (a1 [m/s^2], a2, a3, a4 [rad/s^2]),
+
+l_tilt = 2 m and l_yaw = 0.4 m (``tilt_length``, ``yaw_length``): the lengths
+that convert an angular acceleration into the thrust's unit, the values with
+which the targets were chosen on the vcca2015 bench. Normalizing by the
+vehicle's own m^2 and I^2 instead (R_phys = I) weights the chains against each
+other by (I/m)^2, which differs by four orders of magnitude between vehicles,
+and moves the slowest pole from -1.8 to -0.15 rad/s at 5 degrees of tilt on a
+Crazyflie (docs section 12).
 """
 from __future__ import annotations
 
@@ -56,7 +74,26 @@ from .params import VehicleParams
 #: Target closed-loop poles of the tuned weight set (chosen on the vcca2015 bench,
 #: see docs section 12): frequencies [rad/s] and damping ratios per chain.
 TUNED_TARGETS = {"w_xy": 2.4, "zeta_xy": 0.75, "attitude_ratio": 1.6,
-                 "w_z": 7.0, "zeta_z": 0.75, "w_psi": 5.2, "zeta_psi": 0.75}
+                 "w_z": 7.0, "zeta_z": 0.75, "w_psi": 5.2, "zeta_psi": 0.75,
+                 "tilt_length": 2.0, "yaw_length": 0.4}
+#: Units of the design parameters (the controller FMU's parameters of the same names).
+TUNED_TARGET_UNITS = {"w_xy": "rad/s", "zeta_xy": "1", "attitude_ratio": "1",
+                      "w_z": "rad/s", "zeta_z": "1", "w_psi": "rad/s", "zeta_psi": "1",
+                      "tilt_length": "m", "yaw_length": "m"}
+#: One line on each design parameter.
+TUNED_TARGET_DESCRIPTIONS = {
+    "w_xy": "tuned weights: frequency of the x and y chains' outer (position) pole pair",
+    "zeta_xy": "tuned weights: damping of the x and y chains' two pole pairs (> 1/sqrt(2))",
+    "attitude_ratio": "tuned weights: the roll/pitch pole pair at this multiple of w_xy",
+    "w_z": "tuned weights: frequency of the altitude pole pair",
+    "zeta_z": "tuned weights: damping of the altitude pole pair (> 1/sqrt(2))",
+    "w_psi": "tuned weights: frequency of the yaw pole pair",
+    "zeta_psi": "tuned weights: damping of the yaw pole pair (> 1/sqrt(2))",
+    "tilt_length": "tuned weights: roll and pitch input weight relative to thrust, "
+                   "r_norm = tilt_length^2 (normalized inputs)",
+    "yaw_length": "tuned weights: yaw input weight relative to thrust, "
+                  "r_norm = yaw_length^2 (normalized inputs)",
+}
 
 
 def pair(w: float, zeta: float) -> np.ndarray:
@@ -109,64 +146,78 @@ class TunedWeights:
     poles: dict
 
 
-def tuned_weights(params: VehicleParams, *, w_xy: float | None = None,
-                  zeta_xy: float | None = None,
-                  attitude_ratio: float | None = None,
-                  w_z: float | None = None, zeta_z: float | None = None,
-                  w_psi: float | None = None,
-                  zeta_psi: float | None = None,
-                  r_norm=None) -> TunedWeights:
+def tuned_weights(params: VehicleParams, *, r_norm=None, **targets: float) -> TunedWeights:
     """Diagonal Q and R that place the hover closed-loop poles of BL1 (module docstring).
 
     Parameters
     ----------
     params : VehicleParams
         The controller's vehicle (m, Ix, Iy, Iz, g are used).
-    w_xy, zeta_xy : float, optional
-        (Every target defaults to :data:`TUNED_TARGETS`.) Outer pair of the x and y chains: s^2 + 2 zeta w s + w^2 [rad/s].
-    attitude_ratio : float
-        The roll/pitch pair of those chains is at attitude_ratio * w_xy, same damping.
-    w_z, zeta_z, w_psi, zeta_psi : float
-        The altitude and yaw pairs.
     r_norm : (4,) array, optional
-        Input weights in normalized inputs a = G u; (m^2, Ix^2, Iy^2, Iz^2) if None,
-        which makes R_phys = G R_norm G = I.
+        Input weights in normalized inputs a = G u; (1, tilt_length^2,
+        tilt_length^2, yaw_length^2) if None (module docstring).
+    **targets : float
+        Design parameters of :data:`TUNED_TARGETS` (each defaults to its value there):
+        ``w_xy``, ``zeta_xy`` the outer pair of the x and y chains, s^2 + 2 zeta w s + w^2
+        [rad/s]; ``attitude_ratio`` the roll/pitch pair of those chains at
+        attitude_ratio * w_xy, same damping; ``w_z``, ``zeta_z``, ``w_psi``,
+        ``zeta_psi`` the altitude and yaw pairs; ``tilt_length``, ``yaw_length`` [m]
+        the input weights' lengths.
 
     Returns
     -------
     TunedWeights
         q (12,), r (4,) diagonals (R_phys = G R_norm G) and the target poles by chain.
 
+    Raises
+    ------
+    ParameterError
+        Naming the design parameter: unknown, not positive and finite, or a damping
+        that no positive diagonal Q reaches (zeta <= 1/sqrt(2)).
+
     Examples
     --------
     >>> from quad_fmu.params import VCCA2015
     >>> w = tuned_weights(VCCA2015)
-    >>> round(float(w.q[4]), 3)                 # q_z = m^2 w_z^4
-    6.003
+    >>> round(float(w.q[4]), 1)                 # q_z = r_z w_z^4 = 7^4
+    2401.0
     """
-    t = TUNED_TARGETS
-    w_xy = t["w_xy"] if w_xy is None else w_xy
-    zeta_xy = t["zeta_xy"] if zeta_xy is None else zeta_xy
-    attitude_ratio = t["attitude_ratio"] if attitude_ratio is None else attitude_ratio
-    w_z = t["w_z"] if w_z is None else w_z
-    zeta_z = t["zeta_z"] if zeta_z is None else zeta_z
-    w_psi = t["w_psi"] if w_psi is None else w_psi
-    zeta_psi = t["zeta_psi"] if zeta_psi is None else zeta_psi
-    for name, v in (("w_xy", w_xy), ("w_z", w_z), ("w_psi", w_psi),
-                    ("attitude_ratio", attitude_ratio)):
+    unknown = set(targets) - set(TUNED_TARGETS)
+    if unknown:
+        raise ParameterError(f"unknown tuning parameter(s) {sorted(unknown)}; "
+                             f"known: {', '.join(TUNED_TARGETS)}")
+    t = {**TUNED_TARGETS, **{k: v for k, v in targets.items() if v is not None}}
+    for name, v in t.items():
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{name} must be a number, got {v!r}") from None
         if not (math.isfinite(v) and v > 0):
             raise ParameterError(f"{name} must be positive and finite, got {v!r}")
+        t[name] = v
     G = np.array((1.0 / params.m, 1.0 / params.Ix, 1.0 / params.Iy, 1.0 / params.Iz))
-    rn = np.square(1.0 / G) if r_norm is None else np.asarray(r_norm, dtype=float)
+    if r_norm is None:
+        rn = np.array((1.0, t["tilt_length"] ** 2, t["tilt_length"] ** 2,
+                       t["yaw_length"] ** 2))
+    else:
+        rn = np.asarray(r_norm, dtype=float)
     g = params.g
-    D_z, D_psi = pair(w_z, zeta_z), pair(w_psi, zeta_psi)
-    D_xy = np.convolve(pair(w_xy, zeta_xy), pair(attitude_ratio * w_xy, zeta_xy))
+    D_z, D_psi = pair(t["w_z"], t["zeta_z"]), pair(t["w_psi"], t["zeta_psi"])
+    D_xy = np.convolve(pair(t["w_xy"], t["zeta_xy"]),
+                       pair(t["attitude_ratio"] * t["w_xy"], t["zeta_xy"]))
     q = np.zeros(N_STATES)
     # Chains: states from the output down; gains c_k from the last integrator.
-    q[[S.x, S.x_dot, S.theta, S.theta_dot]] = chain_weights(D_xy, rn[2], (g, g, 1.0, 1.0))
-    q[[S.y, S.y_dot, S.phi, S.phi_dot]] = chain_weights(D_xy, rn[1], (g, g, 1.0, 1.0))
-    q[[S.z, S.z_dot]] = chain_weights(D_z, rn[0])
-    q[[S.psi, S.psi_dot]] = chain_weights(D_psi, rn[3])
+    for states, D, r, gains, zeta in (
+            ((S.x, S.x_dot, S.theta, S.theta_dot), D_xy, rn[2], (g, g, 1.0, 1.0), "zeta_xy"),
+            ((S.y, S.y_dot, S.phi, S.phi_dot), D_xy, rn[1], (g, g, 1.0, 1.0), "zeta_xy"),
+            ((S.z, S.z_dot), D_z, rn[0], None, "zeta_z"),
+            ((S.psi, S.psi_dot), D_psi, rn[3], None, "zeta_psi")):
+        try:
+            q[list(states)] = chain_weights(D, r, gains)
+        except ParameterError:
+            raise ParameterError(f"{zeta} = {t[zeta]!r} is too low: these poles need a "
+                                 f"non-positive weight; the damping must exceed "
+                                 f"1/sqrt(2)") from None
     r = G * rn * G                                   # R_phys = G R_norm G
     poles = {name: np.sort_complex(np.roots(D)) for name, D in
              (("x", D_xy), ("y", D_xy), ("z", D_z), ("psi", D_psi))}
