@@ -46,8 +46,8 @@ from scipy.linalg.lapack import dgecon, dgetrf, dgetrs
 
 from .checks import all_finite, finite_vector, weight_matrix
 from .dynamics import hover_input
-from .rotor_map import (clipped_rotor_speeds, desaturate, rotor_speeds_from_u, rotor_squares_map,
-                        u_from_rotor_speeds)
+from .rotor_map import (clipped_rotor_speeds, desaturate, mixer, rotor_speeds_from_u,
+                        rotor_squares_map, u_from_rotor_speeds)
 from .errors import InputError, ParameterError
 from .governor import (GOVERNOR_POINTS_MAX, closed_loop_transition, largest_fraction,
                        predict_rotor_squares)
@@ -217,6 +217,16 @@ class RecedingHorizonController:
         The control applied over [t_k, t_(k+1)) is the previous output (True, the
         jacobi master: the paper's Fig. 2) or the one computed at t_k (False,
         gauss-seidel). Used by the observer's prediction only.
+    tau_motor : float
+        With rotor limits and the observer: the controller's model of the motors'
+        time constant [s] (default 0: the rotors follow the command at once). The
+        plant's motors (:class:`~quad_fmu.plant.Actuator`) lag the commanded rotor
+        speeds, dw/dt = (w_cmd - w) / tau; the controller runs the same model on the
+        speeds it commands (w_hat), and the observer's prediction applies the mean
+        over the period of what the lagged rotors produce instead of the command.
+        Without it the observer takes the lag for a disturbance, and with a slow
+        motor (72 ms on a Crazyflie) its estimate feeds the lag back and loses the
+        vehicle.
     thrust_floor : float
         Fraction of m g (default 0): the model is linearized at
         u_v = (max(u1_v, thrust_floor m g), u2_v, u3_v, u4_v). A clipped zero
@@ -256,6 +266,7 @@ class RecedingHorizonController:
     observer_gain: float = 0.0
     integral_gain: float = 0.0
     computation_delay: bool = True
+    tau_motor: float = 0.0
     thrust_floor: float = 0.0
     limiter: bool = False
     governor: bool = False
@@ -298,6 +309,8 @@ class RecedingHorizonController:
             raise ParameterError(f"observer_gain must be in [0, 1], got {self.observer_gain!r}")
         if not (np.isfinite(self.integral_gain) and self.integral_gain >= 0.0):
             raise ParameterError(f"integral_gain must be >= 0, got {self.integral_gain!r}")
+        if not (np.isfinite(self.tau_motor) and self.tau_motor >= 0.0):
+            raise ParameterError(f"tau_motor must be finite and >= 0, got {self.tau_motor!r}")
         if not 0.0 <= self.thrust_floor <= 1.0:
             raise ParameterError(f"thrust_floor must be in [0, 1], got {self.thrust_floor!r}")
         points = self.governor_points
@@ -310,6 +323,7 @@ class RecedingHorizonController:
         self._differentiator = ReferenceDifferentiator(self.delta, self.step_threshold)
         self._shaper = StepShaper(self.delta, self.step_rates, self.step_threshold)
         self._M_inv = rotor_squares_map(self.params)
+        self._M = mixer(self.params)
         self._top = np.square(self._w_max) * np.ones(N_INPUTS)
         self.reset()
 
@@ -326,6 +340,7 @@ class RecedingHorizonController:
         self.xi = np.zeros(N_OUTPUTS)            # integral-action state
         self.r_c = None                          # the governor's reference
         self.kappa = 1.0                         # the governor's last fraction
+        self.w_hat = self._last.w.copy()         # the motors' speeds (tau_motor)
 
     @property
     def governs(self) -> bool:
@@ -399,7 +414,8 @@ class RecedingHorizonController:
                               self.xi.copy(), None if self.r_c is None else self.r_c.copy(),
                               self.kappa,
                               None if self._measured is None else self._measured.copy(),
-                              self._shaper.get_state())}
+                              self._shaper.get_state()),
+                "motors": self.w_hat.copy()}
 
     def set_state(self, state: dict) -> None:
         """Restore a state returned by :meth:`get_state`."""
@@ -416,6 +432,8 @@ class RecedingHorizonController:
             self.kappa = kappa
             self._measured = None if measured is None else measured.copy()
             self._shaper.set_state(shaper)
+        if "motors" in state:
+            self.w_hat = state["motors"].copy()
 
     def step(self, x: np.ndarray, y_ref: np.ndarray, y_ref_rate: np.ndarray | None = None,
              y_ref_accel: np.ndarray | None = None) -> ControlStep:
@@ -565,11 +583,34 @@ class RecedingHorizonController:
             d.saturated += 1
         if self.observer_gain > 0.0:
             # x_hat_(k+1): this model over delta with the control the plant gets.
-            u_applied = u_prev if self.computation_delay else step.u
+            applied = self._last if self.computation_delay else step
+            u_applied = self._lagged_input(applied.w) if self.lags else applied.u
             fx = A.dot(x) + B.dot(u_applied) + e
             self._prediction = x + self.delta * fx + (0.5 * self.delta ** 2) * A.dot(fx)
         self._last = step
         return step
+
+    @property
+    def lags(self) -> bool:
+        """True if the observer's prediction runs the motor model (tau_motor > 0,
+        rotor limits on: the plant's motors lag only with rotor limits)."""
+        return bool(self.tau_motor > 0.0 and self.rotor_limits)
+
+    def _lagged_input(self, w_cmd: np.ndarray) -> np.ndarray:
+        """The mean over one period of the input that rotors lagging toward w_cmd
+        from w_hat produce, and w_hat moved to the period's end.
+
+        With w(s) = w_cmd + D exp(-s / tau), D = w_hat - w_cmd, the mean of w^2 over
+        [0, delta] is w_cmd^2 + 2 w_cmd D c1 + D^2 c2, c1 = tau (1 - a) / delta,
+        c2 = tau (1 - a^2) / (2 delta), a = exp(-delta / tau).
+        """
+        a = np.exp(-self.delta / self.tau_motor)
+        c1 = self.tau_motor * (1.0 - a) / self.delta
+        c2 = self.tau_motor * (1.0 - a * a) / (2.0 * self.delta)
+        D = self.w_hat - w_cmd
+        mean_square = w_cmd * w_cmd + 2.0 * c1 * w_cmd * D + c2 * D * D
+        self.w_hat = w_cmd + a * D
+        return self._M.dot(mean_square)
 
     def _solve_riccati(self, A: np.ndarray, B: np.ndarray):
         """The stabilizing Riccati solution for (A, B), its residual recorded; None (a
@@ -611,5 +652,7 @@ class RecedingHorizonController:
         return ControlStep(u, w, Status.SATURATED if saturated else Status.OK)
 
     def _hold(self, status: Status) -> ControlStep:
+        if self.lags:                   # the motors move on over the held period
+            self._lagged_input(self._last.w)
         self._last = ControlStep(self._last.u, self._last.w, status)
         return self._last
