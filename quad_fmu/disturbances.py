@@ -36,6 +36,28 @@ class ConstantWind:
 
 
 @dataclass(frozen=True)
+class ScaledForce:
+    """Another force times ``scale``: a scenario's wind on a vehicle of another mass
+    (:func:`quad_fmu.scenarios.on_vehicle` keeps the acceleration it gives)."""
+
+    force: Callable[[float], np.ndarray]
+    scale: float
+
+    def __call__(self, t: float) -> np.ndarray:
+        return self.scale * self.force(t)
+
+
+@dataclass(frozen=True)
+class SumForce:
+    """The sum of several forces (a constant wind with turbulence on top)."""
+
+    forces: tuple
+
+    def __call__(self, t: float) -> np.ndarray:
+        return sum((f(t) for f in self.forces), np.zeros(3))
+
+
+@dataclass(frozen=True)
 class GustPulse:
     """A force pulse (Fx, Fy, Fz) [N] from ``start`` to ``end`` [s], with cosine
     ramps of ``ramp`` seconds at both ends."""

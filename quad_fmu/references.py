@@ -185,6 +185,25 @@ def _yaw180_derivatives(t: float):
     return _YAW180_GAINS * d1, _YAW180_GAINS * d2
 
 
+_FAST_CIRCLE = {"radius": 2.0, "period": 8.0}
+_FAST_CIRCLE_ALTITUDE = 1.5     # [m]
+
+
+def _fast_circle(t: float) -> np.ndarray:
+    c = _circle(t, **_FAST_CIRCLE)
+    c[2] = _FAST_CIRCLE_ALTITUDE
+    return c
+
+
+def _fast_circle_derivatives(t: float):
+    return _circle_derivatives(t, **_FAST_CIRCLE)
+
+
+#: Every output steps at once, far: x and y 3 m, z 2 m, psi 1.5 rad at 1 s.
+BIG_STEPS = (Step(1.0, "x", 3.0), Step(1.0, "y", 3.0), Step(1.0, "z", 2.0),
+             Step(1.0, "psi", 1.5))
+
+
 REFERENCES: dict[str, Reference] = {
     r.name: r for r in (
         steps_reference("steps", "reconstruction of the paper's Fig. 3: x 1 m at 1 s, "
@@ -192,6 +211,10 @@ REFERENCES: dict[str, Reference] = {
         steps_reference("hover", "climb to 1 m at 1 s and hold", (Step(1.0, "z", 1.0),)),
         Reference("circle", "circle of radius 1 m at 1 m altitude, 20 s per turn", _circle,
                   derivatives=_circle_derivatives),
+        Reference("fast-circle", "circle of radius 2 m at 1.5 m altitude, 8 s per turn "
+                  "(1.57 m/s, 1.23 m/s^2)", _fast_circle, derivatives=_fast_circle_derivatives),
+        steps_reference("big-steps", "x and y 3 m, z 2 m and psi 1.5 rad, all at 1 s",
+                        BIG_STEPS),
         Reference("helix", "the circle, climbing at 0.05 m/s", _helix,
                   derivatives=_helix_derivatives),
         Reference("figure8", "figure-eight 2 m by 1 m at 1 m altitude, 20 s per loop",

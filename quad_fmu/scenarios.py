@@ -14,11 +14,12 @@ from typing import Callable
 import numpy as np
 
 from .controller import RecedingHorizonController
-from .disturbances import ConstantWind, GustPulse, SensorModel, Turbulence, no_force
+from .disturbances import (ConstantWind, GustPulse, ScaledForce, SensorModel, SumForce,
+                           Turbulence, no_force)
 from .errors import ParameterError, ScenarioError
 from .linear_models import MODELS
 from .names import N_INPUTS, N_OUTPUTS, N_STATES
-from .params import PRESETS, VehicleParams, preset
+from .params import PRESETS, VCCA2015, VehicleParams, preset, vehicle
 from .plant import DEFAULT_MAX_STEP, Actuator, Plant
 from .references import Reference, reference
 from .closed_loop import check_algorithm, check_timing
@@ -38,7 +39,8 @@ class Scenario:
         A reference trajectory, or the name of one in
         :data:`quad_fmu.references.REFERENCES`.
     preset : str
-        Vehicle of the plant (``vcca2015`` or ``luukkonen2011``).
+        Vehicle of the plant, a key of :data:`quad_fmu.params.PRESETS`
+        (:func:`on_vehicle` flies a scenario with another one).
     plant_changes : dict
         Vehicle parameters of the plant changed from its preset, e.g.
         ``{"m": 0.06}`` (the controller believes them too unless
@@ -186,7 +188,15 @@ class Scenario:
             feedforward=self.feedforward, observer_gain=self.observer_gain,
             integral_gain=self.integral_gain,
             computation_delay=self.algorithm == "jacobi", thrust_floor=self.thrust_floor,
+            tau_motor=self.controller_tau_motor,
             limiter=self.limiter, governor=self.governor, **self.step_rate_values)
+
+    @property
+    def controller_tau_motor(self) -> float:
+        """The motor time constant the controller believes [s]: its vehicle preset's
+        (:data:`quad_fmu.params.VEHICLES`), whatever the plant's motors do (the
+        ``motor-lag`` fault slows them down unannounced)."""
+        return vehicle(self.preset).tau_motor
 
     @property
     def step_rate_values(self) -> dict:
@@ -291,6 +301,20 @@ _X0_ROLL = (0.0,) * 6 + (_deg(60.0),) + (0.0,) * 5
 _X0_SPIN = (0.0,) * 11 + (5.0,)
 
 
+def per_mass(sc: Scenario, force: Callable[[float], np.ndarray]) -> Callable:
+    """A force given for the paper's vehicle, scaled to the mass of the scenario's plant:
+    the same acceleration on every vehicle."""
+    scale = sc.plant_params.m / VCCA2015.m
+    return force if scale == 1.0 else ScaledForce(force, scale)
+
+
+def _believed(sc: Scenario, **factors: float) -> dict:
+    """controller_changes: the controller believes these plant parameters times a factor."""
+    p = sc.plant_params
+    return {"controller_changes": {**sc.controller_changes,
+                                   **{k: f * getattr(p, k) for k, f in factors.items()}}}
+
+
 def _scaled_vehicle(scale: float):
     def changes(sc: Scenario) -> dict:
         p = sc.plant_params
@@ -314,17 +338,26 @@ FAULTS: dict[str, Fault] = {
         lambda sc: {"sensor": SensorModel((0.01, 0.02) * 3 + (0.005, 0.01) * 3, seed=1)}),
     "sensor-dropout": Fault("measurement frozen from 3 s to 3.5 s",
                             lambda sc: {"sensor": SensorModel(dropout=(3.0, 3.5))}),
-    "wind-constant": Fault("constant wind force (0.05, -0.03, 0) N from 2 s",
-                           lambda sc: {"force": ConstantWind((0.05, -0.03, 0.0), start=2.0)}),
-    "wind-gust": Fault("gust pulse (0.1, 0.05, 0) N from 5 s to 7 s",
-                       lambda sc: {"force": GustPulse()}),
+    "wind-constant": Fault("constant wind force (1, -0.6, 0) N per kg of the vehicle "
+                           "((0.05, -0.03, 0) N on vcca2015) from 2 s",
+                           lambda sc: {"force": per_mass(sc, ConstantWind((0.05, -0.03, 0.0),
+                                                                          start=2.0))}),
+    "wind-gust": Fault("gust pulse (2, 1, 0) N per kg ((0.1, 0.05, 0) N on vcca2015) from 5 s "
+                       "to 7 s", lambda sc: {"force": per_mass(sc, GustPulse())}),
     "wind-turbulence": Fault(
-        "seeded turbulent force, sigma (0.03, 0.03, 0.01) N, tau 0.5 s",
-        lambda sc: {"force": Turbulence(seed=2, delta=sc.delta)}),
+        "seeded turbulent force, sigma (0.6, 0.6, 0.2) N per kg ((0.03, 0.03, 0.01) N on "
+        "vcca2015), tau 0.5 s",
+        lambda sc: {"force": per_mass(sc, Turbulence(seed=2, delta=sc.delta))}),
+    "mass+20": Fault("the vehicle is 20 % heavier than the controller believes (m only)",
+                     lambda sc: _believed(sc, m=1.0 / 1.2)),
+    "mass-20": Fault("the vehicle is 20 % lighter than the controller believes (m only)",
+                     lambda sc: _believed(sc, m=1.0 / 0.8)),
     "mismatch+30": Fault("the controller believes m, Ix, Iy, Iz 30 % high", _scaled_vehicle(1.3)),
     "mismatch-30": Fault("the controller believes m, Ix, Iy, Iz 30 % low", _scaled_vehicle(0.7)),
-    "motor-lag": Fault("rotor limits on, motor time constant 0.05 s",
-                       lambda sc: {"rotor_limits": True, "tau_motor": 0.05}),
+    "motor-lag": Fault("rotor limits on, motor time constant 0.05 s, or the vehicle's own "
+                       "if longer",
+                       lambda sc: {"rotor_limits": True,
+                                   "tau_motor": max(0.05, sc.tau_motor)}),
     "weak-rotor": Fault("rotor limits on, rotor 1 limited to half its speed",
                         lambda sc: {"rotor_limits": True,
                                     "rotor_fraction": (0.5, 1.0, 1.0, 1.0)}),
@@ -347,3 +380,50 @@ def with_fault(sc: Scenario, name: str) -> Scenario:
     return replace(sc, name=f"{sc.name}+{name}",
                    description=f"{sc.description}; fault: {fault.description}",
                    **fault.changes(sc))
+
+
+#: Faults flown together by :data:`COMBINED_FAULTS` (``quad-fmu simulate --fault`` takes
+#: them one by one).
+COMBINED_FAULTS = ("sensor-noise", "wind-constant", "wind-turbulence", "mass+20", "motor-lag")
+
+
+def with_faults(sc: Scenario, names) -> Scenario:
+    """The scenario with several faults of :data:`FAULTS`, in order. Two forces add up
+    (a constant wind and turbulence); any other field the later fault sets wins."""
+    for name in names:
+        force = sc.force
+        sc = with_fault(sc, name)
+        if force is not no_force and sc.force is not force:
+            sc = replace(sc, force=SumForce((force, sc.force)))
+    return sc
+
+
+def on_vehicle(sc: Scenario, name: str) -> Scenario:
+    """The scenario flown by the vehicle preset ``name`` (:data:`quad_fmu.params.VEHICLES`).
+
+    A real vehicle flies with rotor limits at its own w_max and its motor lag (the
+    longer of the scenario's and its own); the paper's vehicle keeps the scenario's
+    settings (the unconstrained case of the paper). What the scenario gives in the
+    units of its own vehicle moves with the vehicle: the external force keeps its
+    acceleration (scaled by the mass ratio), and the plant's and the controller's
+    changed parameters keep their ratio to the preset (a controller believing m
+    20 % high still does).
+    """
+    v = vehicle(name)
+    old, new = preset(sc.preset), v.params
+    ratio = {k: getattr(new, k) / getattr(old, k) for k in ("b", "l", "d", "m", "g",
+                                                           "Ix", "Iy", "Iz")}
+
+    def moved(changes: dict) -> dict:
+        return {k: (val * ratio[k] if k in ratio else val) for k, val in changes.items()
+                if k != "w_max"}
+
+    changes = dict(preset=name, plant_changes=moved(sc.plant_changes),
+                   controller_changes=moved(sc.controller_changes), w_max=None)
+    if sc.force is not no_force:
+        scale = new.m / old.m
+        changes["force"] = sc.force if scale == 1.0 else ScaledForce(sc.force, scale)
+    if v.real:
+        changes.update(rotor_limits=True, tau_motor=max(sc.tau_motor, v.tau_motor))
+    return replace(sc, name=f"{sc.name}@{name}",
+                   description=f"{sc.description}; vehicle {name}", **changes)
