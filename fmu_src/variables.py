@@ -17,6 +17,7 @@ FMU (bundled, with its ``quad_fmu`` imports renamed); it imports nothing of FMI.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -35,6 +36,8 @@ from quad_fmu.params import PARAMETER_DESCRIPTIONS, PARAMETER_UNITS, VCCA2015, V
 from quad_fmu.plant import DEFAULT_MAX_STEP, Actuator, Plant
 from quad_fmu.records import (CONTROLLER_INPUTS, CONTROLLER_OPTIONAL_INPUTS,
                               CONTROLLER_OUTPUTS, PLANT_OUTPUTS)
+from quad_fmu.weights import (TUNED_TARGET_DESCRIPTIONS, TUNED_TARGET_UNITS, TUNED_TARGETS,
+                              tuned_weights)
 
 
 @dataclass(frozen=True)
@@ -196,6 +199,19 @@ REFERENCE_DERIVATIVE_VARIABLES: tuple[Var, ...] = (
       for name, unit, ref in zip(REFERENCE_ACCEL_NAMES, REFERENCE_ACCEL_UNITS,
                                  REFERENCE_NAMES)),
 )
+#: The tuned weights computed in the FMU (docs section 12): a switch and the design
+#: parameters of :func:`quad_fmu.weights.tuned_weights`, its defaults, units and texts.
+TUNING_NAMES = tuple(TUNED_TARGETS)
+TUNED_WEIGHT_VARIABLES: tuple[Var, ...] = (
+    Var("tuned_weights", "parameter", type="Boolean", start=False,
+        description="false: Q and R are q1 .. q12, r1 .. r4 (the paper); true: Q and R "
+                    "are computed at initialization from the controller's m, Ix, Iy, Iz, g "
+                    "and the design parameters w_xy .. yaw_length (quad_fmu.weights."
+                    "tuned_weights), and q1 .. r4 are not used"),
+    *(Var(name, "parameter", unit=TUNED_TARGET_UNITS[name], start=float(TUNED_TARGETS[name]),
+          min=0.0, description=TUNED_TARGET_DESCRIPTIONS[name])
+      for name in TUNING_NAMES),
+)
 ADDITION_NAMES = tuple(v.name for v in ADDITION_VARIABLES)
 _ADDITION_DEFAULTS = {v.name: v.start for v in ADDITION_VARIABLES}
 
@@ -234,8 +250,10 @@ CONTROLLER_VARIABLES: tuple[Var, ...] = (
         description="BL1 only: drop the affine term e, as the paper prints BL1"),
     *ADDITION_VARIABLES,
     *_vehicle("controller's model: "),
-    # Declared last, so that every other variable keeps its value reference.
+    # Declared after the others, in the order they came, so that every variable keeps
+    # its value reference.
     *REFERENCE_DERIVATIVE_VARIABLES,
+    *TUNED_WEIGHT_VARIABLES,
 )
 
 #: The log categories of every FMU (FMI 2.0 ``LogCategories``), pythonfmu's own: a
@@ -306,9 +324,13 @@ def plant_outputs(plant: Plant) -> dict:
 def controller_parameters(params: VehicleParams = VCCA2015, *, model: str = "BL1",
                           q=(1.0,) * len(STATE_NAMES), r=(1.0,) * len(INPUT_NAMES),
                           rotor_limits: bool = False, literal: bool = False,
+                          tuned_weights: bool = False, tuning: dict | None = None,
                           **additions) -> dict:
     """The controller FMU's parameter values, by variable name, for these settings.
 
+    ``tuned_weights``: the FMU computes Q and R itself (:func:`tuned_diagonals`) and
+    ``q``, ``r`` are not used; ``tuning``: values of the design parameters
+    :data:`TUNING_NAMES` by name, :data:`quad_fmu.weights.TUNED_TARGETS` where not given.
     ``additions``: values of :data:`ADDITION_VARIABLES` by name (``feedforward=True``,
     ``observer_gain=0.1``, ...), the paper's behaviour where not given.
     """
@@ -316,6 +338,11 @@ def controller_parameters(params: VehicleParams = VCCA2015, *, model: str = "BL1
     if unknown:
         raise ParameterError(f"unknown controller parameters {sorted(unknown)}; "
                              f"known: {', '.join(ADDITION_NAMES)}")
+    tuning = {} if tuning is None else dict(tuning)
+    unknown = set(tuning) - set(TUNING_NAMES)
+    if unknown:
+        raise ParameterError(f"unknown tuning parameters {sorted(unknown)}; "
+                             f"known: {', '.join(TUNING_NAMES)}")
     if model not in _MODEL_BY_NAME:
         raise ParameterError(f"model must be one of {', '.join(_MODEL_BY_NAME)}, "
                              f"got {model!r}")
@@ -328,22 +355,54 @@ def controller_parameters(params: VehicleParams = VCCA2015, *, model: str = "BL1
         value = additions.get(name, default)
         values[name] = (bool(value) if isinstance(default, bool)
                         else int(value) if isinstance(default, int) else float(value))
+    values["tuned_weights"] = bool(tuned_weights)
+    values.update({n: float(tuning.get(n, TUNED_TARGETS[n])) for n in TUNING_NAMES})
     return values
+
+
+def tuned_diagonals(params: VehicleParams, values: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The diagonals q (12,) and r (4,) of the controller FMU with ``tuned_weights`` true:
+    :func:`quad_fmu.weights.tuned_weights` of its vehicle and its design parameters.
+
+    Raises ParameterError starting "tuned_weights: ": the library's, naming the design
+    parameter, or a weight that comes out infinite or 0 (values too large or too small
+    together, which the library passes on).
+    """
+    try:
+        with np.errstate(over="ignore", divide="ignore", invalid="ignore"):  # checked below
+            w = tuned_weights(params, **{n: values.get(n, TUNED_TARGETS[n])
+                                         for n in TUNING_NAMES})
+    except ParameterError as exc:
+        raise ParameterError(f"tuned_weights: {exc}") from None
+    except OverflowError:                   # the library's tilt_length ** 2, yaw_length ** 2
+        raise ParameterError("tuned_weights: tilt_length or yaw_length is so large that its "
+                             "square overflows") from None      # (qf_tuned_weights' words)
+    for name, v in zip(Q_NAMES + R_NAMES, (*w.q.tolist(), *w.r.tolist())):
+        if not (math.isfinite(v) and v > 0.0):
+            raise ParameterError(f"tuned_weights: {name} comes out as {v!r}, not positive "
+                                 f"and finite: the vehicle (m, Ix, Iy, Iz, g) and the design "
+                                 f"parameters are out of range together")
+    return w.q, w.r
 
 
 def build_controller(values: dict) -> RecedingHorizonController:
     """The :class:`~quad_fmu.controller.RecedingHorizonController` for the controller
-    FMU's parameter values."""
-    for name in Q_NAMES + R_NAMES:
-        if not values[name] > 0.0:
-            raise ParameterError(f"{name} must be positive, got {values[name]!r}")
+    FMU's parameter values (Q and R by :func:`tuned_diagonals` with ``tuned_weights``)."""
+    tuned = values.get("tuned_weights", False)
+    if not tuned:
+        for name in Q_NAMES + R_NAMES:
+            if not values[name] > 0.0:
+                raise ParameterError(f"{name} must be positive, got {values[name]!r}")
     code = values["linear_model"]
     if code not in MODEL_CODES:
         raise ParameterError(f"linear_model must be one of {_MODEL_TEXT}, got {code!r}")
     params = VehicleParams(**{n: values[n] for n in VEHICLE}, w_max=values["w_max"])
+    if tuned:
+        q, r = tuned_diagonals(params, values)
+    else:
+        q, r = np.array([values[n] for n in Q_NAMES]), np.array([values[n] for n in R_NAMES])
     return RecedingHorizonController(
-        params, MODEL_CODES[code], np.array([values[n] for n in Q_NAMES]),
-        np.array([values[n] for n in R_NAMES]), rotor_limits=values["rotor_limits"],
+        params, MODEL_CODES[code], q, r, rotor_limits=values["rotor_limits"],
         literal=values["literal"],
         **{n: values.get(n, default) for n, default in _ADDITION_DEFAULTS.items()})
 

@@ -62,9 +62,10 @@ def test_connections_are_by_the_names_of_the_library():
                    "x_ref_ddot", "y_ref_ddot", "z_ref_ddot", "psi_ref_ddot")
     assert V.names(V.CONTROLLER_VARIABLES, "input") == (STATE_NAMES + REFERENCE_NAMES
                                                         + derivatives)
-    # Declared last: every variable before them keeps its value reference.
-    assert [v.name for v in V.CONTROLLER_VARIABLES[-9:]] == ["reference_derivatives",
-                                                             *derivatives]
+    # Declared last, in the order they came (the reference's derivatives, then the tuned
+    # weights' switch and design): every variable before them keeps its value reference.
+    tail = ["reference_derivatives", *derivatives, "tuned_weights", *V.TUNING_NAMES]
+    assert [v.name for v in V.CONTROLLER_VARIABLES[-len(tail):]] == tail
     units = {v.name: v.unit for v in V.CONTROLLER_VARIABLES}
     assert [units[n] for n in derivatives] == ["m/s"] * 3 + ["rad/s"] + ["m/s2"] * 3 + [
         "rad/s2"]

@@ -8,7 +8,9 @@
  * - values live in one array indexed by value reference; parameters are applied
  *   by fmi2ExitInitializationMode, which checks them with the rules of
  *   build_plant / build_controller and VehicleParams (fmi2Error naming the
- *   parameter and the rule); after it they are fixed (setting one: fmi2Warning);
+ *   parameter and the rule) and, with the controller's tuned_weights true,
+ *   computes its Q and R (qf_tuned_weights); after it they are fixed (setting one:
+ *   fmi2Warning);
  * - fmi2DoStep refuses a non-finite input or step size and a step the plant
  *   cannot take (fmi2Error, naming the variable), leaving the state as it was;
  * - all state is in one instance struct (allocated by fmi2Instantiate, freed by
@@ -295,27 +297,60 @@ static const fmi2ValueReference RATE_VR[QF_NY] = {
 static const fmi2ValueReference ACCEL_VR[QF_NY] = {
     VR_x_ref_ddot, VR_y_ref_ddot, VR_z_ref_ddot, VR_psi_ref_ddot};
 
+/* The design parameters of the tuned weights, in the order of model.h's QF_W_XY .. */
+static const fmi2ValueReference TUNING_VR[QF_N_TUNING] = {
+    VR_w_xy, VR_zeta_xy, VR_attitude_ratio, VR_w_z, VR_zeta_z, VR_w_psi, VR_zeta_psi,
+    VR_tilt_length, VR_yaw_length};
+
+/* quad_fmu.fmi.slaves.variables.tuned_diagonals: q and r of the vehicle p and the design
+ * parameters, with its messages. */
+static int tuned_diagonals(const double *v, const qf_vehicle *p, double *q, double *r,
+                           char *msg, size_t size)
+{
+    double targets[QF_N_TUNING];
+    char why[QF_MSG / 2];                  /* room for the prefix in msg */
+    for (int i = 0; i < QF_N_TUNING; ++i) targets[i] = v[TUNING_VR[i]];
+    if (qf_tuned_weights(p, targets, q, r, why, sizeof why) != 0) {
+        snprintf(msg, size, "tuned_weights: %s", why);
+        return -1;
+    }
+    for (int i = 0; i < QF_NX + QF_NU; ++i) {
+        double w = i < QF_NX ? q[i] : r[i - QF_NX];
+        fmi2ValueReference vr = i < QF_NX ? Q_VR[i] : R_VR[i - QF_NX];
+        if (!(isfinite(w) && w > 0.0)) {
+            snprintf(msg, size, "tuned_weights: %s comes out as %.17g, not positive and "
+                     "finite: the vehicle (m, Ix, Iy, Iz, g) and the design parameters are "
+                     "out of range together", QF_VARIABLES[vr].name, w);
+            return -1;
+        }
+    }
+    return 0;
+}
+
 /* quad_fmu.fmi.slaves.variables.build_controller */
 static int build(qf_state *s, char *msg, size_t size)
 {
     const double *v = s->values;
     qf_vehicle p;
     double q[QF_NX], r[QF_NU], w_max[4];
+    int tuned = v[VR_tuned_weights] != 0.0;
     if (check_finite(v, msg, size)) return -1;
-    for (int i = 0; i < QF_NX; ++i) {
-        q[i] = v[Q_VR[i]];
-        if (!(q[i] > 0.0)) {
-            snprintf(msg, size, "%s must be positive, got %.17g", QF_VARIABLES[Q_VR[i]].name,
-                     q[i]);
-            return -1;
+    if (!tuned) {                   /* else q1 .. r4 are not used */
+        for (int i = 0; i < QF_NX; ++i) {
+            q[i] = v[Q_VR[i]];
+            if (!(q[i] > 0.0)) {
+                snprintf(msg, size, "%s must be positive, got %.17g",
+                         QF_VARIABLES[Q_VR[i]].name, q[i]);
+                return -1;
+            }
         }
-    }
-    for (int i = 0; i < QF_NU; ++i) {
-        r[i] = v[R_VR[i]];
-        if (!(r[i] > 0.0)) {
-            snprintf(msg, size, "%s must be positive, got %.17g", QF_VARIABLES[R_VR[i]].name,
-                     r[i]);
-            return -1;
+        for (int i = 0; i < QF_NU; ++i) {
+            r[i] = v[R_VR[i]];
+            if (!(r[i] > 0.0)) {
+                snprintf(msg, size, "%s must be positive, got %.17g",
+                         QF_VARIABLES[R_VR[i]].name, r[i]);
+                return -1;
+            }
         }
     }
     int model = (int)v[VR_linear_model];
@@ -325,6 +360,8 @@ static int build(qf_state *s, char *msg, size_t size)
     }
     vehicle(v, &p);
     if (qf_vehicle_check(&p, msg, size)) return -1;
+    /* with tuned_weights, Q and R from the controller's own vehicle */
+    if (tuned && tuned_diagonals(v, &p, q, r, msg, size)) return -1;
     int literal = v[VR_literal] != 0.0;
     if (literal && model != QF_BL1) {
         snprintf(msg, size, "literal applies to model BL1 only (linear_model = %d)", model);

@@ -63,6 +63,117 @@ int qf_vehicle_check(const qf_vehicle *p, char *msg, size_t size)
     return 0;
 }
 
+/* ---- tuned weights: quad_fmu.weights ------------------------------------------------- */
+
+static const char *const TUNING_NAMES[QF_N_TUNING] = {
+    "w_xy", "zeta_xy", "attitude_ratio", "w_z", "zeta_z", "w_psi", "zeta_psi",
+    "tilt_length", "yaw_length"};
+
+/* weights.pair: s^2 + 2 zeta w s + w^2, highest power first */
+static void pair(double w, double zeta, double *D)
+{
+    D[0] = 1.0;
+    D[1] = 2.0 * zeta * w;
+    D[2] = w * w;
+}
+
+/* numpy.convolve of a (na) and b (nb) into c (na + nb - 1): c_j = sum_i a_i b_(j-i),
+ * summed in increasing i as numpy does. */
+static void convolve(int na, const double *a, int nb, const double *b, double *c)
+{
+    for (int j = 0; j < na + nb - 1; ++j) {
+        double sum = 0.0;
+        for (int i = (j - nb + 1 > 0 ? j - nb + 1 : 0); i <= j && i < na; ++i)
+            sum += a[i] * b[j - i];
+        c[j] = sum;
+    }
+}
+
+/* weights.even_part: gamma_0 .. gamma_n with D(s) D(-s) = sum_k gamma_k (-s^2)^k, for D
+ * of degree n <= 4 (highest power first). */
+static void even_part(int n, const double *D, double *gamma)
+{
+    double a[5], a_neg[5], prod[9];
+    for (int k = 0; k <= n; ++k) {
+        a[k] = D[n - k];                        /* a_k: coefficient of s^k */
+        a_neg[k] = k % 2 ? -a[k] : a[k];        /* D(-s) */
+    }
+    convolve(n + 1, a, n + 1, a_neg, prod);     /* the odd powers vanish */
+    for (int k = 0; k <= n; ++k)                /* s^(2k) = (-1)^k (-s^2)^k */
+        gamma[k] = k % 2 ? -prod[2 * k] : prod[2 * k];
+}
+
+/* weights.chain_weights: q_k = r gamma_k / c_k^2 onto the chain's states (gains NULL:
+ * c_k = 1); -1 if some q_k is not positive. (gamma_n = 1 exactly: D is monic.) */
+static int chain_weights(int n, const double *D, double r, const double *gains,
+                         const int *states, double *q)
+{
+    double gamma[5];
+    even_part(n, D, gamma);
+    for (int k = 0; k < n; ++k) {
+        double qk = r * gamma[k];
+        if (gains != NULL) qk = qk / (gains[k] * gains[k]);
+        if (!(qk > 0.0)) return -1;
+        q[states[k]] = qk;
+    }
+    return 0;
+}
+
+int qf_tuned_weights(const qf_vehicle *p, const double *targets, double *q, double *r,
+                     char *msg, size_t size)
+{
+    const double *t = targets;
+    for (int i = 0; i < QF_N_TUNING; ++i) {
+        if (!(isfinite(t[i]) && t[i] > 0.0)) {
+            snprintf(msg, size, "%s must be positive and finite, got %.17g", TUNING_NAMES[i],
+                     t[i]);
+            return -1;
+        }
+    }
+    const double G[QF_NU] = {1.0 / p->m, 1.0 / p->Ix, 1.0 / p->Iy, 1.0 / p->Iz};
+    const double rn[QF_NU] = {1.0, t[QF_TILT_LENGTH] * t[QF_TILT_LENGTH],
+                              t[QF_TILT_LENGTH] * t[QF_TILT_LENGTH],
+                              t[QF_YAW_LENGTH] * t[QF_YAW_LENGTH]};
+    if (!(isfinite(rn[1]) && isfinite(rn[3]))) {    /* Python's float ** 2 raises there */
+        snprintf(msg, size, "tilt_length or yaw_length is so large that its square "
+                 "overflows");
+        return -1;
+    }
+    double D_z[3], D_psi[3], outer[3], attitude[3], D_xy[5];
+    pair(t[QF_W_Z], t[QF_ZETA_Z], D_z);
+    pair(t[QF_W_PSI], t[QF_ZETA_PSI], D_psi);
+    pair(t[QF_W_XY], t[QF_ZETA_XY], outer);
+    pair(t[QF_ATTITUDE_RATIO] * t[QF_W_XY], t[QF_ZETA_XY], attitude);
+    convolve(3, outer, 3, attitude, D_xy);
+    /* The chains: states from the output down, gains c_k from the last integrator. */
+    const double xy_gains[4] = {p->g, p->g, 1.0, 1.0};
+    static const int X_CHAIN[4] = {QF_X, QF_X_DOT, QF_THETA, QF_THETA_DOT};
+    static const int Y_CHAIN[4] = {QF_Y, QF_Y_DOT, QF_PHI, QF_PHI_DOT};
+    static const int Z_CHAIN[2] = {QF_Z, QF_Z_DOT};
+    static const int PSI_CHAIN[2] = {QF_PSI, QF_PSI_DOT};
+    const struct {
+        int n;
+        const double *D, *gains;
+        double r;
+        const int *states;
+        int zeta;
+    } chains[4] = {{4, D_xy, xy_gains, rn[2], X_CHAIN, QF_ZETA_XY},
+                   {4, D_xy, xy_gains, rn[1], Y_CHAIN, QF_ZETA_XY},
+                   {2, D_z, NULL, rn[0], Z_CHAIN, QF_ZETA_Z},
+                   {2, D_psi, NULL, rn[3], PSI_CHAIN, QF_ZETA_PSI}};
+    for (int c = 0; c < 4; ++c) {
+        if (chain_weights(chains[c].n, chains[c].D, chains[c].r, chains[c].gains,
+                          chains[c].states, q) != 0) {
+            snprintf(msg, size, "%s = %.17g is too low: these poles need a non-positive "
+                     "weight; the damping must exceed 1/sqrt(2)", TUNING_NAMES[chains[c].zeta],
+                     t[chains[c].zeta]);
+            return -1;
+        }
+    }
+    for (int i = 0; i < QF_NU; ++i) r[i] = G[i] * rn[i] * G[i];   /* R_phys = G R_norm G */
+    return 0;
+}
+
 /* ---- eq. 5 and eq. 4 ------------------------------------------------------------------ */
 
 void qf_f(const double *x, const double *u, const qf_vehicle *p, const double *force,

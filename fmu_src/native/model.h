@@ -7,6 +7,7 @@
  *   qf_plant_*             quad_fmu.plant.Actuator + Plant (RK4, inner steps, refusals)
  *   qf_controller_*        quad_fmu.controller.RecedingHorizonController
  *   qf_vehicle_check       the rules of quad_fmu.params.VehicleParams
+ *   qf_tuned_weights       quad_fmu.weights.tuned_weights
  * Every function works on structs the caller owns; nothing allocates, nothing is
  * global. Errors come back as a return code and a message in a caller's buffer.
  */
@@ -38,6 +39,21 @@ typedef struct {
 /* 0 if p obeys VehicleParams' rules (w_max given), else -1 with the message. */
 int qf_vehicle_check(const qf_vehicle *p, char *msg, size_t size);
 double qf_hover_speed(const qf_vehicle *p);
+
+/* ---- tuned weights: quad_fmu.weights ------------------------------------------------
+ * The design parameters, in the order of quad_fmu.weights.TUNED_TARGETS (the controller
+ * FMU's parameters of the same names). */
+enum { QF_W_XY, QF_ZETA_XY, QF_ATTITUDE_RATIO, QF_W_Z, QF_ZETA_Z, QF_W_PSI, QF_ZETA_PSI,
+       QF_TILT_LENGTH, QF_YAW_LENGTH, QF_N_TUNING };
+
+/* tuned_weights(p, **targets) with r_norm = None: the diagonals q (12) and r (4) that
+ * place the hover closed-loop poles of each chain (uses p's m, Ix, Iy, Iz, g; p checked
+ * by the caller). 0, or -1 with the library's message naming the design parameter (one
+ * not positive and finite, or a damping no positive diagonal Q reaches; or a length whose
+ * square overflows, where the library raises OverflowError); q and r are then not all
+ * written. */
+int qf_tuned_weights(const qf_vehicle *p, const double *targets, double *q, double *r,
+                     char *msg, size_t size);
 
 /* eq. 5: xdot = f(x, u) (+ force / m if force != NULL) */
 void qf_f(const double *x, const double *u, const qf_vehicle *p, const double *force,

@@ -68,12 +68,16 @@ def scenario_plant_parameters(sc: Scenario) -> dict:
 
 def scenario_controller_parameters(sc: Scenario, algorithm: str | None = None) -> dict:
     """The controller FMU's parameters for a scenario (run with ``algorithm``, the
-    scenario's if None), by variable name: what :meth:`Scenario.make_controller` builds."""
-    q, r = sc.weight_diagonals
+    scenario's if None), by variable name: what :meth:`Scenario.make_controller` builds.
+
+    With the scenario's weights "tuned" the FMU computes Q and R itself from its vehicle
+    parameters (``tuned_weights`` true, the design parameters at their defaults, as
+    :attr:`Scenario.weight_diagonals`); with "paper" they are the scenario's q and r."""
     algorithm = sc.algorithm if algorithm is None else algorithm
     values = controller_parameters(
-        sc.controller_params, model=sc.model, q=q, r=r, rotor_limits=sc.rotor_limits,
-        literal=sc.literal, delta=sc.delta, feedforward=sc.feedforward,
+        sc.controller_params, model=sc.model, q=sc.q, r=sc.r, rotor_limits=sc.rotor_limits,
+        literal=sc.literal, tuned_weights=sc.weights == "tuned", delta=sc.delta,
+        feedforward=sc.feedforward,
         observer_gain=sc.observer_gain, integral_gain=sc.integral_gain,
         computation_delay=algorithm == "jacobi", thrust_floor=sc.thrust_floor,
         limiter=sc.limiter, governor=sc.governor, **sc.step_rate_values)
