@@ -15,11 +15,12 @@ from quad_fmu.dynamics import hover_input, hover_state
 from quad_fmu.governor import largest_fraction, predict_rotor_squares
 from quad_fmu.linear_models import bl1
 from quad_fmu.metrics import envelope_violations, tracking_metrics
-from quad_fmu.params import LUUKKONEN2011, VCCA2015
+from quad_fmu.params import LUUKKONEN2011, PRESETS, VCCA2015
 from quad_fmu.reference_rates import ReferenceDifferentiator
 from quad_fmu.references import REFERENCES
 from quad_fmu.rotor_map import desaturate, mixer, rotor_squares
 from quad_fmu.names import INPUT_NAMES, STATE_NAMES
+from quad_fmu.names import State as S
 from quad_fmu.scenarios import FAULTS, SCENARIOS, with_fault, with_variant
 from quad_fmu.weights import chain_weights, even_part, pair, tuned_weights
 
@@ -30,23 +31,69 @@ def position_rmse(rmse: dict) -> float:
 
 # --- 1. weights ------------------------------------------------------------------------
 
-@pytest.mark.parametrize("params", [VCCA2015, LUUKKONEN2011], ids=["vcca2015", "luukkonen2011"])
-def test_tuned_weights_place_the_hover_poles_on_both_vehicles(params):
-    w = tuned_weights(params)
-    A, B, _ = bl1(hover_state(), hover_input(params), params)
+def lqr_poles(params, w, x, u):
+    """Closed-loop poles of BL1 at (x, u) with the LQR of the weights w (scipy's CARE)."""
+    A, B, _ = bl1(x, u, params)
     L = solve_continuous_are(A, B, np.diag(w.q), np.diag(w.r))
     K = np.linalg.solve(np.diag(w.r), B.T @ L)
-    got = np.linalg.eigvals(A - B @ K)
-    want = np.concatenate(list(w.poles.values()))
+    return np.linalg.eigvals(A - B @ K)
+
+
+def tilted(params, phi, theta):
+    """A state tilted by (phi, theta) at rest, and the thrust that holds its height."""
+    x = hover_state()
+    x[S.phi], x[S.theta] = phi, theta
+    u = hover_input(params)
+    u[0] = params.m * params.g / (math.cos(phi) * math.cos(theta))
+    return x, u
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_tuned_weights_place_the_hover_poles_on_every_preset(name):
+    params = PRESETS[name]
+    w = tuned_weights(params)
+    got = lqr_poles(params, w, hover_state(), hover_input(params))
+    # The design, written out from TUNED_TARGETS by hand: x and y each the pairs
+    # (2.4 rad/s, 0.75) and (1.6 x 2.4 rad/s, 0.75), z (7, 0.75), psi (5.2, 0.75).
+    want = []
+    for wn, zeta, count in ((2.4, 0.75, 2), (3.84, 0.75, 2), (7.0, 0.75, 1), (5.2, 0.75, 1)):
+        pole = wn * complex(-zeta, math.sqrt(1 - zeta ** 2))
+        want += [pole, pole.conjugate()] * count
+    want = np.array(want)
     for pole in want:                              # each target pole is a closed-loop pole
         assert np.min(np.abs(got - pole)) < 1e-6 * abs(pole)
     for pole in got:
         assert np.min(np.abs(want - pole)) < 1e-6 * abs(pole)
-    # The chosen frequencies and damping ratios.
-    for chain, wn, zeta in (("z", 7.0, 0.75), ("psi", 5.2, 0.75)):
-        p = w.poles[chain][0]
-        assert abs(p) == pytest.approx(wn, rel=1e-9)
-        assert -p.real / abs(p) == pytest.approx(zeta, rel=1e-9)
+
+
+#: The slowest hover pole of the design: the outer x, y pair, -zeta_xy w_xy [1/s].
+SLOWEST_DESIGN = -0.75 * 2.4
+
+
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("tilt_deg", [5.0, 15.0])
+@pytest.mark.parametrize("axes", ["roll", "pitch", "both"])
+def test_tuned_weights_keep_the_slowest_pole_when_tilted(name, tilt_deg, axes):
+    """The controller re-solves the LQR at the tilted state; its slowest closed-loop pole
+    stays within 25 % of the design on every vehicle."""
+    params = PRESETS[name]
+    a = math.radians(tilt_deg)
+    phi, theta = {"roll": (a, 0.0), "pitch": (0.0, a), "both": (a, a)}[axes]
+    poles = lqr_poles(params, tuned_weights(params), *tilted(params, phi, theta))
+    slowest = float(np.max(poles.real))
+    assert abs(slowest / SLOWEST_DESIGN - 1.0) <= 0.25, slowest
+
+
+@pytest.mark.parametrize("name", ["crazyflie2", "hummingbird", "luukkonen2011"])
+def test_normalizing_by_the_vehicles_own_mass_and_inertia_loses_the_slow_pole(name):
+    """The normalization R_phys = I (r_norm = (m^2, Ix^2, Iy^2, Iz^2)) weights the chains
+    against each other by (I/m)^2: on a real vehicle the slowest pole falls far below the
+    design at 5 degrees of tilt (the failure the default normalization removes)."""
+    p = PRESETS[name]
+    w = tuned_weights(p, r_norm=(p.m ** 2, p.Ix ** 2, p.Iy ** 2, p.Iz ** 2))
+    a = math.radians(5.0)
+    slowest = float(np.max(lqr_poles(p, w, *tilted(p, a, a)).real))
+    assert slowest > 0.75 * SLOWEST_DESIGN, slowest
 
 
 def test_double_integrator_closed_form():
@@ -58,10 +105,17 @@ def test_double_integrator_closed_form():
     assert even_part(pair(1.0, 1 / math.sqrt(2)))[1] == pytest.approx(0.0, abs=1e-12)
 
 
-def test_tuned_weights_differ_per_vehicle_but_r_is_the_papers():
-    a, b = tuned_weights(VCCA2015), tuned_weights(LUUKKONEN2011)
-    np.testing.assert_allclose(a.r, 1.0)
-    assert not np.allclose(a.q, b.q)
+def test_tuned_weights_on_the_papers_vehicle_are_the_papers_input_direction():
+    """On vcca2015 (m 0.05 kg, I 0.1, 0.1, 0.02 kg m^2) r_norm = (1, 2^2, 2^2, 0.4^2)
+    gives R_phys = G R_norm G = (1/0.05^2, 4/0.1^2, 4/0.1^2, 0.16/0.02^2)
+    = (400, 400, 400, 400): the paper's R = I up to a factor, which the gain ignores."""
+    p = VCCA2015
+    w = tuned_weights(p)
+    np.testing.assert_allclose(w.r, 400.0, rtol=1e-12)
+    # Q does not depend on the vehicle but through g (c_k = g in the x and y chains).
+    b = tuned_weights(LUUKKONEN2011)
+    np.testing.assert_allclose(w.q, b.q, rtol=1e-12)
+    assert not np.allclose(w.r, b.r)
 
 
 # --- 2. reference feedforward ----------------------------------------------------------
