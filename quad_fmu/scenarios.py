@@ -191,6 +191,24 @@ class Scenario:
             tau_motor=self.controller_tau_motor,
             limiter=self.limiter, governor=self.governor, **self.step_rate_values)
 
+    def make_baseline(self, kind: str):
+        """A controller of :data:`BASELINES` for this scenario, with its vehicle belief,
+        period and rotor limits: ``"HoverLQR"`` with the scenario's weights
+        (:attr:`weight_diagonals`) and feedforward switch, ``"SE3"`` and
+        ``"CascadedPID"`` with feedforward and their gains from the vehicle (their hover
+        poles at the tuned design, :mod:`quad_fmu.baselines`)."""
+        from .baselines import CascadedPID, HoverLQR, SE3Control
+        p = self.controller_params
+        if kind == "HoverLQR":
+            q, r = self.weight_diagonals
+            return HoverLQR(p, np.diag(q), np.diag(r), rotor_limits=self.rotor_limits,
+                            feedforward=self.feedforward, delta=self.delta)
+        if kind == "SE3":
+            return SE3Control(p, self.delta, rotor_limits=self.rotor_limits)
+        if kind == "CascadedPID":
+            return CascadedPID(p, self.delta, rotor_limits=self.rotor_limits)
+        raise ScenarioError(f"unknown baseline {kind!r}; known: {', '.join(BASELINES)}")
+
     @property
     def controller_tau_motor(self) -> float:
         """The motor time constant the controller believes [s]: its vehicle preset's
@@ -213,14 +231,16 @@ class Scenario:
         """Run this scenario in process (no FMU); ``controller`` replaces the RHC."""
         controller = self.make_controller() if controller is None else controller
         measure = None if self.sensor is None else self.sensor.make()
-        # The baselines (PID, hover LQR) take no reference derivatives.
-        rates = (self.ref.rates if self.reference_derivatives
-                 and isinstance(controller, RecedingHorizonController) else None)
+        # Every controller of the project takes the reference's derivatives.
+        rates = self.ref.rates if self.reference_derivatives else None
         return simulate(controller, self.ref, plant=self.make_plant(), delta=self.delta,
                         stop=self.stop, algorithm=self.algorithm, force=self.force,
                         measure=measure, record_every=record_every,
                         reference_derivatives=rates, **kwargs)
 
+
+#: The controllers :meth:`Scenario.make_baseline` builds.
+BASELINES = ("HoverLQR", "SE3", "CascadedPID")
 
 _SCENARIOS = (
     Scenario("vcca2015-fig3", "the paper's Fig. 3: vcca2015, Q = I, R = I, BL1, step references "
@@ -232,6 +252,10 @@ _SCENARIOS = (
     Scenario("yaw180", "yaw through 180 degrees while moving", reference="yaw180", stop=15.0),
     Scenario("gust", "hover at 1 m through a wind gust pulse on Fx_ext/Fy_ext",
              reference="hover", stop=15.0, force=GustPulse()),
+    Scenario("fast-circle", "circle of radius 2 m in 8 s at 1.5 m altitude",
+             reference="fast-circle", stop=16.0),
+    Scenario("big-steps", "steps of 3 m in x and y, 2 m in z and 1.5 rad in psi at once, "
+             "at 1 s", reference="big-steps", stop=10.0),
     Scenario("mass-mismatch", "the step scenario with the controller believing m 20 % high",
              controller_changes={"m": 0.06}),
     Scenario("rotor-limits", "the step scenario with rotor limits (w_max = 2 x hover) on in "

@@ -134,6 +134,36 @@ def test_a_variant_dimension_flies_each_variant(tmp_path):
     assert rows["tuned"]["rmse.x"] < rows["none"]["rmse.x"]
 
 
+def test_a_vehicle_dimension_flies_each_preset_as_on_vehicle(tmp_path):
+    """vehicle = vcca2015 / crazyflie2 with the tuned variant and two controllers: each
+    row is the in-process run of on_vehicle(...) (the Crazyflie under its rotor limits
+    and motor lag, the baseline with its own gains), and [sweep] vehicle does the same."""
+    from quad_fmu.metrics import tracking_metrics
+    from quad_fmu.scenarios import on_vehicle, with_variant
+    spec = parse_spec({"sweep": {"scenario": "hover", "stop": 1.0, "in_process": True,
+                                 "metrics": ["rmse"]},
+                       "parameters": {"vehicle": {"values": ["vcca2015", "crazyflie2"]},
+                                      "variant": {"values": ["tuned"]},
+                                      "controller": {"values": ["RHC", "SE3"]}}})
+    outcome = run_sweep(spec, tmp_path / "out", workers=0)
+    assert outcome.errors == 0
+    rows = {(r["vehicle"], r["controller"]): r
+            for r in read_results(tmp_path / "out").to_pylist()}
+    assert len(rows) == 4
+    for name in ("vcca2015", "crazyflie2"):
+        sc = on_vehicle(with_variant(scenario("hover"), "tuned"), name).with_overrides(stop=1.0)
+        assert sc.rotor_limits == (name == "crazyflie2")
+        for kind, controller in (("RHC", None), ("SE3", sc.make_baseline("SE3"))):
+            m = tracking_metrics(sc.simulate(controller=controller), stop=1.0)
+            assert rows[name, kind]["rmse.z"] == pytest.approx(m.rmse["z"], rel=1e-12)
+    fixed = parse_spec({"sweep": {"scenario": "hover", "stop": 1.0, "vehicle": "crazyflie2"},
+                        "parameters": {"delta": {"values": [0.01]}}})
+    sc, _ = fixed.scenario_for(fixed.runs()[0].values)
+    assert sc.preset == "crazyflie2" and sc.rotor_limits and sc.tau_motor == 0.072
+    with pytest.raises(SweepSpecError, match="unknown vehicle 'bebop'"):
+        _spec({"q": {"values": [1.0]}}, vehicle="bebop")
+
+
 def test_a_refused_spec_starts_no_run(tmp_path, capsys):
     from quad_fmu.fmi.cli import main
     spec = tmp_path / "bad.toml"

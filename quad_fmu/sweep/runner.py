@@ -99,13 +99,7 @@ class _InProcessRun:
 
 
 def _controller(kind: str, sc):
-    if kind == "RHC":
-        return None
-    from ..baselines import CascadedPID, HoverLQR
-    if kind == "HoverLQR":
-        return HoverLQR(sc.controller_params, np.diag(sc.q), np.diag(sc.r),
-                        rotor_limits=sc.rotor_limits)
-    return CascadedPID(sc.controller_params, sc.delta, rotor_limits=sc.rotor_limits)
+    return None if kind == "RHC" else sc.make_baseline(kind)
 
 
 def run_one(spec: SweepSpec, run: Run, fmus: tuple | None) -> dict:

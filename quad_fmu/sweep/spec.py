@@ -7,6 +7,7 @@ metrics to keep, checked whole before any run starts.
     name = "mass-inertia"
     scenario = "vcca2015-fig3"        # quad-fmu list
     stop = 5.0                        # optional overrides: model, delta, algorithm, stop
+    vehicle = "crazyflie2"            # optional: a vehicle preset (quad-fmu list)
     faults = ["wind-gust"]            # optional, switched on in every run
     metrics = ["rmse", "max_position_error", "diverged"]   # optional; default: all
     samples = 20                      # draws of the random parameters (needed with them)
@@ -40,7 +41,9 @@ from ..closed_loop import ALGORITHMS
 from ..errors import QuadFmuError
 from ..linear_models import MODELS
 from ..names import INPUT_NAMES, OUTPUT_NAMES, STATE_NAMES
-from ..scenarios import FAULTS, SCENARIOS, VARIANTS, Scenario, with_fault, with_variant
+from ..params import VEHICLES
+from ..scenarios import (BASELINES, FAULTS, SCENARIOS, VARIANTS, Scenario, on_vehicle,
+                         with_fault, with_variant)
 
 
 class SweepSpecError(QuadFmuError, ValueError):
@@ -51,7 +54,7 @@ class SweepSpecError(QuadFmuError, ValueError):
 VEHICLE = ("b", "l", "d", "m", "g", "Ix", "Iy", "Iz", "w_max")
 INERTIAS = ("Ix", "Iy", "Iz")
 #: The controller a run flies (the ``controller`` parameter): in process only.
-CONTROLLER_KINDS = ("RHC", "HoverLQR", "CascadedPID")
+CONTROLLER_KINDS = ("RHC",) + BASELINES
 #: FMU kinds (quad_fmu.fmi.build.FMU_KINDS): "native" (C, the default) and "python".
 FMU_KINDS = ("native", "python")
 Q_NAMES = tuple(f"q{i}" for i in range(1, len(STATE_NAMES) + 1))
@@ -94,6 +97,9 @@ def _parameters() -> dict[str, ParamInfo]:
                            choices=("none",) + tuple(FAULTS))
     p["controller"] = ParamInfo("the controller flown (in process only)",
                                 choices=CONTROLLER_KINDS, in_process_only=True)
+    p["vehicle"] = ParamInfo("the vehicle preset flown (quad-fmu list; a real one with "
+                             "rotor limits at its w_max and its motor lag)",
+                             choices=tuple(VEHICLES))
     p["variant"] = ParamInfo("the RHC's additions beyond the paper (a variant of quad-fmu "
                              "list), or none: the paper's controller",
                              choices=("none",) + tuple(VARIANTS))
@@ -114,7 +120,7 @@ METRIC_TYPES = {"scenario": "string", "model": "string", "algorithm": "string",
                 **{n: "int64" for n in STATUS_COLUMNS}}
 GROUPS = ("rmse", "max_error", "settling_time")
 
-_SWEEP_KEYS = {"name", "scenario", "model", "delta", "algorithm", "stop", "faults",
+_SWEEP_KEYS = {"name", "scenario", "vehicle", "model", "delta", "algorithm", "stop", "faults",
                "metrics", "samples", "seed", "in_process", "fmus", "batch_size",
                "plot_metric"}
 _DIM_KEYS = {"values", "start", "stop", "count", "spacing", "distribution", "low", "high",
@@ -179,12 +185,14 @@ class SweepSpec:
     batch_size: int | None = None
     plot_metric: str = "max_position_error"
     source: str = ""
+    vehicle: str | None = None
 
     # --- the scenario of a run -------------------------------------------------------
     @property
     def base(self) -> Scenario:
-        """The base scenario with the [sweep] overrides (faults not yet on)."""
-        return SCENARIOS[self.scenario].with_overrides(**self.overrides)
+        """The base scenario with the [sweep] overrides and vehicle (faults not yet on)."""
+        sc = SCENARIOS[self.scenario].with_overrides(**self.overrides)
+        return sc if self.vehicle is None else on_vehicle(sc, self.vehicle)
 
     @property
     def grid(self) -> list[Dimension]:
@@ -201,14 +209,19 @@ class SweepSpec:
 
     def definition(self) -> dict:
         """What every run id depends on besides its parameter values."""
-        return {"scenario": self.scenario, "overrides": self.overrides,
-                "faults": list(self.faults), "runner": self.runner}
+        out = {"scenario": self.scenario, "overrides": self.overrides,
+               "faults": list(self.faults), "runner": self.runner}
+        if self.vehicle is not None:
+            out["vehicle"] = self.vehicle
+        return out
 
     def scenario_for(self, values: dict) -> tuple[Scenario, str]:
         """The scenario of a run and the controller it flies."""
         sc = self.base
         if values.get("variant", "none") != "none":
             sc = with_variant(sc, values["variant"])
+        if "vehicle" in values:
+            sc = on_vehicle(sc, values["vehicle"])
         fields_ = {k: values[k] for k in ("model", "algorithm", "delta", "rotor_limits",
                                           "tau_motor") if k in values}
         if fields_:
@@ -454,6 +467,12 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
         base = SCENARIOS[sc_name].with_overrides(**overrides)
     except QuadFmuError as exc:
         raise SweepSpecError(f"[sweep]: {exc}") from None
+    vehicle_name = sw.get("vehicle")
+    if vehicle_name is not None:
+        if not isinstance(vehicle_name, str) or vehicle_name not in VEHICLES:
+            raise SweepSpecError(f"[sweep] unknown vehicle {vehicle_name!r}; known: "
+                                 f"{', '.join(VEHICLES)}")
+        base = on_vehicle(base, vehicle_name)
     faults = sw.get("faults", [])
     if not isinstance(faults, list):
         raise SweepSpecError(f"[sweep] faults must be a list of names, got {faults!r}")
@@ -511,7 +530,7 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
         raise SweepSpecError(f"[sweep] plot_metric {plot_metric!r} is not a numeric metric "
                              f"kept ({', '.join(numeric)})")
     return SweepSpec(name, sc_name, overrides, tuple(faults), dims, metrics, samples, seed,
-                     ip, kind, batch, plot_metric, source)
+                     ip, kind, batch, plot_metric, source, vehicle_name)
 
 
 def with_faults(sc: Scenario, faults) -> Scenario:
