@@ -78,6 +78,11 @@ def speed_summary(speed: dict) -> list[str]:
                          f"(the paper's: {paper:.0f} us, same run)", med, spr,
                          f"<= {tuned['target']:g} us",
                          _met(v["median_step_us"]["tuned"]["median"] <= tuned["target"])])
+            if "ratio_target" in tuned:
+                med, spr = _spread(v["tuned_over_paper"], "x", target=tuned["ratio_target"])
+                rows.append(["1", f"controller step, tuned / the paper's, `{name}` (same run, "
+                             "interleaved)", med, spr, f"<= {tuned['ratio_target']:g}x",
+                             _met(v["tuned_over_paper"]["median"] <= tuned["ratio_target"])])
     acc = speed.get("fast_path_accuracy")
     if acc:
         rows.append(["1", "closed loop fast path vs Schur every step: largest position / angle difference",
@@ -116,6 +121,11 @@ def speed_summary(speed: dict) -> list[str]:
                          f"difference {_num(nat['native_tuned_replay_controls'])})", med, spr,
                          f"<= {nat['targets']['native_step_us']:g} us",
                          _met(nat["met"]["native_tuned_step_us"])])
+        if "native_tuned_over_paper" in nat:
+            target = nat["targets"].get("tuned_over_paper_step", 1.5)
+            rows.append(["6", "controller step of the native FMU, tuned / the paper's (same "
+                         "run, medians)", f"{nat['native_tuned_over_paper']:.2f}x", "one ratio",
+                         f"<= {target:g}x", _met(nat["met"]["native_tuned_over_paper"])])
         med, spr = _spread(step["python"], " us")
         rows.append(["6", "controller step of the pythonfmu FMU (setReal + doStep)", med, spr,
                      "report", "—"])
@@ -415,6 +425,14 @@ def markdown(data: dict) -> str:
         lines += ["", "Plots: " + ", ".join(f"`{p}`" for p in data["tracking"]["plots"])]
     if data.get("quality"):
         lines += quality_table(data["quality"])
+    if data.get("vehicles"):
+        from .vehicles import markdown as vehicles_markdown
+        lines += ["", "### Real vehicles: every preset x the matrix's references", "",
+                  "`RHC tuned` against `SE3` (Lee, Leok, McClamroch 2010), the cascaded PID "
+                  "and the hover LQR, each with feedforward and its hover poles at the "
+                  "tuned design, each with the vehicle's rotor limits (clipped as the "
+                  "vehicle clips).", ""]
+        lines += vehicles_markdown(data["vehicles"])
     rel = data.get("reliability")
     if rel:
         lines += ["", "## Reliability", "",

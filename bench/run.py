@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import memory, reliability, speed, tracking
+from . import memory, reliability, speed, tracking, vehicles
 from .report import markdown
 from .timing import blas_threads, environment, limit_blas_threads
 
@@ -121,6 +121,9 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
     log("tracking: every scenario x every controller")
     data["tracking"] = tracking.run_tracking(plot=plot, out_dir=out_dir, log=log)
     data["quality"] = tracking.quality_summary(data["tracking"])
+    log("vehicles: every preset x the matrix's references, with and without the "
+        "combined faults")
+    data["vehicles"] = vehicles.run_vehicles(log=log)
 
     sp = data["speed"] = {}
     log("speed 1: closed loop, fast Riccati path vs Schur every step")

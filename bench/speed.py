@@ -46,6 +46,7 @@ TARGETS = {
     "native_real_time_factor": 250.0,    # native FMUs through the FMPy master, at least
     "python_real_time_factor": 55.0,     # pythonfmu FMUs through the same master, at least
     "tuned_step_us": 200.0,              # Python controller step, every addition on, at most
+    "tuned_over_paper_step": 1.5,        # tuned step / the paper's step, same run, at most
 }
 
 POSITIONS = ("x", "y", "z")
@@ -207,6 +208,9 @@ def tuned_step_speed(steps: int = 2000, repeats: int = 5,
             "steps": len(X)}
     out["met"] = all(v["median_step_us"]["tuned"]["median"] <= out["target"]
                      for v in out["scenarios"].values())
+    out["ratio_target"] = TARGETS["tuned_over_paper_step"]
+    out["met_ratio"] = all(v["tuned_over_paper"]["median"] <= out["ratio_target"]
+                           for v in out["scenarios"].values())
     return out
 
 
@@ -502,6 +506,7 @@ def fmu_kinds_speed(native: tuple, python: tuple, repeats: int = 5,
                                      loop=loop)
     out["controller_step_us"]["native_tuned"] = step_tuned["us"]
     out["native_tuned_replay_controls"] = step_tuned["controls"]
+    out["native_tuned_over_paper"] = step_tuned["us"]["median"] / step_native["us"]["median"]
     # The native path's FMI overhead: a period's wall time minus the two units'
     # setReal + doStep, each measured apart on a replay of the same run; what is left
     # is the master's Python and its other FMI calls (reads, the Integer status).
@@ -514,10 +519,13 @@ def fmu_kinds_speed(native: tuple, python: tuple, repeats: int = 5,
         "master": period_us - ctrl_us - plant_us,
         "plant_replay_state_difference": plant_native["states"]}
     out["targets"] = {k: TARGETS[k] for k in ("native_step_us", "native_real_time_factor",
-                                              "python_real_time_factor")}
+                                              "python_real_time_factor",
+                                              "tuned_over_paper_step")}
     out["met"] = {
         "native_step_us": step_native["us"]["median"] <= TARGETS["native_step_us"],
         "native_tuned_step_us": step_tuned["us"]["median"] <= TARGETS["native_step_us"],
+        "native_tuned_over_paper":
+            out["native_tuned_over_paper"] <= TARGETS["tuned_over_paper_step"],
         "native_real_time_factor":
             out["real_time_factor"]["native"]["median"] >= TARGETS["native_real_time_factor"],
         "python_real_time_factor":

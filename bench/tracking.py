@@ -7,9 +7,17 @@ Controllers (:data:`CONTROLLERS`):
   printed);
 - ``RHC tuned``: BL1 with every addition beyond the paper on and the tuned
   weights (the scenario variant ``"tuned"``, :data:`quad_fmu.scenarios.VARIANTS`);
-- ``HoverLQR``: a fixed-gain LQR designed once at hover with the scenario's Q, R;
-- ``CascadedPID``: position PID -> attitude P -> rate P, tuned once on hover and
-  circle (:class:`quad_fmu.baselines.CascadedPID`, ``bench/pid_tuning.py``).
+- ``HoverLQR``: a fixed-gain LQR designed once at hover with the scenario's Q, R (the
+  paper's RHC without the re-linearization);
+- ``HoverLQR tuned``: the same with the tuned Q and R and feedforward;
+- ``SE3``: the geometric tracking controller of Lee, Leok and McClamroch
+  (:class:`quad_fmu.baselines.SE3Control`) with feedforward;
+- ``CascadedPID``: position PID -> attitude P -> rate P with feedforward
+  (:class:`quad_fmu.baselines.CascadedPID`).
+
+The tuned RHC, the tuned hover LQR, SE(3) and the PID have their hover closed-loop poles
+at the same design (:data:`quad_fmu.weights.TUNED_TARGETS`), from each vehicle's mass
+and inertia.
 
 Each controller gets the scenario's vehicle belief (``controller_params``,
 e.g. the mass mismatch), delta and rotor-limit switch; each cell is one
@@ -31,7 +39,6 @@ from typing import Callable
 
 import numpy as np
 
-from quad_fmu.baselines import CascadedPID, HoverLQR
 from quad_fmu.controller import Status
 from quad_fmu.metrics import envelope_violations, tracking_metrics
 from quad_fmu.names import OUTPUT_NAMES, REFERENCE_NAMES
@@ -52,13 +59,10 @@ def _variant(name: str) -> Callable[[Scenario], object]:
     return make
 
 
-def _lqr(sc: Scenario) -> HoverLQR:
-    return HoverLQR(sc.controller_params, np.diag(sc.q), np.diag(sc.r),
-                    rotor_limits=sc.rotor_limits)
-
-
-def _pid(sc: Scenario) -> CascadedPID:
-    return CascadedPID(sc.controller_params, sc.delta, rotor_limits=sc.rotor_limits)
+def _baseline(kind: str, variant: str | None = None) -> Callable[[Scenario], object]:
+    def make(sc: Scenario):
+        return (sc if variant is None else with_variant(sc, variant)).make_baseline(kind)
+    return make
 
 
 #: Controller name -> factory from a scenario.
@@ -68,8 +72,10 @@ CONTROLLERS: dict[str, Callable[[Scenario], object]] = {
     "RHC SDC": _rhc("SDC"),
     "RHC BL1 literal": _rhc("BL1", literal=True),
     "RHC tuned": _variant("tuned"),
-    "HoverLQR": _lqr,
-    "CascadedPID": _pid,
+    "HoverLQR": _baseline("HoverLQR"),
+    "HoverLQR tuned": _baseline("HoverLQR", "tuned"),
+    "SE3": _baseline("SE3"),
+    "CascadedPID": _baseline("CascadedPID"),
 }
 
 #: Scenarios whose comparison is plotted (the step and the large-yaw ones).
@@ -80,8 +86,13 @@ SIDE_BY_SIDE_CONTROLLERS = ("RHC BL1", "RHC tuned", "CascadedPID")
 
 
 def run_cell(sc: Scenario, controller_name: str) -> tuple[dict, np.ndarray]:
-    """One scenario with one controller: (metrics dict, result)."""
-    controller = CONTROLLERS[controller_name](sc)
+    """One scenario with one controller of :data:`CONTROLLERS`: (metrics dict, result)."""
+    return run_cell_with(sc, CONTROLLERS[controller_name](sc))
+
+
+def run_cell_with(sc: Scenario, controller) -> tuple[dict, np.ndarray]:
+    """One scenario with this controller (its interface: ``step``, ``last``,
+    ``reset``): (metrics dict, result)."""
     start = time.perf_counter()
     result = sc.simulate(controller=controller)
     wall = time.perf_counter() - start

@@ -138,6 +138,56 @@ def test_tracking_bench_runs_headless(tmp_path):
     json.dumps(table)
 
 
+def test_vehicle_matrix_runs_each_cell_on_its_vehicle_and_judges_it():
+    """Two cells of the vehicle matrix, short: the Crazyflie flies with its rotor limits
+    and motor lag, the faulted row under the combined faults; the verdicts follow from
+    the cells' numbers; the report shows every cell."""
+    from bench import vehicles
+    from quad_fmu.scenarios import COMBINED_FAULTS
+    m = vehicles.run_vehicles(["crazyflie2"], ["hover"], ["RHC tuned", "SE3", "CascadedPID"],
+                              stop=1.0)
+    assert set(m["rows"]) == {"crazyflie2", "crazyflie2+faults"}
+    sc = vehicles.matrix_scenario("crazyflie2", "hover")
+    assert sc.rotor_limits and sc.tau_motor == 0.072 and sc.preset == "crazyflie2"
+    faulted = vehicles.matrix_scenario("crazyflie2", "hover", faults=True)
+    assert faulted.name.endswith("+" + "+".join(COMBINED_FAULTS))
+    cells = m["rows"]["crazyflie2"]["cells"]["hover"]
+    for c in cells.values():
+        assert c["end_time"] == pytest.approx(1.0) and not c["diverged"]
+    (v,) = [x for x in m["verdicts"] if x["row"] == "crazyflie2"]
+    rhc, pid, se3 = (tracking.position_rmse(cells[k]) for k in ("RHC tuned", "CascadedPID",
+                                                                 "SE3"))
+    assert v["beats_pid"] == (rhc < pid)
+    assert v["within_se3"] == (rhc <= 1.1 * se3)
+    assert v["met"] == (v["beats_pid"] and v["within_se3"])
+    text = "\n".join(vehicles.markdown(m))
+    assert "`crazyflie2+faults`" in text and f"{rhc:.3g}" in text
+    json.dumps(m)
+
+
+def test_vehicle_verdicts_by_hand():
+    """A lost baseline is beaten by a controller that flies; a lost RHC fails its cell;
+    10 % above SE(3) is still a match, 11 % is not."""
+    from bench.vehicles import verdicts
+
+    def cell(r, lost=False):
+        return {"rmse": {"x": r, "y": 0.0, "z": 0.0, "psi": 0.0}, "diverged": lost}
+
+    def judge(rhc, pid, se3):
+        m = {"rows": {"v": {"cells": {"c": {"RHC tuned": rhc, "CascadedPID": pid,
+                                            "SE3": se3}}}}}
+        return verdicts(m)[0]
+
+    assert judge(cell(0.2), cell(0.3), cell(0.2 / 1.1 + 1e-9))["met"]
+    v = judge(cell(0.2), cell(0.3), cell(0.18))
+    assert not v["met"] and "more than 10% above SE3" in v["text"]
+    v = judge(cell(0.2), cell(0.1), cell(1.0, lost=True))
+    assert not v["met"] and v["within_se3"] and not v["beats_pid"]
+    v = judge(cell(9.0, lost=True), cell(0.3), cell(0.3))
+    assert not v["met"] and v["lost"] and "lost" in v["text"]
+    assert judge(cell(0.5), cell(1.0, lost=True), cell(1.0, lost=True))["met"]
+
+
 def test_tracking_bench_draws_the_side_by_side_figures(tmp_path):
     table = tracking.run_tracking(scenarios=["circle", "hover"],
                                   controllers=["RHC BL1", "RHC tuned", "CascadedPID", "HoverLQR"],

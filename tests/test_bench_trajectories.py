@@ -11,7 +11,13 @@ tuned RHC on both rotor-limit scenarios, the weak-rotor fault) were recorded aga
 the Riccati solver's warm start became the quadratic extrapolation of its last three
 solutions: Newton then stops at another iterate within the residual tolerance, which
 moved them by at most 3e-8 relative (an RMSE by at most 2e-9), and entries below 1e-13
-by their rounding.
+by their rounding. The cascaded PID's cells were recorded again when its gains came to
+follow from the tuned design poles and it gained feedforward; the tuned RHC's
+mass-mismatch cell when the tuned weights' input normalization stopped depending on the
+believed mass (r_norm = (1, tilt_length^2, tilt_length^2, yaw_length^2) instead of
+(m^2, Ix^2, Iy^2, Iz^2), which on the true vcca2015 is the same problem and moves no
+other cell); the tuned hover LQR, SE(3), the fast-circle and big-steps scenarios and the
+mass+20 and mass-20 faults were recorded when they were added.
 
 The recorded runs are in-process; the FMU path is checked against the in-process
 one trajectory by trajectory in the integration tier (test_cosim.py).
