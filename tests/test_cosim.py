@@ -288,6 +288,9 @@ def test_cli_list_names_every_scenario(capsys):
     from quad_fmu.scenarios import VARIANTS
     for name in VARIANTS:
         assert f"\n{name} " in out
+    from quad_fmu.params import VEHICLES
+    for name, v in VEHICLES.items():
+        assert re.search(rf"\n{name} +{v.params.m:g} ", out)
 
 
 @pytest.mark.parametrize("kind", ["python", "native"])

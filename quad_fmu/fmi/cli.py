@@ -73,10 +73,13 @@ def cmd_build(args) -> int:
 
 
 def _controller_options(sc, args):
-    """The scenario with the --variant and --reference-derivatives of the command line."""
-    from ..scenarios import with_variant
+    """The scenario with the --variant, --vehicle and --reference-derivatives of the
+    command line."""
+    from ..scenarios import on_vehicle, with_variant
     if args.variant:
         sc = with_variant(sc, args.variant)
+    if args.vehicle:
+        sc = on_vehicle(sc, args.vehicle)
     if args.reference_derivatives:
         if not sc.feedforward:
             raise QuadFmuError("--reference-derivatives feeds the controller's reference "
@@ -166,9 +169,10 @@ def _simulate_ssp(args) -> int:
 
 
 def cmd_list(args) -> int:
+    from ..params import VEHICLES
     from ..scenarios import FAULTS, SCENARIOS, VARIANT_DESCRIPTIONS
     width = max(len(n) for n in (*SCENARIOS, *FAULTS, *VARIANT_DESCRIPTIONS,
-                                 "variant (--variant)"))
+                                 "variant (--variant)", "vehicle (--vehicle)"))
     print(f"{'scenario':<{width}}  model  delta   stop  description")
     for s in SCENARIOS.values():
         print(f"{s.name:<{width}}  {s.model:<5}  {s.delta:<5g}  {s.stop:>4g}  {s.description}")
@@ -178,6 +182,13 @@ def cmd_list(args) -> int:
     print(f"\n{'variant (--variant)':<{width}}  description")
     for name, text in VARIANT_DESCRIPTIONS.items():
         print(f"{name:<{width}}  {text}")
+    print(f"\n{'vehicle (--vehicle)':<{width}}  m [kg]  w_max [rad/s]  tau_motor [s]  frame  "
+          f"flown")
+    for name, v in VEHICLES.items():
+        print(f"{name:<{width}}  {v.params.m:<6g}  {v.params.max_rotor_speed:<13.0f}  "
+              f"{v.tau_motor:<13g}  {v.frame:<5}  "
+              + ("with rotor limits and motor lag" if v.real else "as the scenario says"))
+    print("(sources: docs/model-and-algorithm.md, vehicle presets; quad_fmu.params.VEHICLES)")
     return 0
 
 
@@ -352,10 +363,14 @@ def cmd_bench(args) -> int:
 
 
 def _add_controller_options(p) -> None:
+    from ..params import VEHICLES
     from ..scenarios import VARIANTS
     p.add_argument("--variant", choices=list(VARIANTS), help="the controller's additions "
                    "beyond the paper: tuned = every addition with the tuned weights (the "
                    "bench's RHC tuned); see `quad-fmu list`")
+    p.add_argument("--vehicle", choices=list(VEHICLES), help="fly the scenario with this "
+                   "vehicle preset (a real one with rotor limits at its w_max and its motor "
+                   "lag); see `quad-fmu list`")
     p.add_argument("--reference-derivatives", action="store_true", help="with a variant's "
                    "feedforward: pass the reference's velocity and acceleration in closed "
                    "form to the controller FMU's inputs x_ref_dot .. psi_ref_ddot instead "
