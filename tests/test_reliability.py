@@ -193,7 +193,10 @@ def test_reliability_bench_runs_headless(built_fmus, tmp_path):
             assert row["exception"] is None and row["non_finite"] == [], (name, row)
             assert row["steps"] == 150 and 0 < row["worst_riccati_residual"] < 1e-8, (name, row)
     summary = table["summary"]
-    assert summary["runs"] == 25 and summary["exceptions"] == 0, summary
+    # 15 faults: on hover each and none (16), on the steps all but the 3 actuator
+    # faults and none (13).
+    assert len(reliability.FAULTS) == 15 and len(reliability.ACTUATOR_FAULTS) == 3
+    assert summary["runs"] == 29 and summary["exceptions"] == 0, summary
     assert summary["runs_with_non_finite_values"] == 0, summary
     assert hover["weak-rotor"]["saturated"] > 0 and hover["none"]["saturated"] == 0
     # The FMU cells against runs made here: each fault on hover (1.5 s) through the
