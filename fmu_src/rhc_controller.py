@@ -37,6 +37,12 @@ psi_ref_dot and x_ref_ddot .. psi_ref_ddot are the reference's velocity and
 acceleration (a host that has them); otherwise the controller differences the
 sampled reference and those inputs are not used.
 
+With rotor_limits true and observer_gain > 0, tau_motor (> 0) is the controller's
+model of the motors' time constant: the observer's prediction applies the mean over
+the step of what rotors lagging by tau_motor toward the commanded speeds produce (from
+the speeds the controller models, the hover speeds at initialization), instead of the
+command. Set it to the plant's motor time constant.
+
 A thin adapter over quad_fmu.controller.RecedingHorizonController; its
 variables are quad_fmu.fmi.slaves.variables.CONTROLLER_VARIABLES.
 """

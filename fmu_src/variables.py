@@ -212,6 +212,16 @@ TUNED_WEIGHT_VARIABLES: tuple[Var, ...] = (
           min=0.0, description=TUNED_TARGET_DESCRIPTIONS[name])
       for name in TUNING_NAMES),
 )
+#: The controller's model of the motors: RecedingHorizonController's tau_motor (0, the
+#: start, the rotors following the command at once).
+MOTOR_LAG_VARIABLES: tuple[Var, ...] = (
+    Var("tau_motor", "parameter", unit="s", start=0.0, min=0.0,
+        description="the controller's model of the motors' time constant, used by the "
+                    "observer's prediction with rotor_limits true and observer_gain > 0: "
+                    "it applies the mean over the step of what rotors lagging by "
+                    "tau_motor toward the commanded speeds produce, instead of the "
+                    "command (0: no lag; set it to the plant's tau_motor)"),
+)
 ADDITION_NAMES = tuple(v.name for v in ADDITION_VARIABLES)
 _ADDITION_DEFAULTS = {v.name: v.start for v in ADDITION_VARIABLES}
 
@@ -254,6 +264,7 @@ CONTROLLER_VARIABLES: tuple[Var, ...] = (
     # its value reference.
     *REFERENCE_DERIVATIVE_VARIABLES,
     *TUNED_WEIGHT_VARIABLES,
+    *MOTOR_LAG_VARIABLES,
 )
 
 #: The log categories of every FMU (FMI 2.0 ``LogCategories``), pythonfmu's own: a
@@ -325,12 +336,14 @@ def controller_parameters(params: VehicleParams = VCCA2015, *, model: str = "BL1
                           q=(1.0,) * len(STATE_NAMES), r=(1.0,) * len(INPUT_NAMES),
                           rotor_limits: bool = False, literal: bool = False,
                           tuned_weights: bool = False, tuning: dict | None = None,
-                          **additions) -> dict:
+                          tau_motor: float = 0.0, **additions) -> dict:
     """The controller FMU's parameter values, by variable name, for these settings.
 
     ``tuned_weights``: the FMU computes Q and R itself (:func:`tuned_diagonals`) and
     ``q``, ``r`` are not used; ``tuning``: values of the design parameters
     :data:`TUNING_NAMES` by name, :data:`quad_fmu.weights.TUNED_TARGETS` where not given.
+    ``tau_motor``: the controller's model of the motors' time constant [s] (the
+    library's ``tau_motor``; 0: none).
     ``additions``: values of :data:`ADDITION_VARIABLES` by name (``feedforward=True``,
     ``observer_gain=0.1``, ...), the paper's behaviour where not given.
     """
@@ -357,6 +370,7 @@ def controller_parameters(params: VehicleParams = VCCA2015, *, model: str = "BL1
                         else int(value) if isinstance(default, int) else float(value))
     values["tuned_weights"] = bool(tuned_weights)
     values.update({n: float(tuning.get(n, TUNED_TARGETS[n])) for n in TUNING_NAMES})
+    values["tau_motor"] = float(tau_motor)
     return values
 
 
@@ -366,7 +380,8 @@ def tuned_diagonals(params: VehicleParams, values: dict) -> tuple[np.ndarray, np
 
     Raises ParameterError starting "tuned_weights: ": the library's, naming the design
     parameter, or a weight that comes out infinite or 0 (values too large or too small
-    together, which the library passes on).
+    together, which the library passes on, or fails on computing the poles of a chain
+    whose coefficients overflowed: a damping of 1e308).
     """
     try:
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):  # checked below
@@ -377,6 +392,10 @@ def tuned_diagonals(params: VehicleParams, values: dict) -> tuple[np.ndarray, np
     except OverflowError:                   # the library's tilt_length ** 2, yaw_length ** 2
         raise ParameterError("tuned_weights: tilt_length or yaw_length is so large that its "
                              "square overflows") from None      # (qf_tuned_weights' words)
+    except np.linalg.LinAlgError as exc:    # the library's poles of an overflowed chain
+        raise ParameterError(f"tuned_weights: a weight comes out infinite or NaN ({exc}), "
+                             f"not positive and finite: the vehicle (m, Ix, Iy, Iz, g) and "
+                             f"the design parameters are out of range together") from None
     for name, v in zip(Q_NAMES + R_NAMES, (*w.q.tolist(), *w.r.tolist())):
         if not (math.isfinite(v) and v > 0.0):
             raise ParameterError(f"tuned_weights: {name} comes out as {v!r}, not positive "
@@ -403,7 +422,7 @@ def build_controller(values: dict) -> RecedingHorizonController:
         q, r = np.array([values[n] for n in Q_NAMES]), np.array([values[n] for n in R_NAMES])
     return RecedingHorizonController(
         params, MODEL_CODES[code], q, r, rotor_limits=values["rotor_limits"],
-        literal=values["literal"],
+        literal=values["literal"], tau_motor=values.get("tau_motor", 0.0),
         **{n: values.get(n, default) for n, default in _ADDITION_DEFAULTS.items()})
 
 

@@ -198,6 +198,11 @@ def test_the_slaves_controller_refuses_an_impossible_design_naming_it():
         V.build_controller({**values, "zeta_xy": 0.75, "w_z": 0.0})
     with pytest.raises(ParameterError, match=r"^tuned_weights: r1 comes out as inf"):
         V.build_controller({**values, "zeta_xy": 0.75, "m": 1e-160})
+    # A damping so large that its chain's coefficients overflow (the library fails on
+    # their poles; the C gives q6 = inf, refused alike).
+    for name in ("zeta_z", "zeta_psi"):
+        with pytest.raises(ParameterError, match=r"^tuned_weights: a weight comes out inf"):
+            V.build_controller({**values, "zeta_xy": 0.75, name: 1.7976931348623157e308})
     with pytest.raises(ParameterError, match="unknown tuning parameters"):
         V.controller_parameters(tuning={"w_x": 1.0})
     # Off, the design is not used.

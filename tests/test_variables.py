@@ -63,10 +63,13 @@ def test_connections_are_by_the_names_of_the_library():
     assert V.names(V.CONTROLLER_VARIABLES, "input") == (STATE_NAMES + REFERENCE_NAMES
                                                         + derivatives)
     # Declared last, in the order they came (the reference's derivatives, then the tuned
-    # weights' switch and design): every variable before them keeps its value reference.
-    tail = ["reference_derivatives", *derivatives, "tuned_weights", *V.TUNING_NAMES]
+    # weights' switch and design, then the controller's motor lag): every variable before
+    # them keeps its value reference.
+    tail = ["reference_derivatives", *derivatives, "tuned_weights", *V.TUNING_NAMES,
+            "tau_motor"]
     assert [v.name for v in V.CONTROLLER_VARIABLES[-len(tail):]] == tail
     units = {v.name: v.unit for v in V.CONTROLLER_VARIABLES}
+    assert units["tau_motor"] == "s"
     assert [units[n] for n in derivatives] == ["m/s"] * 3 + ["rad/s"] + ["m/s2"] * 3 + [
         "rad/s2"]
     assert V.names(V.CONTROLLER_VARIABLES, "output") == INPUT_NAMES + ROTOR_NAMES + (

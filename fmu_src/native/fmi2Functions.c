@@ -36,7 +36,7 @@
 
 #define QF_MSG 1024
 #define QF_SERIAL_MAGIC 0x554d4651u /* "QFMU" */
-#define QF_SERIAL_VERSION 5u
+#define QF_SERIAL_VERSION 6u      /* 6: the controller's tau_motor and w_hat */
 
 /* Everything an FMU state holds; tag (QF_STATE_TAG) first, so that a state of
  * another FMU handed to fmi2SetFMUstate is recognized and refused. */
@@ -327,7 +327,8 @@ static int tuned_diagonals(const double *v, const qf_vehicle *p, double *q, doub
     return 0;
 }
 
-/* quad_fmu.fmi.slaves.variables.build_controller */
+/* quad_fmu.fmi.slaves.variables.build_controller (tau_motor: the controller's model of
+ * the motors, set once the controller is set up) */
 static int build(qf_state *s, char *msg, size_t size)
 {
     const double *v = s->values;
@@ -384,7 +385,7 @@ static int build(qf_state *s, char *msg, size_t size)
     add.step_rate_y = v[VR_step_rate_y];
     add.step_rate_z = v[VR_step_rate_z];
     add.step_rate_psi = v[VR_step_rate_psi];
-    if (qf_additions_check(&add, msg, size)) return -1;
+    if (qf_parameters_check(&add, v[VR_tau_motor], msg, size)) return -1;
     if (check_bounds(v, msg, size)) return -1;
     for (int i = 0; i < 4; ++i) w_max[i] = p.w_max;
     if (qf_controller_init(&s->core, &p, model, q, r, v[VR_rotor_limits] != 0.0, w_max,
@@ -392,6 +393,7 @@ static int build(qf_state *s, char *msg, size_t size)
         snprintf(msg, size, "the controller could not be set up (R not invertible)");
         return -1;
     }
+    qf_controller_set_tau_motor(&s->core, v[VR_tau_motor]);
     return 0;
 }
 
@@ -791,7 +793,7 @@ static int state_sound(const qf_state *s, char *msg, size_t size)
                  r->n, r->m, r->have, r->max_iter);
         return -1;
     }
-    if (qf_additions_check(&s->core.add, msg, size) != 0) return -1;
+    if (qf_parameters_check(&s->core.add, s->core.tau_motor, msg, size) != 0) return -1;
 #endif
     return 0;
 }

@@ -571,7 +571,10 @@ int qf_check_step_size(const qf_controller *c, double h, int differences, char *
     return -1;
 }
 
-int qf_additions_check(const qf_additions *a, char *msg, size_t size)
+/* qf_additions_check, with tau_motor's rule where __post_init__ has it if tau_motor is
+ * not NULL. */
+static int check_parameters(const qf_additions *a, const double *tau_motor, char *msg,
+                            size_t size)
 {
     const char *names[2] = {"delta", "governor_horizon"};
     const double values[2] = {a->delta, a->governor_horizon};
@@ -588,6 +591,10 @@ int qf_additions_check(const qf_additions *a, char *msg, size_t size)
     }
     if (!(isfinite(a->integral_gain) && a->integral_gain >= 0.0)) {
         snprintf(msg, size, "integral_gain must be >= 0, got %.17g", a->integral_gain);
+        return -1;
+    }
+    if (tau_motor != NULL && !(isfinite(*tau_motor) && *tau_motor >= 0.0)) {
+        snprintf(msg, size, "tau_motor must be finite and >= 0, got %.17g", *tau_motor);
         return -1;
     }
     if (!(a->thrust_floor >= 0.0 && a->thrust_floor <= 1.0)) {
@@ -614,6 +621,16 @@ int qf_additions_check(const qf_additions *a, char *msg, size_t size)
         }
     }
     return 0;
+}
+
+int qf_additions_check(const qf_additions *a, char *msg, size_t size)
+{
+    return check_parameters(a, NULL, msg, size);
+}
+
+int qf_parameters_check(const qf_additions *a, double tau_motor, char *msg, size_t size)
+{
+    return check_parameters(a, &tau_motor, msg, size);
 }
 
 int qf_additions_on(const qf_additions *a)
@@ -872,6 +889,39 @@ void qf_controller_reset(qf_controller *c)
     c->have_shaper_prev = 0;
     memset(c->shaper_prev, 0, sizeof c->shaper_prev);
     memset(c->shaper_z, 0, sizeof c->shaper_z);
+    memcpy(c->w_hat, c->w, sizeof c->w_hat);        /* the hover rotor speeds */
+}
+
+void qf_controller_set_tau_motor(qf_controller *c, double tau_motor)
+{
+    c->tau_motor = tau_motor;
+}
+
+/* RecedingHorizonController.lags: the observer's prediction runs the motor model. */
+static int lags(const qf_controller *c)
+{
+    return c->tau_motor > 0.0 && c->rotor_limits;
+}
+
+/* RecedingHorizonController._lagged_input: the mean over one period of the input that
+ * rotors lagging toward w_cmd from w_hat produce (u, 4), and w_hat moved to the period's
+ * end. With w(s) = w_cmd + D exp(-s / tau), D = w_hat - w_cmd, the mean of w^2 over
+ * [0, delta] is w_cmd^2 + 2 w_cmd D c1 + D^2 c2, c1 = tau (1 - a) / delta,
+ * c2 = tau (1 - a^2) / (2 delta), a = exp(-delta / tau); numpy's order of operations. */
+static void lagged_input(qf_controller *c, const double *w_cmd, double *u)
+{
+    const double delta = c->add.delta, tau = c->tau_motor;
+    const double a = exp(-delta / tau);
+    const double c1 = tau * (1.0 - a) / delta;
+    const double c2 = tau * (1.0 - a * a) / (2.0 * delta);
+    double mean_square[QF_NU], w_end[QF_NU];
+    for (int i = 0; i < QF_NU; ++i) {
+        const double D = c->w_hat[i] - w_cmd[i];
+        mean_square[i] = w_cmd[i] * w_cmd[i] + 2.0 * c1 * w_cmd[i] * D + c2 * D * D;
+        w_end[i] = w_cmd[i] + a * D;
+    }
+    memcpy(c->w_hat, w_end, sizeof c->w_hat);
+    qf_mat4_vec(c->M, mean_square, u);
 }
 
 long qf_controller_held(const qf_controller *c)
@@ -881,6 +931,10 @@ long qf_controller_held(const qf_controller *c)
 
 static int hold(qf_controller *c, int status)
 {
+    if (lags(c)) {                      /* the motors move on over the held period */
+        double u[QF_NU];
+        lagged_input(c, c->w, u);
+    }
     c->status = status;
     return status;
 }
@@ -1186,7 +1240,11 @@ int qf_controller_step_rates(qf_controller *c, const double *x_in, const double 
      * the plant gets (second-order Taylor) */
     if (extended && a->observer_gain > 0.0) {
         const double *ua = a->computation_delay ? u_prev : u_out;
-        double fx[QF_NX];
+        double fx[QF_NX], u_lagged[QF_NU];
+        if (lags(c)) {      /* the mean input of the rotors lagging toward the applied w */
+            lagged_input(c, a->computation_delay ? c->w : w, u_lagged);
+            ua = u_lagged;
+        }
         for (int i = 0; i < QF_NX; ++i) {
             double ax = 0.0, bu = 0.0;
             for (int j = 0; j < QF_NX; ++j) ax += A[i * QF_NX + j] * x[j];

@@ -147,6 +147,9 @@ void qf_additions_defaults(qf_additions *a);
 /* 0 if a obeys RecedingHorizonController.__post_init__'s rules (and those of
  * ReferenceDifferentiator), else -1 with the same message. */
 int qf_additions_check(const qf_additions *a, char *msg, size_t size);
+/* The same with the controller's tau_motor (finite and >= 0), checked where
+ * __post_init__ checks it (after integral_gain): the first rule broken is the library's. */
+int qf_parameters_check(const qf_additions *a, double tau_motor, char *msg, size_t size);
 /* True if some addition changing the step is on, the step shaper aside (it acts only
  * without rotor limits: RecedingHorizonController.additions is this or the shaper). */
 int qf_additions_on(const qf_additions *a);
@@ -172,6 +175,9 @@ typedef struct {
     double cond_max;
     double M[16], Minv[16], Minv_num[16];
     qf_additions add;
+    double tau_motor;           /* the motors' time constant [s] the observer's prediction
+                                 * assumes with rotor limits (0: none; set it with
+                                 * qf_controller_set_tau_motor) */
     /* state */
     qf_riccati riccati;
     double u[QF_NU], w[QF_NU];
@@ -195,6 +201,7 @@ typedef struct {
     double shaper_z[QF_NY][QF_SHAPER_ORDER];        /* per output, the chain's states */
     /* the step shaper's rates and its transition's entries exp(-x) x^k / k! */
     double shaper_rate[QF_NY], shaper_c[QF_NY][QF_SHAPER_ORDER];
+    double w_hat[QF_NU];        /* the motors' speeds as the controller models them */
     /* the last step's intermediate results (for tests and diagnostics) */
     double x_s[QF_NX], u_s[QF_NU];
     int method;
@@ -211,6 +218,11 @@ int qf_controller_init_full(qf_controller *c, const qf_vehicle *p, int model, co
                             int literal, double cond_max, int warm_start,
                             const qf_additions *add);
 void qf_controller_reset(qf_controller *c);
+/* RecedingHorizonController's tau_motor (0 after qf_controller_init*; checked by the caller
+ * with qf_parameters_check). With rotor limits and tau_motor > 0 the observer's prediction
+ * applies the mean over delta of what rotors lagging from w_hat toward the command produce
+ * (RecedingHorizonController._lagged_input), and a held step moves w_hat on. */
+void qf_controller_set_tau_motor(qf_controller *c, double tau_motor);
 /* One control step from the measured x (12) and the reference y_ref (4), both
  * finite (the caller checks). Returns the status; c->u, c->w hold the control. */
 int qf_controller_step(qf_controller *c, const double *x, const double *y_ref);

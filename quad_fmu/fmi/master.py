@@ -72,7 +72,9 @@ def scenario_controller_parameters(sc: Scenario, algorithm: str | None = None) -
 
     With the scenario's weights "tuned" the FMU computes Q and R itself from its vehicle
     parameters (``tuned_weights`` true, the design parameters at their defaults, as
-    :attr:`Scenario.weight_diagonals`); with "paper" they are the scenario's q and r."""
+    :attr:`Scenario.weight_diagonals`); with "paper" they are the scenario's q and r.
+    ``tau_motor`` is the motor lag the controller believes,
+    :attr:`Scenario.controller_tau_motor` (its vehicle preset's)."""
     algorithm = sc.algorithm if algorithm is None else algorithm
     values = controller_parameters(
         sc.controller_params, model=sc.model, q=sc.q, r=sc.r, rotor_limits=sc.rotor_limits,
@@ -80,7 +82,8 @@ def scenario_controller_parameters(sc: Scenario, algorithm: str | None = None) -
         feedforward=sc.feedforward,
         observer_gain=sc.observer_gain, integral_gain=sc.integral_gain,
         computation_delay=algorithm == "jacobi", thrust_floor=sc.thrust_floor,
-        limiter=sc.limiter, governor=sc.governor, **sc.step_rate_values)
+        limiter=sc.limiter, governor=sc.governor, tau_motor=sc.controller_tau_motor,
+        **sc.step_rate_values)
     if sc.reference_derivatives:        # only then, so that older controller FMUs still run
         values["reference_derivatives"] = True
     return values
