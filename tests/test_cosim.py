@@ -3,6 +3,7 @@ import csv
 import json
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -253,7 +254,6 @@ def test_cli_variant_and_reference_derivatives(built_fmus, native_fmus, tmp_path
 
 def test_cli_info_lists_variables_with_units(built_fmus, capsys):
     assert main(["info", str(built_fmus["plant"])]) == 0
-    import re
     lines = capsys.readouterr().out.splitlines()
 
     def row(name):

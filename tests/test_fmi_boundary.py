@@ -267,7 +267,7 @@ class Driver:
         bases = [({}, {})] + ([(additions_on(), {"x_ref": 1.0, "z_ref": 1.0})]
                               if "governor" in self.parameters else []) + (
             [({"rotor_limits": True, "tau_motor": 0.02, "rotor_fraction2": 0.8}, {"u1": 0.6})]
-            if "tau_motor" in self.parameters else [])
+            if "rotor_fraction2" in self.parameters else [])
         for base, base_inputs in bases:
             for name in self.parameters + self.inputs:
                 kind = self.vars[name].type

@@ -32,6 +32,7 @@ from scipy.integrate import solve_ivp
 from quad_fmu.fmi.bundle import FMUS
 from quad_fmu.fmi.build import fmus_stale
 from quad_fmu.fmi.instance import FmuInstance
+from quad_fmu.fmi.slaves.variables import TUNING_NAMES
 from quad_fmu.controller import RecedingHorizonController, Status
 from quad_fmu.dynamics import f, hover_input
 from quad_fmu.names import (FORCE_NAMES, FORCE_UNIT, INPUT_NAMES, INPUT_UNITS, OUTPUT_UNITS,
@@ -173,7 +174,8 @@ def test_controller_variables_names_units_and_defaults(fmus):
                  "step_rate_z", "step_rate_psi"]
     assert set(by_causality(md, "parameter")) == {"linear_model", *q, *r, "rotor_limits", "w_max",
                                                   "literal", *VEHICLE, *additions,
-                                                  "reference_derivatives"}
+                                                  "reference_derivatives", "tuned_weights",
+                                                  *TUNING_NAMES, "tau_motor"}
     # The additions beyond the paper start off (docs section 12).
     assert [v[n].start for n in ("feedforward", "limiter", "governor")] == ["false"] * 3
     assert [float(v[n].start) for n in ("observer_gain", "integral_gain", "thrust_floor")] \

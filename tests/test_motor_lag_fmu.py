@@ -38,6 +38,7 @@ from quad_fmu.scenarios import on_vehicle, scenario, with_variant
 
 pytest.importorskip("ziglang")
 
+from test_tuned_weights_fmu import trajectory_gaps  # noqa: E402
 from test_native import (SHIM, Additions, CController, Diag, Recording, Vehicle,  # noqa: E402
                          additions)
 
@@ -273,16 +274,6 @@ def test_native_parameters_check_refuses_a_bad_tau_motor_as_the_library(lag_lib,
 
 # --- through the FMUs ---------------------------------------------------------------------------
 
-def _gaps(res, ref) -> tuple[float, float]:
-    """Largest state gap (relative to max(1, |state|)) and control gap (relative to the
-    column's largest |u|)."""
-    states = max(float(np.max(np.abs(res[s] - ref[s]) / np.maximum(1.0, np.abs(ref[s]))))
-                 for s in STATE_NAMES)
-    controls = max(float(np.max(np.abs(res[u] - ref[u])) / np.max(np.abs(ref[u])))
-                   for u in INPUT_NAMES)
-    return states, controls
-
-
 @pytest.mark.integration
 @pytest.mark.parametrize("kind", ["pythonfmu", "native"])
 def test_controller_fmu_with_the_motor_lag_flies_the_library_run_on_every_preset(request,
@@ -302,10 +293,10 @@ def test_controller_fmu_with_the_motor_lag_flies_the_library_run_on_every_preset
             assert len(res) == len(ref), name
             assert np.array_equal(res["status"], ref["status"]), name
             assert np.ptp(ref["x"]) > 0.3, name                   # the step is flown
-            gaps[name] = _gaps(res, ref)
+            gaps[name] = trajectory_gaps(res, ref)
             if VEHICLES[name].tau_motor > 0:
                 off = cs.run(sc, controller_parameters_extra={"tau_motor": 0.0}).result
-                unlagged[name] = _gaps(off, ref)[0]
+                unlagged[name] = trajectory_gaps(off, ref)[0]
     print(f"{kind}: " + ", ".join(f"{n} states {s:.1e} controls {u:.1e}"
                                   for n, (s, u) in gaps.items())
           + "; without the lag: " + ", ".join(f"{n} {g:.1e}" for n, g in unlagged.items()))

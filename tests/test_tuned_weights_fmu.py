@@ -229,7 +229,7 @@ def test_readme_lists_the_parameters_of_the_benchs_rhc_tuned():
 
 # --- through the FMUs ---------------------------------------------------------------------------
 
-def _gaps(res, ref) -> tuple[float, float]:
+def trajectory_gaps(res, ref) -> tuple[float, float]:
     """Largest state gap (relative to max(1, |state|)) and control gap (relative to the
     column's largest |u|)."""
     states = max(float(np.max(np.abs(res[s] - ref[s]) / np.maximum(1.0, np.abs(ref[s]))))
@@ -258,7 +258,7 @@ def test_tuned_controller_fmu_flies_the_library_run_on_every_preset(request, kin
             assert len(res) == len(ref), name
             assert np.array_equal(res["status"], ref["status"]), name
             assert np.ptp(ref["x"]) > 0.5, name                   # the step is flown
-            gaps[name] = _gaps(res, ref)
+            gaps[name] = trajectory_gaps(res, ref)
     print(f"{kind}: " + ", ".join(f"{n} states {s:.1e} controls {u:.1e}"
                                   for n, (s, u) in gaps.items()))
     assert all(max(g) <= TRAJECTORY_TOL for g in gaps.values()), gaps
