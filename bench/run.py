@@ -1,8 +1,7 @@
 """The whole bench: tracking quality, speed and reliability, written to bench.json and bench.md.
 
-``run_bench`` is what ``quad-fmu bench [--quick] [--out DIR]`` calls;
-``python -m bench.run [--quick] [--out DIR]`` does the same (building the FMUs
-into DIR/fmus if ``quad_fmu.fmi.build`` is there).
+``run_bench`` is what ``python -m bench [--quick] [--out DIR]`` and ``quad-fmu bench``
+call (:mod:`bench.__main__`); called without FMUs it builds them into DIR/fmus.
 """
 from __future__ import annotations
 
@@ -208,17 +207,3 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
     (out_dir / "bench.md").write_text(markdown(data))
     log(f"bench written to {out_dir}/bench.json, bench.md ({data['wall_time_s']:.0f} s)")
     return data
-
-
-if __name__ == "__main__":
-    import argparse
-    parser = argparse.ArgumentParser(prog="python -m bench.run", description=__doc__)
-    parser.add_argument("--quick", action="store_true")
-    parser.add_argument("--out", default="out/bench")
-    parser.add_argument("--plant-fmu")
-    parser.add_argument("--controller-fmu")
-    args = parser.parse_args()
-    run_bench(args.quick, args.out, args.plant_fmu, args.controller_fmu,
-              command="python -m bench.run" + (" --quick" if args.quick else "")
-              + f" --out {args.out}")
-    print((Path(args.out) / "bench.md").read_text())

@@ -142,3 +142,41 @@ def envelope_violations(result: np.ndarray, params, w_max=None, *, after: float 
     tol = ENVELOPE_TOLERANCE * top
     outside = np.any((w2 < -tol) | (w2 > top + tol), axis=1) & (result["time"] >= after)
     return int(np.count_nonzero(outside))
+
+
+def run_summary(result: np.ndarray, sc, run, fmus: str | None = None,
+                variant: str | None = None) -> dict:
+    """The summary of one closed-loop run, as ``quad-fmu simulate`` writes it to
+    ``metrics.json`` and a sweep stores it per run: the scenario's settings, the
+    tracking metrics (:func:`tracking_metrics`), the controller's status counts, the
+    commands outside the rotor envelope, and the run's timing.
+
+    ``sc`` is the scenario flown (:class:`quad_fmu.scenarios.Scenario`); ``run`` is
+    anything with the attributes ``algorithm``, ``steps``, ``wall_time``,
+    ``load_time`` and ``real_time_factor`` (the co-simulation's, the SSP system's
+    or an in-process run's). ``fmus`` (the FMU kind) and ``variant`` (the controller
+    variant, with whether the reference's derivatives reach it) are added if given.
+    """
+    from .controller import Status
+    m = tracking_metrics(result, sc.ref.steps, stop=sc.stop)
+    status = result["status"]
+    return {
+        "scenario": sc.name,
+        "model": sc.model,
+        "algorithm": run.algorithm,
+        "delta": sc.delta,
+        "stop": sc.stop,
+        "steps": run.steps,
+        **m.as_dict(),
+        "held_steps": int(result["held_steps"][-1]),
+        "saturated_steps": int(np.count_nonzero(status == Status.SATURATED)),
+        "singular_F_rows": int(np.count_nonzero(status == Status.SINGULAR_F_HELD)),
+        "riccati_failed_rows": int(np.count_nonzero(status == Status.RICCATI_FAILED_HELD)),
+        "commands_outside_envelope": envelope_violations(result, sc.plant_params),
+        "wall_time_s": run.wall_time,
+        "load_time_s": run.load_time,
+        "real_time_factor": run.real_time_factor,
+        **({} if fmus is None else {"fmus": fmus}),
+        **({} if variant is None else {"variant": variant,
+                                       "reference_derivatives": sc.reference_derivatives}),
+    }

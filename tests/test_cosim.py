@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from quad_fmu.fmi.cli import main
+from quad_fmu.cli import main
 from quad_fmu.fmi.errors import CosimError
 from quad_fmu.fmi.master import CoSimulation, cosimulate
 from quad_fmu.metrics import tracking_metrics
@@ -297,7 +297,7 @@ def test_cli_list_names_every_scenario(capsys):
 def test_ctrl_c_keeps_a_readable_csv_and_says_where(built_fmus, native_fmus, tmp_path, kind):
     out = tmp_path / "long"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "quad_fmu.fmi.cli", "simulate", "--scenario", "hover", "--stop",
+        [sys.executable, "-m", "quad_fmu.cli", "simulate", "--scenario", "hover", "--stop",
          "3600", "--no-plots", "--out", str(out), "--fmu-dir", fmu_dir(built_fmus),
          "--fmus", kind],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

@@ -407,7 +407,7 @@ def _with_sensor_unconnected(fmu: Path) -> SystemSpec:
 
 @pytest.mark.integration
 def test_the_ssp_cli(built_fmus, tmp_path, builtin, capsys):
-    from quad_fmu.fmi.cli import main
+    from quad_fmu.cli import main
     out = tmp_path / "pkg.ssp"
     assert main(["export-ssp", "--scenario", "hover", "--out", str(out),
                  "--fmu-dir", str(Path(built_fmus["plant"]).parent), "--fmus", "python"]) == 0

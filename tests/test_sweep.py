@@ -165,7 +165,7 @@ def test_a_vehicle_dimension_flies_each_preset_as_on_vehicle(tmp_path):
 
 
 def test_a_refused_spec_starts_no_run(tmp_path, capsys):
-    from quad_fmu.fmi.cli import main
+    from quad_fmu.cli import main
     spec = tmp_path / "bad.toml"
     spec.write_text('[sweep]\nscenario = "hover"\n[parameters]\n"plant.m" = '
                     '{ values = [1.0] }\n"plant.zz" = { values = [1.0] }\n')
@@ -255,7 +255,7 @@ def test_resume_after_the_sweep_process_is_killed(tmp_path):
                          'batch_size = 1\nmetrics = ["rmse"]\n[parameters]\n'
                          'q = { start = 0.5, stop = 2.0, count = 10 }\n')
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "quad_fmu.fmi.cli", "sweep", str(spec_path),
+    proc = subprocess.Popen([sys.executable, "-m", "quad_fmu.cli", "sweep", str(spec_path),
                              "--workers", "0", "--out", str(out), "--no-plots"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + 60
@@ -329,7 +329,7 @@ def test_the_sweep_bench_runs_headless():
 
 
 def test_the_cli_runs_on_an_existing_scheduler(tmp_path, capsys):
-    from quad_fmu.fmi.cli import main
+    from quad_fmu.cli import main
     from quad_fmu.sweep.runner import local_cluster
     spec = tmp_path / "s.toml"
     spec.write_text('[sweep]\nscenario = "hover"\nstop = 0.5\nmetrics = ["rmse.z"]\n'

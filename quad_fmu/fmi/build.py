@@ -24,7 +24,7 @@ from pathlib import Path
 from .bundle import FMUS, LIBRARY, SLAVES, FmuSpec, plan, stage
 from .describe import describe
 from .documentation import documentation
-from .model_description import model_description
+from .model_description import fig3_experiment, model_description
 
 PLANT_FILE = "QuadrotorPlant.fmu"
 CONTROLLER_FILE = "RHCController.fmu"
@@ -33,14 +33,6 @@ FMU_KINDS = ("native", "python")
 DEFAULT_FMU_KIND = "native"
 #: The FMI layer's own code, part of every FMU's GUID.
 _FMI_LAYER = Path(__file__).resolve().parent
-
-
-def default_experiment() -> dict[str, str]:
-    """The paper's Fig. 3 run: 20 s at a 0.01 s period."""
-    from ..scenarios import scenario
-
-    s = scenario("vcca2015-fig3")
-    return {"startTime": "0.0", "stopTime": repr(float(s.stop)), "stepSize": repr(float(s.delta))}
 
 
 def _fmi_layer_digest() -> str:
@@ -60,7 +52,7 @@ def build_fmu(spec: FmuSpec, out_dir: str | os.PathLike = "build") -> Path:
         resources = Path(tmp) / "resources"
         stage(bundle, resources)
         info = describe(resources, bundle.slave_module, bundle.package)
-        xml = model_description(info, bundle, default_experiment(), _fmi_layer_digest())
+        xml = model_description(info, bundle, fig3_experiment(), _fmi_layer_digest())
         html = documentation(info, bundle, xml)
         partial = out / f".{target.name}.{os.getpid()}.partial"
         try:
@@ -153,8 +145,13 @@ def build_kind(build_dir: str | os.PathLike = "build",
 
 def ensure_fmus(build_dir: str | os.PathLike = "build", kind: str = DEFAULT_FMU_KIND,
                 log=None) -> tuple[Path, Path]:
-    """(plant, controller) FMU paths of a kind, built first if missing or stale."""
+    """(plant, controller) FMU paths of a kind, built first if missing or stale
+    (``log`` gets one line before a build). Building needs the kind's tool: pythonfmu
+    for ``"python"``, ziglang for ``"native"`` (MissingDependency naming the extra)."""
     if stale(build_dir, kind):
+        from .errors import require
+        require("pythonfmu" if kind == "python" else "ziglang", "fmi",
+                f"building the {kind} FMUs")
         if log is not None:
             log(f"building the {kind} FMUs into {fmu_folder(build_dir, kind)}/ ...")
         build_kind(build_dir, kind)

@@ -64,6 +64,15 @@ def _number(value) -> str:
     return repr(float(value))
 
 
+def fig3_experiment() -> dict[str, str]:
+    """The DefaultExperiment of both FMUs: the paper's Fig. 3 run, 20 s at a 0.01 s
+    period (scenario ``vcca2015-fig3``)."""
+    from ..scenarios import scenario
+
+    s = scenario("vcca2015-fig3")
+    return {"startTime": "0.0", "stopTime": repr(float(s.stop)), "stepSize": repr(float(s.delta))}
+
+
 def model_description(info: dict, bundle: Bundle, default_experiment: dict[str, str],
                       build_digest: str) -> bytes:
     """The completed ``modelDescription.xml`` of one FMU (see the module doc).

@@ -192,8 +192,7 @@ def sources_digest(role: str) -> str:
 def build_native_fmu(role: str, out_dir: str | os.PathLike = "build",
                      platforms=tuple(PLATFORMS)) -> Path:
     """Build ``out_dir/native/<model>.fmu`` with binaries for ``platforms``; its path."""
-    from .build import default_experiment
-    from .model_description import native_model_description
+    from .model_description import fig3_experiment, native_model_description
 
     model_id = MODEL_IDENTIFIERS[role]
     out = Path(out_dir) / "native"
@@ -206,7 +205,7 @@ def build_native_fmu(role: str, out_dir: str | os.PathLike = "build",
     flat = {Path(name).name: data for name, data in sources.items()}
     flat["config.h"] = header.encode()
     xml = native_model_description(role, model_id, _descriptions()[role], guid,
-                                   default_experiment(), list(C_SOURCES))
+                                   fig3_experiment(), list(C_SOURCES))
     with tempfile.TemporaryDirectory(prefix=f"quadfmu_native_{role}_") as tmp:
         tmp = Path(tmp)
         (tmp / "config.h").write_text(header)

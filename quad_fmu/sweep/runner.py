@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..metrics import run_summary
 from .results import ResultStore, flatten
 from .spec import Run, SweepSpec
 
@@ -47,8 +48,9 @@ def fmu_paths(kind: str = "native", fmu_dir=None) -> tuple[Path, Path]:
     """The plant and controller FMUs of a kind under the build folder ``fmu_dir``
     (``build`` if None), built if missing or stale; absolute (workers load them by
     path: on a remote cluster the same path must exist there)."""
-    from ..fmi.cli import _ensure_fmus
-    plant, ctrl = _ensure_fmus(Path("build" if fmu_dir is None else fmu_dir), kind)
+    from ..fmi.build import ensure_fmus
+    plant, ctrl = ensure_fmus(Path("build" if fmu_dir is None else fmu_dir), kind,
+                              lambda msg: print(msg, file=sys.stderr))
     return plant.resolve(), ctrl.resolve()
 
 
@@ -104,7 +106,6 @@ def _controller(kind: str, sc):
 
 def run_one(spec: SweepSpec, run: Run, fmus: tuple | None) -> dict:
     """One run as a row: parameters, the kept metrics, lost, times, error text."""
-    from ..fmi.cli import _summary
     row = {"index": run.index, "run_id": run.run_id}
     if spec.random:
         row["sample"] = run.sample
@@ -124,7 +125,7 @@ def run_one(spec: SweepSpec, run: Run, fmus: tuple | None) -> dict:
                 drop_cosimulation(*fmus)
                 raise
             result, info = cr.result, cr
-        flat = flatten(_summary(result, sc, info))
+        flat = flatten(run_summary(result, sc, info))
         n = round(sc.stop / sc.delta)
         row.update({k: flat.get(k) for k in spec.metrics})
         row.update(status="ok", error="", lost=bool(flat["diverged"]),

@@ -13,13 +13,9 @@ import math
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from ..errors import QuadFmuError
-from .errors import require
-
-PLANT_FILE = "QuadrotorPlant.fmu"
-CONTROLLER_FILE = "RHCController.fmu"
+from .errors import QuadFmuError
+from .fmi.errors import require
+from .metrics import run_summary
 
 
 class _Parser(argparse.ArgumentParser):
@@ -49,21 +45,19 @@ def _count(text: str) -> int:
     return value
 
 
-def _ensure_fmus(fmu_dir: Path, kind: str = "native",
-                 quiet: bool = False) -> tuple[Path, Path]:
-    """The FMUs of a kind under the build folder fmu_dir, built if missing or stale."""
-    require("pythonfmu" if kind == "python" else "ziglang", "fmi", f"building the {kind} FMUs")
-    from .build import ensure_fmus
-    log = None if quiet else (lambda msg: print(msg, file=sys.stderr))
-    return ensure_fmus(fmu_dir, kind, log)
+def _ensure_fmus(fmu_dir: Path, kind: str = "native") -> tuple[Path, Path]:
+    """The FMUs of a kind under the build folder fmu_dir, built if missing or stale
+    (the build's progress on stderr)."""
+    from .fmi.build import ensure_fmus
+    return ensure_fmus(fmu_dir, kind, lambda msg: print(msg, file=sys.stderr))
 
 
 def cmd_build(args) -> int:
     require("pythonfmu", "fmi", "quad-fmu build")
     require("fmpy", "fmi", "quad-fmu build")
     require("ziglang", "fmi", "quad-fmu build (the native FMUs)")
-    from .build import FMU_KINDS, build_kind, fmu_folder
-    from .ssp import SSP_FILE, write_quadrotor_ssp
+    from .fmi.build import FMU_KINDS, build_kind, fmu_folder
+    from .fmi.ssp import SSP_FILE, write_quadrotor_ssp
     for kind in FMU_KINDS:
         paths = build_kind(Path(args.out), kind)
         for path in paths.values():
@@ -75,7 +69,7 @@ def cmd_build(args) -> int:
 def _controller_options(sc, args):
     """The scenario with the --variant, --vehicle and --reference-derivatives of the
     command line."""
-    from ..scenarios import on_vehicle, with_variant
+    from .scenarios import on_vehicle, with_variant
     if args.variant:
         sc = with_variant(sc, args.variant)
     if args.vehicle:
@@ -90,10 +84,10 @@ def _controller_options(sc, args):
 
 def cmd_export_ssp(args) -> int:
     require("fmpy", "fmi", "quad-fmu export-ssp")
-    from ..scenarios import scenario
-    from .ssp import write_quadrotor_ssp
+    from .scenarios import scenario
+    from .fmi.ssp import write_quadrotor_ssp
     sc = _controller_options(scenario(args.scenario), args)
-    from .build import fmu_folder
+    from .fmi.build import fmu_folder
     plant_fmu, ctrl_fmu = _ensure_fmus(Path(args.fmu_dir), args.fmus)
     out = Path(args.out) if args.out else \
         fmu_folder(args.fmu_dir, args.fmus) / f"QuadrotorRHC-{sc.name}.ssp"
@@ -115,7 +109,7 @@ def _replacements(items: list[str]) -> dict:
 
 def _run_failed(exc, csv_path) -> int:
     """Report an interrupted or failed run (its rows are kept in csv_path); the exit code."""
-    from .errors import CosimInterrupted
+    from .fmi.errors import CosimInterrupted
     if isinstance(exc, CosimInterrupted):
         print(f"quad-fmu: {exc}", file=sys.stderr)
         return 130
@@ -125,9 +119,9 @@ def _run_failed(exc, csv_path) -> int:
 
 
 def _simulate_ssp(args) -> int:
-    from ..scenarios import scenario
-    from .errors import CosimError
-    from .system import SystemSimulation
+    from .scenarios import scenario
+    from .fmi.errors import CosimError
+    from .fmi.system import SystemSimulation
     if args.model or args.fault or args.variant or args.reference_derivatives:
         raise QuadFmuError("--model, --fault, --variant and --reference-derivatives change "
                            "the FMUs' parameters or the master; with --ssp the parameters "
@@ -153,11 +147,11 @@ def _simulate_ssp(args) -> int:
     if run.quadrotor and sc is not None:
         sc = sc.with_overrides(delta=run.step_size,
                                stop=args.stop or sim.spec.stop_time, algorithm=run.algorithm)
-        summary = _summary(run.result, sc, run)
+        summary = run_summary(run.result, sc, run)
         (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
         files.append("metrics.json")
         if not args.no_plots:
-            from ..plots import plot_inputs, plot_outputs, plot_path
+            from .plots import plot_inputs, plot_outputs, plot_path
             title = f"{Path(args.ssp).name}: {sc.name}, {run.algorithm}"
             plot_outputs(run.result, out / "outputs.png", title)
             plot_inputs(run.result, out / "inputs.png", title)
@@ -169,8 +163,8 @@ def _simulate_ssp(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from ..params import VEHICLES
-    from ..scenarios import FAULTS, SCENARIOS, VARIANT_DESCRIPTIONS
+    from .params import VEHICLES
+    from .scenarios import FAULTS, SCENARIOS, VARIANT_DESCRIPTIONS
     width = max(len(n) for n in (*SCENARIOS, *FAULTS, *VARIANT_DESCRIPTIONS,
                                  "variant (--variant)", "vehicle (--vehicle)"))
     print(f"{'scenario':<{width}}  model  delta   stop  description")
@@ -219,38 +213,10 @@ def cmd_info(args) -> int:
 
 
 def cmd_variables(args) -> int:
-    from .slaves.variables import VARIABLES, markdown_table
+    from .fmi.slaves.variables import VARIABLES, markdown_table
     for role in ([args.role] if args.role else list(VARIABLES)):
         print(markdown_table(VARIABLES[role]), end="")
     return 0
-
-
-def _summary(result: np.ndarray, sc, run, fmus: str | None = None,
-             variant: str | None = None) -> dict:
-    from ..controller import Status
-    from ..metrics import envelope_violations, tracking_metrics
-    m = tracking_metrics(result, sc.ref.steps, stop=sc.stop)
-    status = result["status"]
-    return {
-        "scenario": sc.name,
-        "model": sc.model,
-        "algorithm": run.algorithm,
-        "delta": sc.delta,
-        "stop": sc.stop,
-        "steps": run.steps,
-        **m.as_dict(),
-        "held_steps": int(result["held_steps"][-1]),
-        "saturated_steps": int(np.count_nonzero(status == Status.SATURATED)),
-        "singular_F_rows": int(np.count_nonzero(status == Status.SINGULAR_F_HELD)),
-        "riccati_failed_rows": int(np.count_nonzero(status == Status.RICCATI_FAILED_HELD)),
-        "commands_outside_envelope": envelope_violations(result, sc.plant_params),
-        "wall_time_s": run.wall_time,
-        "load_time_s": run.load_time,
-        "real_time_factor": run.real_time_factor,
-        **({} if fmus is None else {"fmus": fmus}),
-        **({} if variant is None else {"variant": variant,
-                                       "reference_derivatives": sc.reference_derivatives}),
-    }
 
 
 def _print_summary(s: dict) -> None:
@@ -268,13 +234,13 @@ def _print_summary(s: dict) -> None:
 
 
 def cmd_simulate(args) -> int:
-    from ..scenarios import scenario, with_fault
+    from .scenarios import scenario, with_fault
     if not args.no_plots:
         require("matplotlib", "plot", "quad-fmu simulate's figures (or pass --no-plots)")
     require("fmpy", "fmi", "quad-fmu simulate")
-    from ..plots import plot_inputs, plot_outputs, plot_path
-    from .errors import CosimError
-    from .master import cosimulate
+    from .plots import plot_inputs, plot_outputs, plot_path
+    from .fmi.errors import CosimError
+    from .fmi.master import cosimulate
     if args.ssp is not None:
         return _simulate_ssp(args)
     if args.replace:
@@ -293,7 +259,7 @@ def cmd_simulate(args) -> int:
                          record_every=args.record_every)
     except CosimError as exc:            # CosimInterrupted too
         return _run_failed(exc, csv_path)
-    summary = _summary(run.result, sc, run, args.fmus, args.variant)
+    summary = run_summary(run.result, sc, run, args.fmus, args.variant)
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
     title = (f"{sc.name}{'' if args.variant is None else ' (' + args.variant + ')'}: "
              f"{sc.model}, delta = {sc.delta:g} s, {run.algorithm}")
@@ -308,8 +274,8 @@ def cmd_simulate(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from ..sweep import load_spec, plot_sweep, run_sweep
-    from ..sweep.results import read_results
+    from .sweep import load_spec, plot_sweep, run_sweep
+    from .sweep.results import read_results
     spec = load_spec(args.spec, in_process=True if args.in_process else None, fmus=args.fmus)
     if not args.no_plots:
         require("matplotlib", "plot", "quad-fmu sweep's figures (or pass --no-plots)")
@@ -339,32 +305,25 @@ def cmd_sweep(args) -> int:
     return 0
 
 
-def _bench_package():
-    """The bench of the source checkout this package runs from (it is not installed)."""
+def cmd_bench(args) -> int:
+    """``python -m bench`` of the source checkout this package runs from (the bench is
+    not installed with the package)."""
     import importlib
-    checkout = Path(__file__).resolve().parents[2]
-    if not (checkout / "bench" / "__init__.py").is_file():
+    checkout = Path(__file__).resolve().parents[1]
+    if not (checkout / "bench" / "__main__.py").is_file():
         raise QuadFmuError(f"quad-fmu bench runs from a source checkout: no bench/ beside "
                            f"the package in {checkout} (the bench is not installed)")
     if str(checkout) not in sys.path:
         sys.path.insert(0, str(checkout))
-    return importlib.import_module("bench")
-
-
-def cmd_bench(args) -> int:
-    bench = _bench_package()
-    fmu_dir = Path(args.fmu_dir)
-    plant_fmu, ctrl_fmu = _ensure_fmus(fmu_dir, "python")
-    native = _ensure_fmus(fmu_dir, "native")
-    bench.run_bench(quick=args.quick, out_dir=args.out, plant_fmu=plant_fmu,
-                    controller_fmu=ctrl_fmu, native_fmus=native)
-    print((Path(args.out) / "bench.md").read_text())
-    return 0
+    argv = ["--out", args.out, "--fmu-dir", args.fmu_dir] + (["--quick"] if args.quick else [])
+    if args.report is not None:
+        argv += ["--report", args.report]
+    return importlib.import_module("bench.__main__").main(argv, prog="quad-fmu bench")
 
 
 def _add_controller_options(p) -> None:
-    from ..params import VEHICLES
-    from ..scenarios import VARIANTS
+    from .params import VEHICLES
+    from .scenarios import VARIANTS
     p.add_argument("--variant", choices=list(VARIANTS), help="the controller's additions "
                    "beyond the paper: tuned = every addition with the tuned weights (the "
                    "bench's RHC tuned); see `quad-fmu list`")
@@ -378,8 +337,8 @@ def _add_controller_options(p) -> None:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from ..closed_loop import ALGORITHMS
-    from ..linear_models import MODELS
+    from .closed_loop import ALGORITHMS
+    from .linear_models import MODELS
     parser = _Parser(prog="quad-fmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
@@ -466,6 +425,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer repeats, about a minute")
     p.add_argument("--out", default="out/bench")
     p.add_argument("--fmu-dir", default="build")
+    p.add_argument("--report", default=None,
+                   help="where a full run also writes bench.md (default docs/bench.md of the "
+                        "checkout)")
     p.set_defaults(func=cmd_bench)
     return parser
 

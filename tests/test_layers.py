@@ -1,0 +1,135 @@
+"""The import graph of the package and the bench, read from the sources (ast): no cycle
+anywhere, the CLI on top (no module imports ``quad_fmu.cli``), and the library and its
+FMI layer free of the bench."""
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("quad_fmu", "bench")
+
+
+def modules(root: Path = ROOT, packages=PACKAGES) -> dict[str, tuple[Path, bool]]:
+    """Dotted module name -> (source file, is a package's __init__)."""
+    out = {}
+    for top in packages:
+        for path in sorted((root / top).rglob("*.py")):
+            parts = list(path.relative_to(root).with_suffix("").parts)
+            package = parts[-1] == "__init__"
+            if package:
+                parts = parts[:-1]
+            out[".".join(parts)] = (path, package)
+    return out
+
+
+def imports(name: str, path: Path, package: bool, known) -> set[str]:
+    """The modules of ``known`` that module ``name`` imports, anywhere in its source
+    (inside functions too). ``from P import x`` imports P.x where that is a module,
+    else P; ``import a.b`` imports the longest known prefix of a.b."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    here = name.split(".") if package else name.split(".")[:-1]
+    out = set()
+
+    def known_prefix(dotted: str):
+        parts = dotted.split(".")
+        for n in range(len(parts), 0, -1):
+            if ".".join(parts[:n]) in known:
+                return ".".join(parts[:n])
+        return None
+
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            targets = [known_prefix(a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base_parts = here[:len(here) - node.level + 1]
+                base = ".".join(base_parts + ([node.module] if node.module else []))
+            else:
+                base = node.module
+            targets = []
+            for alias in node.names:
+                sub = f"{base}.{alias.name}"
+                targets.append(sub if sub in known else known_prefix(base))
+        else:
+            continue
+        out.update(t for t in targets if t is not None and t != name)
+    return out
+
+
+def import_graph(root: Path = ROOT, packages=PACKAGES) -> dict[str, set[str]]:
+    mods = modules(root, packages)
+    return {name: imports(name, path, package, mods) for name, (path, package) in mods.items()}
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One cycle of the directed graph as [a, b, .., a], or None (iterative DFS)."""
+    colour = {n: 0 for n in graph}                 # 0 new, 1 on the path, 2 done
+    for start in sorted(graph):
+        if colour[start]:
+            continue
+        path, stack = [start], [iter(sorted(graph[start]))]
+        colour[start] = 1
+        while stack:
+            nxt = next(stack[-1], None)
+            if nxt is None:
+                colour[path.pop()] = 2
+                stack.pop()
+            elif colour.get(nxt, 2) == 1:
+                return path[path.index(nxt):] + [nxt]
+            elif colour.get(nxt) == 0:
+                colour[nxt] = 1
+                path.append(nxt)
+                stack.append(iter(sorted(graph[nxt])))
+    return None
+
+
+@pytest.fixture(scope="module")
+def graph():
+    return import_graph()
+
+
+def test_the_walker_sees_the_imports(graph):
+    """Known edges of each kind (absolute, relative from a package and from a module,
+    inside a function) are found, so an empty graph cannot pass the tests below."""
+    assert "quad_fmu.fmi.master" in graph["quad_fmu.cli"]             # inside a function
+    assert "quad_fmu.metrics" in graph["quad_fmu.cli"]                # relative, top level
+    assert "quad_fmu.sweep.runner" in graph["quad_fmu.sweep"]         # from a package
+    assert "quad_fmu.controller" in graph["bench.tracking"]           # absolute
+    assert "bench.run" in graph["bench.__main__"]
+    assert "quad_fmu.fmi.native" in graph["quad_fmu.fmi.build"]
+
+
+def test_find_cycle_finds_one():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": set()}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b", "c"}, "b": {"c"}, "c": set()}) is None
+    assert find_cycle({"a": {"a"}}) == ["a", "a"]
+
+
+def test_no_import_cycle(graph):
+    cycle = find_cycle(graph)
+    assert cycle is None, "import cycle: " + " -> ".join(cycle)
+
+
+def test_nothing_imports_the_cli(graph):
+    users = sorted(name for name, deps in graph.items() if "quad_fmu.cli" in deps)
+    assert users == [], f"quad_fmu.cli is the top layer, but {users} import it"
+
+
+def test_the_library_does_not_import_the_bench(graph):
+    bench = {name for name in graph if name.split(".")[0] == "bench"}
+    users = sorted(name for name, deps in graph.items()
+                   if name.startswith("quad_fmu") and name != "quad_fmu.cli" and deps & bench)
+    assert users == [], f"library modules import the bench: {users}"
+
+
+def test_the_library_core_is_free_of_fmi(graph):
+    """The modules of quad_fmu itself (not its fmi and sweep layers, nor the CLI) import
+    nothing of quad_fmu.fmi."""
+    layers = {"quad_fmu.cli", "quad_fmu.fmi", "quad_fmu.sweep"}
+    core = [n for n in graph if n == "quad_fmu" or n.count(".") == 1 and n.startswith(
+        "quad_fmu.") and n not in layers]
+    users = sorted(n for n in core if any(d.startswith("quad_fmu.fmi") for d in graph[n]))
+    assert core and users == [], f"library core modules import the FMI layer: {users}"
