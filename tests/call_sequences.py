@@ -29,10 +29,10 @@ The pythonfmu FMUs (``pythonfmu``) get the calls a host may make of pythonfmu 0.
 runtime, and these rules: no crash, no hang, every status an fmi2Status; no step of an
 instance that is not initialized, nor of a step size that is not finite or is negative;
 no state made from changed, cut or foreign bytes that fmi2SetFMUstate takes (the runtime
-deserializes any bytes; the FMUs refuse them when they are set). Left out, as the README
-says: resource URIs other than ``file:///`` and a NULL category (the runtime crashes or
-aborts on them), another FMU's state (the runtime takes any pointer for one of its own
-Python objects), the rule that a refusal logs a message (the runtime passes none unless
+deserializes any bytes; the FMUs refuse them when they are set). Left out, as
+docs/using-the-fmus.md says: resource URIs other than ``file:///`` and a NULL category
+(the runtime crashes or aborts on them), another FMU's state (the runtime takes any
+pointer for one of its own Python objects), the rule that a refusal logs a message (the runtime passes none unless
 logging is on), that fmi2FreeFMUstate sets the pointer to NULL and that
 fmi2SerializeFMUstate refuses a buffer smaller than fmi2SerializedFMUstateSize (it fills
 the buffer with the start of the state, which deserialization then refuses).

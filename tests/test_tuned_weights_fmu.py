@@ -5,8 +5,8 @@ harness of tests/test_native.py) against :func:`quad_fmu.weights.tuned_weights` 
 preset and on random vehicles and designs, its refusals against the library's, and a
 copy of it with the pitch chain's input weight over Ix instead of Iy caught by the
 preset comparison; the FMU parameters of a tuned scenario (the master), the pythonfmu
-slave's controller built from them, and the README's parameter set of the bench's
-``RHC tuned``.
+slave's controller built from them, and docs/using-the-fmus.md's parameter set of the
+bench's ``RHC tuned``.
 
 Integration tier: both kinds of controller FMU, given ``tuned_weights`` true and none of
 the tuned numbers, fly the library's closed loop on every preset, and refuse an
@@ -30,7 +30,8 @@ from quad_fmu.weights import TUNED_TARGETS, tuned_weights
 
 from test_native import D, Vehicle, lib, vehicle  # noqa: F401  (lib: the harness fixture)
 
-README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+USING_THE_FMUS = (Path(__file__).resolve().parent.parent / "docs"
+                  / "using-the-fmus.md").read_text()
 #: The design parameters in the order of the C's QF_W_XY .. QF_YAW_LENGTH.
 TARGET_NAMES = tuple(TUNED_TARGETS)
 #: How close the C's weights must be to the library's (relative).
@@ -211,11 +212,12 @@ def test_the_slaves_controller_refuses_an_impossible_design_naming_it():
 
 
 def test_readme_lists_the_parameters_of_the_benchs_rhc_tuned():
-    """The README's paragraph "The bench's RHC tuned on your vehicle" sets exactly the
-    controller parameters, other than the vehicle's, in which the tuned variant under
-    rotor limits differs from the FMU's start values."""
-    found = re.search(r"\*\*The bench's RHC tuned on your vehicle\.\*\*(.*?)\n\n", README, re.S)
-    assert found, "README has no paragraph on the bench's RHC tuned"
+    """docs/using-the-fmus.md's paragraph "The bench's RHC tuned on your vehicle" sets
+    exactly the controller parameters, other than the vehicle's, in which the tuned
+    variant under rotor limits differs from the FMU's start values."""
+    found = re.search(r"\*\*The bench's RHC tuned on your vehicle\.\*\*(.*?)\n\n", USING_THE_FMUS,
+                      re.S)
+    assert found, "docs/using-the-fmus.md has no paragraph on the bench's RHC tuned"
     listed = dict(re.findall(r"`(\w+) = ([^`]+)`", found.group(1)))
     sc = with_variant(SCENARIOS["vcca2015-fig3"], "tuned").with_overrides(rotor_limits=True)
     start = {v.name: v.start for v in V.CONTROLLER_VARIABLES if v.causality == "parameter"}

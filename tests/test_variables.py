@@ -18,7 +18,8 @@ from quad_fmu.fmi.slaves import variables as V
 from quad_fmu.names import FORCE_NAMES, INPUT_NAMES, REFERENCE_NAMES, ROTOR_NAMES, STATE_NAMES
 from quad_fmu.scenarios import scenario, with_fault
 
-README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+VARIABLES_DOC = (Path(__file__).resolve().parent.parent / "docs"
+                 / "fmu-variables.md").read_text()
 
 
 #: Modelica's reserved words (Modelica 3.6, section 2.3.3), and ``time``, which a
@@ -48,11 +49,12 @@ def test_variable_names_are_identifiers_a_modelica_or_c_import_can_declare(role)
 
 @pytest.mark.parametrize("role", ["plant", "controller"])
 def test_readme_variable_tables_are_the_table(role):
-    found = re.search(rf"<!-- variables:{role} -->\n(.*?)<!-- /variables:{role} -->", README,
-                      re.S)
-    assert found, f"README has no generated {role} table"
+    found = re.search(rf"<!-- variables:{role} -->\n(.*?)<!-- /variables:{role} -->",
+                      VARIABLES_DOC, re.S)
+    assert found, f"docs/fmu-variables.md has no generated {role} table"
     assert found.group(1) == V.markdown_table(V.VARIABLES[role]), (
-        f"README's {role} table is stale: replace it with `quad-fmu variables {role}`")
+        f"docs/fmu-variables.md's {role} table is stale: replace it with "
+        f"`quad-fmu variables {role}`")
 
 
 def test_connections_are_by_the_names_of_the_library():
