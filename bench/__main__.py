@@ -31,7 +31,7 @@ def make_parser(prog: str = "python -m bench") -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
-    from quad_fmu.fmi.build import ensure_fmus
+    from quad_fmu.fmi.build import ensure
 
     from .run import run_bench
 
@@ -41,8 +41,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
         print(msg, file=sys.stderr)
 
     fmu_dir = Path(args.fmu_dir)
-    plant, controller = ensure_fmus(fmu_dir, "python", log)
-    native = ensure_fmus(fmu_dir, "native", log)
+    plant, controller = ensure(fmu_dir, "python", log)
+    native = ensure(fmu_dir, "native", log)
     command = f"{prog}{' --quick' if args.quick else ''} --out {args.out}"
     run_bench(quick=args.quick, out_dir=args.out, plant_fmu=plant, controller_fmu=controller,
               native_fmus=native, command=command)

@@ -57,16 +57,11 @@ def _fmus(plant_fmu, controller_fmu, out_dir: Path):
     if plant_fmu is not None and controller_fmu is not None:
         return Path(plant_fmu), Path(controller_fmu), None
     try:
-        from quad_fmu.fmi.build import build_fmus
+        from quad_fmu.fmi.build import ensure
     except ImportError as exc:
         return None, None, f"no FMUs given and quad_fmu.fmi.build is not available ({exc})"
-    _log(f"building the FMUs into {out_dir / 'fmus'} ...")
-    paths = build_fmus(out_dir / "fmus")
-    plant = paths.get("plant") or paths.get("QuadrotorPlant")
-    ctrl = paths.get("controller") or paths.get("RHCController")
-    if plant is None or ctrl is None:
-        return None, None, f"build_fmus returned {sorted(paths)}, not the two FMUs"
-    return Path(plant), Path(ctrl), None
+    plant, ctrl = ensure(out_dir / "fmus", "python", _log)
+    return plant, ctrl, None
 
 
 def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controller_fmu=None,
@@ -162,8 +157,8 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
         log("speed 6: native FMUs vs pythonfmu FMUs vs in process, side by side")
         try:
             if native_fmus is None:
-                from quad_fmu.fmi.build import ensure_fmus
-                native_fmus = ensure_fmus(out_dir / "fmus", "native", log)
+                from quad_fmu.fmi.build import ensure
+                native_fmus = ensure(out_dir / "fmus", "native", log)
             sp["native"] = speed.fmu_kinds_speed(tuple(native_fmus), (plant, ctrl),
                                                  size["fmu_repeats"])
             rt = sp["native"]["real_time_factor"]

@@ -282,6 +282,9 @@ LOG_CATEGORIES: dict[str, str] = {
 #: Variable tables by FMU role.
 VARIABLES: dict[str, tuple[Var, ...]] = {"plant": PLANT_VARIABLES,
                                          "controller": CONTROLLER_VARIABLES}
+#: The model identifier of each FMU, by role: the name of its pythonfmu slave class, of
+#: its binaries, of its archive (``<identifier>.fmu``) and of its component in the SSP.
+MODEL_IDENTIFIERS: dict[str, str] = {"plant": "QuadrotorPlant", "controller": "RHCController"}
 
 # The master connects the FMUs by these names (quad_fmu.records): the tables must agree.
 for _role, _variables, _inputs, _outputs in (

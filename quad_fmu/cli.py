@@ -48,18 +48,18 @@ def _count(text: str) -> int:
 def _ensure_fmus(fmu_dir: Path, kind: str = "native") -> tuple[Path, Path]:
     """The FMUs of a kind under the build folder fmu_dir, built if missing or stale
     (the build's progress on stderr)."""
-    from .fmi.build import ensure_fmus
-    return ensure_fmus(fmu_dir, kind, lambda msg: print(msg, file=sys.stderr))
+    from .fmi.build import ensure
+    return ensure(fmu_dir, kind, lambda msg: print(msg, file=sys.stderr))
 
 
 def cmd_build(args) -> int:
     require("pythonfmu", "fmi", "quad-fmu build")
     require("fmpy", "fmi", "quad-fmu build")
     require("ziglang", "fmi", "quad-fmu build (the native FMUs)")
-    from .fmi.build import FMU_KINDS, build_kind, fmu_folder
+    from .fmi.build import FMU_KINDS, build, fmu_folder
     from .fmi.ssp import SSP_FILE, write_quadrotor_ssp
     for kind in FMU_KINDS:
-        paths = build_kind(Path(args.out), kind)
+        paths = build(Path(args.out), kind)
         for path in paths.values():
             print(path)
         print(write_quadrotor_ssp(paths, fmu_folder(args.out, kind) / SSP_FILE))

@@ -123,23 +123,3 @@ def predict_rotor_squares(Phi: np.ndarray, K: np.ndarray, M_inv: np.ndarray,
     a = M_inv.dot(u_s0)[None, :] - W[:, 0].reshape(n + 1, 4)
     b = M_inv.dot(U).T[:, None, :] + W[:, 1:].T.reshape(-1, n + 1, 4)
     return a, b
-
-
-def governor_fractions(a: np.ndarray, b: np.ndarray, top) -> np.ndarray:
-    """One fraction per column of b, greedily in order (the controller uses one column:
-    a common kappa for the whole reference move; one per output was measured
-    worse on the bench, docs section 12).
-
-    kappa_i = :func:`largest_fraction` (a + sum_(l<i) kappa_l b_l, b_i, top): a
-    ratio test per component, so that a component whose move is blocked does not
-    hold the others back. Each kappa_i in [0, 1], and the prediction with all of
-    them, a + sum_i kappa_i b_i, stays inside [0, top] wherever a did.
-    """
-    kappa = np.zeros(b.shape[0])
-    base = np.array(a, dtype=float)
-    for i in range(b.shape[0]):
-        if not np.isfinite(b[i]).all():
-            continue
-        kappa[i] = largest_fraction(base, b[i], top)
-        base = base + kappa[i] * b[i]
-    return kappa

@@ -111,10 +111,6 @@ FIG3_STEPS = (Step(1.0, "x", 1.0), Step(2.0, "y", 1.0), Step(3.0, "z", 1.0),
               Step(4.0, "psi", 0.8))
 
 
-def _hover(t: float) -> np.ndarray:
-    return np.array((0.0, 0.0, 1.0, 0.0))
-
-
 def _circle(t: float, radius: float = 1.0, period: float = 20.0) -> np.ndarray:
     w = 2.0 * math.pi / period
     return np.array((radius * math.sin(w * t), radius * (1.0 - math.cos(w * t)), 1.0, 0.0))

@@ -14,17 +14,17 @@ def built_fmus(build_dir):
 
     Returns ``{"plant": Path(.../QuadrotorPlant.fmu), "controller": Path(.../RHCController.fmu)}``.
     """
-    from quad_fmu.fmi.build import build_fmus
+    from quad_fmu.fmi.build import build
 
-    return build_fmus(build_dir)
+    return build(build_dir, "python")
 
 
 @pytest.fixture(scope="session")
 def native_fmus(build_dir):
     """The native (C) FMUs, built once per session into ``build_dir/native``."""
-    from quad_fmu.fmi.native import build_native_fmus
+    from quad_fmu.fmi.build import build
 
-    return build_native_fmus(build_dir)
+    return build(build_dir, "native")
 
 
 @pytest.fixture(params=["pythonfmu", "native"])

@@ -30,7 +30,7 @@ from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from quad_fmu.fmi.bundle import FMUS
-from quad_fmu.fmi.build import fmus_stale
+from quad_fmu.fmi.build import fmu_paths, stale
 from quad_fmu.fmi.instance import FmuInstance
 from quad_fmu.fmi.slaves.variables import TUNING_NAMES
 from quad_fmu.controller import RecedingHorizonController, Status
@@ -262,18 +262,34 @@ def test_bundles_are_self_contained_and_named_apart(built_fmus):
 
 
 def test_fmus_stale(built_fmus, tmp_path):
-    assert fmus_stale(tmp_path)
+    assert stale(tmp_path, "python")
     for path in built_fmus.values():
         shutil.copy(path, tmp_path)
     future = 4102444800  # 2100-01-01
     for path in tmp_path.glob("*.fmu"):
         os.utime(path, (future, future))
-    assert not fmus_stale(tmp_path)
+    assert not stale(tmp_path, "python")
     os.utime(tmp_path / "RHCController.fmu", (0, 0))
-    assert fmus_stale(tmp_path)
+    assert stale(tmp_path, "python")
     (tmp_path / "RHCController.fmu").unlink()
-    assert fmus_stale(tmp_path)
+    assert stale(tmp_path, "python")
     assert [s.model_identifier for s in FMUS] == ["QuadrotorPlant", "RHCController"]
+
+
+def test_the_fmus_identities_are_defined_once(tmp_path):
+    """The model identifiers name the pythonfmu slave classes, the archives of both
+    kinds and the SSP's components."""
+    from quad_fmu.fmi.slaves.quadrotor_plant import QuadrotorPlant
+    from quad_fmu.fmi.slaves.rhc_controller import RHCController
+    from quad_fmu.fmi.slaves.variables import MODEL_IDENTIFIERS
+    from quad_fmu.fmi.ssp import QUADROTOR_COMPONENTS
+    assert MODEL_IDENTIFIERS == {"plant": QuadrotorPlant.__name__,
+                                 "controller": RHCController.__name__}
+    assert QUADROTOR_COMPONENTS == MODEL_IDENTIFIERS
+    assert fmu_paths(tmp_path, "python") == {"plant": tmp_path / "QuadrotorPlant.fmu",
+                                             "controller": tmp_path / "RHCController.fmu"}
+    assert fmu_paths(tmp_path, "native")["controller"] == (tmp_path / "native"
+                                                           / "RHCController.fmu")
 
 
 # --- the plant -----------------------------------------------------------------------------

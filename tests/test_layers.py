@@ -9,15 +9,17 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
-PACKAGES = ("quad_fmu", "bench")
+#: Source folder -> the package it is imported as (pyproject.toml's package-dir).
+PACKAGES = {"quad_fmu": "quad_fmu", "fmu_src": "quad_fmu.fmi.slaves", "bench": "bench"}
 
 
 def modules(root: Path = ROOT, packages=PACKAGES) -> dict[str, tuple[Path, bool]]:
     """Dotted module name -> (source file, is a package's __init__)."""
     out = {}
-    for top in packages:
-        for path in sorted((root / top).rglob("*.py")):
-            parts = list(path.relative_to(root).with_suffix("").parts)
+    for folder, dotted in packages.items():
+        for path in sorted((root / folder).rglob("*.py")):
+            parts = dotted.split(".") + list(path.relative_to(root / folder)
+                                             .with_suffix("").parts)
             package = parts[-1] == "__init__"
             if package:
                 parts = parts[:-1]
@@ -100,6 +102,7 @@ def test_the_walker_sees_the_imports(graph):
     assert "quad_fmu.controller" in graph["bench.tracking"]           # absolute
     assert "bench.run" in graph["bench.__main__"]
     assert "quad_fmu.fmi.native" in graph["quad_fmu.fmi.build"]
+    assert "quad_fmu.controller" in graph["quad_fmu.fmi.slaves.variables"]   # fmu_src
 
 
 def test_find_cycle_finds_one():

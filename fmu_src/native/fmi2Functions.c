@@ -68,7 +68,6 @@ typedef struct {
     char *instance_name;
     char *resource_path;
     unsigned log_mask;          /* bit k: QF_LOG_CATEGORIES[k] is logged */
-    int in_init;
     qf_state s;
 } qf_instance;
 
@@ -438,7 +437,6 @@ static int reset_state(qf_instance *inst)
     inst->s.tag = QF_STATE_TAG;
     for (int i = 0; i < QF_N_VARIABLES; ++i) inst->s.values[i] = QF_VARIABLES[i].start;
     inst->s.initialized = 0;
-    inst->in_init = 0;
     if (build(&inst->s, msg, sizeof msg) != 0) {
         log_msg(inst, fmi2Error, "default parameters rejected: %s", msg);
         return -1;
@@ -544,7 +542,6 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
     if (c == NULL) return fmi2Error;
-    ((qf_instance *)c)->in_init = 1;
     return fmi2OK;
 }
 
@@ -553,7 +550,6 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     qf_instance *inst = c;
     char msg[QF_MSG];
     if (inst == NULL) return fmi2Error;
-    inst->in_init = 0;
     qf_state *s = &inst->s;
     s->initialized = 0;
     if (build(s, msg, sizeof msg) != 0) {

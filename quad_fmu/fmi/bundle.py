@@ -33,6 +33,7 @@ from .. import __version__
 from . import slaves
 from .errors import BuildError
 from .slaves.pythonfmu_workarounds import SLAVE_MODULE
+from .slaves.variables import MODEL_IDENTIFIERS
 
 #: The library package, whose modules the slaves import by absolute name.
 LIBRARY = Path(__file__).resolve().parent.parent
@@ -70,8 +71,8 @@ class FmuSpec:
 
 
 FMUS: tuple[FmuSpec, ...] = (
-    FmuSpec("plant", "QuadrotorPlant", "quadrotor_plant", "plant"),
-    FmuSpec("controller", "RHCController", "rhc_controller", "rhc"),
+    FmuSpec("plant", MODEL_IDENTIFIERS["plant"], "quadrotor_plant", "plant"),
+    FmuSpec("controller", MODEL_IDENTIFIERS["controller"], "rhc_controller", "rhc"),
 )
 
 

@@ -39,12 +39,12 @@ import subprocess
 import sys
 import tempfile
 import uuid
-import zipfile
 from pathlib import Path
 
 from . import slaves
+from .archive import atomic_zip
 from .errors import BuildError
-from .slaves.variables import LOG_CATEGORIES, VARIABLES, Var
+from .slaves.variables import LOG_CATEGORIES, MODEL_IDENTIFIERS, VARIABLES, Var
 
 #: The C sources (``fmu_src/native`` in the source tree).
 NATIVE_SOURCES = Path(slaves.__file__).resolve().parent / "native"
@@ -59,7 +59,6 @@ PLATFORMS: dict[str, tuple[str, str]] = {
     "win64": ("x86_64-windows-gnu", ".dll"),
     "darwin64": ("x86_64-macos", ".dylib"),
 }
-MODEL_IDENTIFIERS = {"plant": "QuadrotorPlant", "controller": "RHCController"}
 _CAUSALITY = {"input": "QF_INPUT", "output": "QF_OUTPUT", "parameter": "QF_PARAMETER"}
 _TYPE = {"Real": "QF_REAL", "Integer": "QF_INTEGER", "Boolean": "QF_BOOLEAN"}
 
@@ -217,23 +216,18 @@ def build_native_fmu(role: str, out_dir: str | os.PathLike = "build",
             binaries[platform] = compile_shared(
                 pdir / f"{model_id}{suffix}", [NATIVE_SOURCES / s for s in C_SOURCES],
                 include_dirs=[tmp], target=zig_target)
-        partial = out / f".{target.name}.{os.getpid()}.partial"
-        try:
-            with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
-                zf.writestr("modelDescription.xml", xml)
-                zf.writestr("documentation/index.html",
-                            native_documentation(role, model_id, xml))
-                for platform, path in binaries.items():
-                    zf.write(path, f"binaries/{platform}/{path.name}")
-                for name, data in sorted(flat.items()):
-                    zf.writestr(f"sources/{name}", data)
-            os.replace(partial, target)
-        finally:
-            partial.unlink(missing_ok=True)
+        with atomic_zip(target) as zf:
+            zf.writestr("modelDescription.xml", xml)
+            zf.writestr("documentation/index.html", native_documentation(role, model_id, xml))
+            for platform, path in binaries.items():
+                zf.write(path, f"binaries/{platform}/{path.name}")
+            for name, data in sorted(flat.items()):
+                zf.writestr(f"sources/{name}", data)
     return target
 
 
 def build_native_fmus(out_dir: str | os.PathLike = "build",
                       platforms=tuple(PLATFORMS)) -> dict[str, Path]:
-    """Both native FMUs into ``out_dir/native``: ``{"plant": ..., "controller": ...}``."""
+    """Both native FMUs into ``out_dir/native``: ``{"plant": ..., "controller": ...}``
+    (the ``"native"`` kind of :func:`quad_fmu.fmi.build.build`)."""
     return {role: build_native_fmu(role, out_dir, platforms) for role in MODEL_IDENTIFIERS}

@@ -34,13 +34,14 @@ from __future__ import annotations
 
 import io
 import math
-import os
 import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .archive import atomic_zip
 from .errors import CosimError
+from .slaves.variables import MODEL_IDENTIFIERS
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -276,23 +277,17 @@ def ssd_xml(spec: SystemSpec) -> bytes:
 
 def write_ssp(spec: SystemSpec, path) -> Path:
     """Pack a system into an .ssp: the SSD, each component's FMU (``comp.fmu``) at its
-    ``source`` and its parameter set; written to a temporary name and renamed."""
+    ``source`` and its parameter set; written whole or not at all (:func:`atomic_zip`)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(f".{path.name}.{os.getpid()}.partial")
-    try:
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as zf:
-            zf.writestr(SSD_NAME, ssd_xml(spec))
-            for comp in spec.components:
-                if comp.fmu is None or not Path(comp.fmu).is_file():
-                    raise CosimError(f"component {comp.name}: no FMU file {comp.fmu}")
-                zf.write(comp.fmu, comp.source)
-                if comp.parameters:
-                    zf.writestr(_ssv_source(comp),
-                                ssv_xml(f"{comp.name} parameters", comp.parameters, spec.units))
-        os.replace(partial, path)
-    finally:
-        partial.unlink(missing_ok=True)
+    with atomic_zip(path) as zf:
+        zf.writestr(SSD_NAME, ssd_xml(spec))
+        for comp in spec.components:
+            if comp.fmu is None or not Path(comp.fmu).is_file():
+                raise CosimError(f"component {comp.name}: no FMU file {comp.fmu}")
+            zf.write(comp.fmu, comp.source)
+            if comp.parameters:
+                zf.writestr(_ssv_source(comp),
+                            ssv_xml(f"{comp.name} parameters", comp.parameters, spec.units))
     return path
 
 
@@ -339,8 +334,8 @@ def _parameters(values: dict, fmu) -> list[Parameter]:
     return out
 
 
-#: Component names of the quadrotor loop, by role.
-QUADROTOR_COMPONENTS = {"plant": "QuadrotorPlant", "controller": "RHCController"}
+#: Component names of the quadrotor loop, by role: the FMUs' model identifiers.
+QUADROTOR_COMPONENTS = MODEL_IDENTIFIERS
 
 
 def quadrotor_system(fmus: dict, scenario="vcca2015-fig3", *, algorithm: str | None = None,

@@ -48,9 +48,9 @@ def fmu_paths(kind: str = "native", fmu_dir=None) -> tuple[Path, Path]:
     """The plant and controller FMUs of a kind under the build folder ``fmu_dir``
     (``build`` if None), built if missing or stale; absolute (workers load them by
     path: on a remote cluster the same path must exist there)."""
-    from ..fmi.build import ensure_fmus
-    plant, ctrl = ensure_fmus(Path("build" if fmu_dir is None else fmu_dir), kind,
-                              lambda msg: print(msg, file=sys.stderr))
+    from ..fmi.build import ensure
+    plant, ctrl = ensure(Path("build" if fmu_dir is None else fmu_dir), kind,
+                         lambda msg: print(msg, file=sys.stderr))
     return plant.resolve(), ctrl.resolve()
 
 
