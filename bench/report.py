@@ -62,7 +62,9 @@ def _table(header: list[str], rows: list[list[str]]) -> list[str]:
     return out
 
 
-def speed_summary(speed: dict) -> list[str]:
+def _controller_step_rows(speed: dict) -> list[list[str]]:
+    """Rows of part 1: the controller step against the naive one, the tuned step against
+    the paper's, and the fast Riccati path against Schur every step."""
     rows = []
     step = speed.get("controller_step")
     if step:
@@ -91,6 +93,12 @@ def speed_summary(speed: dict) -> list[str]:
         rows.append(["1", "worst Riccati relative residual (fast path / Schur)",
                      f"{_num(acc['worst_riccati_residual_fast'])} / "
                      f"{_num(acc['worst_riccati_residual_schur'])}", "one run", "report", "—"])
+    return rows
+
+
+def _fmu_rows(speed: dict) -> list[list[str]]:
+    """Rows of parts 2 and 3: the closed loop through the FMUs, or why it was not done."""
+    rows = []
     fmu = speed.get("fmu")
     if fmu and "error" not in fmu and "not_done" not in fmu:
         med, spr = _spread(fmu["real_time_factor"], "x",
@@ -106,6 +114,13 @@ def speed_summary(speed: dict) -> list[str]:
     elif fmu:
         rows.append(["2, 3", "through the FMUs", "not done", fmu.get("not_done") or
                      fmu.get("error", ""), "", "—"])
+    return rows
+
+
+def _native_rows(speed: dict) -> list[list[str]]:
+    """Rows of part 6: the native FMUs beside the pythonfmu ones and the library in
+    process, or why it was not done."""
+    rows = []
     nat = speed.get("native")
     if nat and "error" not in nat:
         rt, step = nat["real_time_factor"], nat["controller_step_us"]
@@ -157,6 +172,12 @@ def speed_summary(speed: dict) -> list[str]:
                      "report", "—"])
     elif nat:
         rows.append(["6", "native FMUs", "not done", nat.get("error", ""), "", "—"])
+    return rows
+
+
+def _closed_loop_rows(speed: dict) -> list[list[str]]:
+    """Rows of part 4: the closed loop against the naive one and against a DOP853 reference."""
+    rows = []
     cl = speed.get("closed_loop")
     if cl:
         med, spr = _spread(cl["speedup"], "x", target=cl["target_speedup"])
@@ -167,6 +188,12 @@ def speed_summary(speed: dict) -> list[str]:
                      _num(e["state"]), f"position {_num(e['position_m'])} m, angle "
                      f"{_num(e['angle_rad'])} rad", f"<= {cl['target_error']:g}",
                      _met(cl["met_accuracy"])])
+    return rows
+
+
+def _memory_rows(speed: dict) -> list[list[str]]:
+    """Rows of part 5 on memory over repeated FMU runs, or why it was not done."""
+    rows = []
     mem = speed.get("memory")
     if mem and "error" not in mem and "not_done" not in mem:
         rows.append(["5", "peak resident memory, first FMU closed-loop run (fresh process)",
@@ -197,6 +224,12 @@ def speed_summary(speed: dict) -> list[str]:
     elif mem:
         rows.append(["5", "memory", "not done", mem.get("not_done") or mem.get("error", ""),
                      "", "—"])
+    return rows
+
+
+def _long_run_rows(speed: dict) -> list[list[str]]:
+    """Rows of part 5 on the long flight through the FMUs, or why it was not done."""
+    rows = []
     lr = speed.get("long_run")
     if lr and "error" not in lr and "not_done" not in lr:
         trace = ", ".join(f"{100 * s['fraction']:.0f} % {s['rss_kb'] / 1024:.1f}"
@@ -216,6 +249,15 @@ def speed_summary(speed: dict) -> list[str]:
     elif lr:
         rows.append(["5", "long flight", "not done", lr.get("not_done") or lr.get("error", ""),
                      "", "—"])
+    return rows
+
+
+def speed_summary(speed: dict) -> list[str]:
+    """The speed table: each figure with its median, spread, target and verdict."""
+    rows = []
+    for part_rows in (_controller_step_rows, _fmu_rows, _native_rows, _closed_loop_rows,
+                      _memory_rows, _long_run_rows):
+        rows += part_rows(speed)
     return _table(["#", "measurement", "median", "spread", "target", "verdict"], rows)
 
 

@@ -64,6 +64,113 @@ def _fmus(plant_fmu, controller_fmu, out_dir: Path):
     return plant, ctrl, None
 
 
+def _header(quick: bool, size: dict, out_dir: Path, before, command: str | None) -> dict:
+    """The start of bench.json: mode, sizes, command, environment, BLAS threads, targets
+    and the notes (a note on quick mode)."""
+    data = {"quick": bool(quick), "sizes": size,
+            "command": command or ("quad-fmu bench" + (" --quick" if quick else "")
+                                   + f" --out {out_dir}"),
+            "environment": environment(), "blas_threads_before": before,
+            "blas_threads_used": 1, "targets": speed.TARGETS, "notes": []}
+    if quick:
+        data["notes"].append(
+            f"quick mode: controller step over {size['step_steps']} steps x "
+            f"{size['step_repeats']} repeats, naive closed loop timed over the first "
+            f"{size['closed_loop_stop']:g} s x {size['closed_loop_repeats']}, "
+            f"{size['fmu_repeats']} FMU runs, memory over {size['memory_runs']} runs "
+            f"(not 100), long flight of {size['long_run_stop']:g} s (not one hour); the "
+            "tracking and reliability tables are complete.")
+    return data
+
+
+def _in_process_speed(sp: dict, size: dict, quick: bool, log) -> None:
+    """Speed parts 1 and 4 (in process) into ``sp``."""
+    log("speed 1: closed loop, fast Riccati path vs Schur every step")
+    sp["fast_path_accuracy"] = speed.fast_path_accuracy()
+    log("speed 1: controller step, project vs naive")
+    sp["controller_step"] = speed.controller_step_speed(size["step_steps"], size["step_repeats"])
+    log(f"  median speed-up {sp['controller_step']['speedup_vs_naive']['median']:.1f}x")
+    log("speed 1: controller step with every addition on (tuned) beside the paper's")
+    sp["tuned_step"] = speed.tuned_step_speed(size["step_steps"], max(3, size["step_repeats"] - 2))
+    sp["profile"] = speed.profile_controller_step(size["profile_steps"])
+    sp["blas_threads"] = speed.blas_thread_effect(50 if quick else 200)
+    log("speed 4: closed loop, project vs naive (solve_ivp), and a DOP853 reference")
+    sp["closed_loop"] = speed.closed_loop_vs_naive(size["closed_loop_repeats"],
+                                                  size["closed_loop_stop"])
+    log(f"  median speed-up {sp['closed_loop']['speedup']['median']:.1f}x")
+
+
+def _fmus_for_master(plant_fmu, controller_fmu, out_dir: Path):
+    """:func:`_fmus`, or (None, None, reason) if the FMPy master is not available."""
+    try:
+        import quad_fmu.fmi.master  # noqa: F401
+        plant, ctrl, reason = _fmus(plant_fmu, controller_fmu, out_dir)
+    except ImportError as exc:
+        plant = ctrl = None
+        reason = f"quad_fmu.fmi.master is not available ({exc})"
+    return plant, ctrl, reason
+
+
+def _fmu_speed(sp: dict, plant: Path, ctrl: Path, native_fmus, size: dict, out_dir: Path,
+               log) -> None:
+    """Speed parts 2, 3, 6 and 5 (through the FMUs) into ``sp``; a part that raises is
+    recorded as its error."""
+    log("speed 2, 3: closed loop through the FMUs")
+    try:
+        sp["fmu"] = speed.fmu_speed(plant, ctrl, size["fmu_repeats"])
+        log(f"  real-time factor {sp['fmu']['real_time_factor']['median']:.0f}x")
+    except Exception as exc:          # report, never fake a number
+        sp["fmu"] = {"error": f"{type(exc).__name__}: {exc}"}
+    log("speed 6: native FMUs vs pythonfmu FMUs vs in process, side by side")
+    try:
+        if native_fmus is None:
+            from quad_fmu.fmi.build import ensure
+            native_fmus = ensure(out_dir / "fmus", "native", log)
+        sp["native"] = speed.fmu_kinds_speed(tuple(native_fmus), (plant, ctrl),
+                                             size["fmu_repeats"])
+        rt = sp["native"]["real_time_factor"]
+        log(f"  real-time factor native {rt['native']['median']:.0f}x, "
+            f"python {rt['python']['median']:.0f}x")
+    except Exception as exc:          # report, never fake a number
+        sp["native"] = {"error": f"{type(exc).__name__}: {exc}"}
+    log(f"speed 5: memory over {size['memory_runs']} runs (subprocess)")
+    try:
+        sp["memory"] = memory.memory_bench(plant, ctrl, size["memory_runs"])
+    except Exception as exc:
+        sp["memory"] = {"error": f"{type(exc).__name__}: {exc}"}
+    log(f"speed 5: a {size['long_run_stop']:g} s flight through the FMUs (subprocess)")
+    try:
+        sp["long_run"] = memory.long_run_bench(plant, ctrl, size["long_run_stop"])
+    except Exception as exc:
+        sp["long_run"] = {"error": f"{type(exc).__name__}: {exc}"}
+
+
+def _sweep(plant, reason: str | None, size: dict, log) -> dict:
+    """The sweep throughput through the pythonfmu FMUs; not done without FMUs."""
+    log("sweeps: throughput with 1 and with 2 dask workers (through the pythonfmu FMUs)")
+    if reason:
+        return {"not_done": reason}
+    try:
+        from . import sweep
+        return sweep.sweep_bench(runs=size["sweep_runs"], repeats=size["sweep_repeats"],
+                                 fmus="python", fmu_dir=Path(plant).parent)
+    except Exception as exc:          # report, never fake a number
+        return {"error": f"{type(exc).__name__}: {exc}"}
+
+
+def _write(data: dict, out_dir: Path, start: float, log) -> dict:
+    """Finish ``data`` (BLAS threads, load average, wall time), write bench.json and
+    bench.md; returns the data as written."""
+    data["blas_threads_end"] = blas_threads()
+    data["load_average_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
+    data["wall_time_s"] = time.perf_counter() - start
+    data = _jsonable(data)
+    (out_dir / "bench.json").write_text(json.dumps(data, indent=1) + "\n")
+    (out_dir / "bench.md").write_text(markdown(data))
+    log(f"bench written to {out_dir}/bench.json, bench.md ({data['wall_time_s']:.0f} s)")
+    return data
+
+
 def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controller_fmu=None,
               *, native_fmus: tuple | None = None, plot: bool = True, progress: bool = True,
               command: str | None = None) -> dict:
@@ -98,19 +205,7 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
     start = time.perf_counter()
     before = limit_blas_threads(1)
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")    # for subprocesses
-    data = {"quick": bool(quick), "sizes": size,
-            "command": command or ("quad-fmu bench" + (" --quick" if quick else "")
-                                   + f" --out {out_dir}"),
-            "environment": environment(), "blas_threads_before": before,
-            "blas_threads_used": 1, "targets": speed.TARGETS, "notes": []}
-    if quick:
-        data["notes"].append(
-            f"quick mode: controller step over {size['step_steps']} steps x "
-            f"{size['step_repeats']} repeats, naive closed loop timed over the first "
-            f"{size['closed_loop_stop']:g} s x {size['closed_loop_repeats']}, "
-            f"{size['fmu_repeats']} FMU runs, memory over {size['memory_runs']} runs "
-            f"(not 100), long flight of {size['long_run_stop']:g} s (not one hour); the "
-            "tracking and reliability tables are complete.")
+    data = _header(quick, size, out_dir, before, command)
 
     log("tracking: every scenario x every controller")
     data["tracking"] = tracking.run_tracking(plot=plot, out_dir=out_dir, log=log)
@@ -120,26 +215,8 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
     data["vehicles"] = vehicles.run_vehicles(log=log)
 
     sp = data["speed"] = {}
-    log("speed 1: closed loop, fast Riccati path vs Schur every step")
-    sp["fast_path_accuracy"] = speed.fast_path_accuracy()
-    log("speed 1: controller step, project vs naive")
-    sp["controller_step"] = speed.controller_step_speed(size["step_steps"], size["step_repeats"])
-    log(f"  median speed-up {sp['controller_step']['speedup_vs_naive']['median']:.1f}x")
-    log("speed 1: controller step with every addition on (tuned) beside the paper's")
-    sp["tuned_step"] = speed.tuned_step_speed(size["step_steps"], max(3, size["step_repeats"] - 2))
-    sp["profile"] = speed.profile_controller_step(size["profile_steps"])
-    sp["blas_threads"] = speed.blas_thread_effect(50 if quick else 200)
-    log("speed 4: closed loop, project vs naive (solve_ivp), and a DOP853 reference")
-    sp["closed_loop"] = speed.closed_loop_vs_naive(size["closed_loop_repeats"],
-                                                  size["closed_loop_stop"])
-    log(f"  median speed-up {sp['closed_loop']['speedup']['median']:.1f}x")
-
-    try:
-        import quad_fmu.fmi.master  # noqa: F401
-        plant, ctrl, reason = _fmus(plant_fmu, controller_fmu, out_dir)
-    except ImportError as exc:
-        plant = ctrl = None
-        reason = f"quad_fmu.fmi.master is not available ({exc})"
+    _in_process_speed(sp, size, quick, log)
+    plant, ctrl, reason = _fmus_for_master(plant_fmu, controller_fmu, out_dir)
     if reason:
         sp["fmu"] = {"not_done": reason}
         sp["memory"] = {"not_done": reason}
@@ -148,57 +225,11 @@ def run_bench(quick: bool = False, out_dir="out/bench", plant_fmu=None, controll
                              f"done: {reason}")
     else:
         data["fmus"] = {"plant": str(plant), "controller": str(ctrl)}
-        log("speed 2, 3: closed loop through the FMUs")
-        try:
-            sp["fmu"] = speed.fmu_speed(plant, ctrl, size["fmu_repeats"])
-            log(f"  real-time factor {sp['fmu']['real_time_factor']['median']:.0f}x")
-        except Exception as exc:          # report, never fake a number
-            sp["fmu"] = {"error": f"{type(exc).__name__}: {exc}"}
-        log("speed 6: native FMUs vs pythonfmu FMUs vs in process, side by side")
-        try:
-            if native_fmus is None:
-                from quad_fmu.fmi.build import ensure
-                native_fmus = ensure(out_dir / "fmus", "native", log)
-            sp["native"] = speed.fmu_kinds_speed(tuple(native_fmus), (plant, ctrl),
-                                                 size["fmu_repeats"])
-            rt = sp["native"]["real_time_factor"]
-            log(f"  real-time factor native {rt['native']['median']:.0f}x, "
-                f"python {rt['python']['median']:.0f}x")
-        except Exception as exc:          # report, never fake a number
-            sp["native"] = {"error": f"{type(exc).__name__}: {exc}"}
-        log(f"speed 5: memory over {size['memory_runs']} runs (subprocess)")
-        try:
-            sp["memory"] = memory.memory_bench(plant, ctrl, size["memory_runs"])
-        except Exception as exc:
-            sp["memory"] = {"error": f"{type(exc).__name__}: {exc}"}
-        log(f"speed 5: a {size['long_run_stop']:g} s flight through the FMUs (subprocess)")
-        try:
-            sp["long_run"] = memory.long_run_bench(plant, ctrl, size["long_run_stop"])
-        except Exception as exc:
-            sp["long_run"] = {"error": f"{type(exc).__name__}: {exc}"}
+        _fmu_speed(sp, plant, ctrl, native_fmus, size, out_dir, log)
 
     log("reliability: every fault, in process; a few through the FMUs")
     data["reliability"] = reliability.run_reliability(
         plant_fmu=None if reason else plant, controller_fmu=None if reason else ctrl,
         plot=plot, out_dir=out_dir, log=log)
-
-    log("sweeps: throughput with 1 and with 2 dask workers (through the pythonfmu FMUs)")
-    if reason:
-        data["sweep"] = {"not_done": reason}
-    else:
-        try:
-            from . import sweep
-            data["sweep"] = sweep.sweep_bench(runs=size["sweep_runs"],
-                                              repeats=size["sweep_repeats"], fmus="python",
-                                              fmu_dir=Path(plant).parent)
-        except Exception as exc:          # report, never fake a number
-            data["sweep"] = {"error": f"{type(exc).__name__}: {exc}"}
-
-    data["blas_threads_end"] = blas_threads()
-    data["load_average_end"] = list(os.getloadavg()) if hasattr(os, "getloadavg") else None
-    data["wall_time_s"] = time.perf_counter() - start
-    data = _jsonable(data)
-    (out_dir / "bench.json").write_text(json.dumps(data, indent=1) + "\n")
-    (out_dir / "bench.md").write_text(markdown(data))
-    log(f"bench written to {out_dir}/bench.json, bench.md ({data['wall_time_s']:.0f} s)")
-    return data
+    data["sweep"] = _sweep(plant, reason, size, log)
+    return _write(data, out_dir, start, log)

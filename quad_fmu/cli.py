@@ -337,8 +337,6 @@ def _add_controller_options(p) -> None:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    from .closed_loop import ALGORITHMS
-    from .linear_models import MODELS
     parser = _Parser(prog="quad-fmu", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
@@ -346,67 +344,9 @@ def make_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="build", help="folder for the FMUs (default: build)")
     p.set_defaults(func=cmd_build)
 
-    p = sub.add_parser("simulate", help="co-simulate a scenario through the two FMUs")
-    p.add_argument("--scenario", help="see `quad-fmu list` (default vcca2015-fig3; with "
-                   "--ssp: the SSP's annotated scenario, whose reference and force signals "
-                   "drive the system inputs of the same names)")
-    p.add_argument("--ssp", metavar="FILE", help="co-simulate the system of this SSP "
-                   "(any FMI 2.0 co-simulation FMUs) instead of the two built FMUs")
-    p.add_argument("--replace", action="append", default=[], metavar="NAME=FMU",
-                   help="with --ssp: use another FMU for a component (its name, or the "
-                        "role plant or controller); repeatable")
-    p.add_argument("--model", choices=list(MODELS), help="linear model of the controller")
-    p.add_argument("--delta", type=_positive, help="communication period [s]")
-    p.add_argument("--algorithm", choices=list(ALGORITHMS), help="master algorithm")
-    p.add_argument("--stop", type=_positive, help="duration [s]")
-    p.add_argument("--fault", action="append", default=[], metavar="NAME",
-                   help="switch a fault on (repeatable; see `quad-fmu list`)")
-    _add_controller_options(p)
-    p.add_argument("--record-every", type=_count, default=1, metavar="N",
-                   help="record every N-th communication point")
-    p.add_argument("--out", default="out", help="folder for results (default: out)")
-    p.add_argument("--fmu-dir", default="build", help="the build folder of the FMUs (built "
-                   "if missing or older than their sources)")
-    p.add_argument("--fmus", choices=["native", "python"], default="native",
-                   help="which FMUs: native (C, the default; in FMU_DIR/native) or python "
-                   "(pythonfmu; in FMU_DIR)")
-    p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.set_defaults(func=cmd_simulate)
-
-    p = sub.add_parser("export-ssp", help="the closed loop with a scenario's parameters as "
-                       "an SSP package")
-    p.add_argument("--scenario", default="vcca2015-fig3", help="see `quad-fmu list`")
-    p.add_argument("--algorithm", choices=list(ALGORITHMS), help="master algorithm of the "
-                   "annotation (default: the scenario's)")
-    _add_controller_options(p)
-    p.add_argument("--out", help="the .ssp to write (default: QuadrotorRHC-NAME.ssp beside "
-                   "the FMUs)")
-    p.add_argument("--fmu-dir", default="build", help="the build folder of the FMUs (built "
-                   "if missing or older than their sources)")
-    p.add_argument("--fmus", choices=["native", "python"], default="native",
-                   help="which FMUs: native (C, the default; in FMU_DIR/native) or python "
-                   "(pythonfmu; in FMU_DIR)")
-    p.set_defaults(func=cmd_export_ssp)
-
-    p = sub.add_parser("sweep", help="parameter sweep / Monte Carlo study on dask "
-                       "(a TOML spec, docs/sweeps.md)")
-    p.add_argument("spec", help="the sweep spec (TOML)")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="N", help="local dask worker processes "
-                       "(default: one a core; 0: serially in this process, no dask)")
-    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing dask scheduler, "
-                       "tcp://host:port")
-    p.add_argument("--out", help="results folder (default: out/sweep/NAME)")
-    p.add_argument("--in-process", action="store_true", help="run Scenario.simulate, no FMUs")
-    p.add_argument("--fmus", choices=["native", "python"], help="FMU kind (default: the "
-                   "spec's, else native)")
-    p.add_argument("--fmu-dir", help="the build folder of the FMUs (default build; the "
-                   "native ones in its native/)")
-    p.add_argument("--resume", action="store_true", help="run only the runs missing in --out")
-    p.add_argument("--limit", type=_count, metavar="N", help="run at most N of the missing "
-                   "runs (finish later with --resume)")
-    p.add_argument("--no-plots", action="store_true", help="skip the figures")
-    p.set_defaults(func=cmd_sweep)
+    _add_simulate(sub)
+    _add_export_ssp(sub)
+    _add_sweep(sub)
 
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=cmd_list)
@@ -430,6 +370,78 @@ def make_parser() -> argparse.ArgumentParser:
                         "checkout)")
     p.set_defaults(func=cmd_bench)
     return parser
+
+
+def _add_fmu_options(p) -> None:
+    """--fmu-dir and --fmus: which built FMUs a command flies."""
+    p.add_argument("--fmu-dir", default="build", help="the build folder of the FMUs (built "
+                   "if missing or older than their sources)")
+    p.add_argument("--fmus", choices=["native", "python"], default="native",
+                   help="which FMUs: native (C, the default; in FMU_DIR/native) or python "
+                   "(pythonfmu; in FMU_DIR)")
+
+
+def _add_simulate(sub) -> None:
+    from .closed_loop import ALGORITHMS
+    from .linear_models import MODELS
+    p = sub.add_parser("simulate", help="co-simulate a scenario through the two FMUs")
+    p.add_argument("--scenario", help="see `quad-fmu list` (default vcca2015-fig3; with "
+                   "--ssp: the SSP's annotated scenario, whose reference and force signals "
+                   "drive the system inputs of the same names)")
+    p.add_argument("--ssp", metavar="FILE", help="co-simulate the system of this SSP "
+                   "(any FMI 2.0 co-simulation FMUs) instead of the two built FMUs")
+    p.add_argument("--replace", action="append", default=[], metavar="NAME=FMU",
+                   help="with --ssp: use another FMU for a component (its name, or the "
+                        "role plant or controller); repeatable")
+    p.add_argument("--model", choices=list(MODELS), help="linear model of the controller")
+    p.add_argument("--delta", type=_positive, help="communication period [s]")
+    p.add_argument("--algorithm", choices=list(ALGORITHMS), help="master algorithm")
+    p.add_argument("--stop", type=_positive, help="duration [s]")
+    p.add_argument("--fault", action="append", default=[], metavar="NAME",
+                   help="switch a fault on (repeatable; see `quad-fmu list`)")
+    _add_controller_options(p)
+    p.add_argument("--record-every", type=_count, default=1, metavar="N",
+                   help="record every N-th communication point")
+    p.add_argument("--out", default="out", help="folder for results (default: out)")
+    _add_fmu_options(p)
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.set_defaults(func=cmd_simulate)
+
+
+def _add_export_ssp(sub) -> None:
+    from .closed_loop import ALGORITHMS
+    p = sub.add_parser("export-ssp", help="the closed loop with a scenario's parameters as "
+                       "an SSP package")
+    p.add_argument("--scenario", default="vcca2015-fig3", help="see `quad-fmu list`")
+    p.add_argument("--algorithm", choices=list(ALGORITHMS), help="master algorithm of the "
+                   "annotation (default: the scenario's)")
+    _add_controller_options(p)
+    p.add_argument("--out", help="the .ssp to write (default: QuadrotorRHC-NAME.ssp beside "
+                   "the FMUs)")
+    _add_fmu_options(p)
+    p.set_defaults(func=cmd_export_ssp)
+
+
+def _add_sweep(sub) -> None:
+    p = sub.add_parser("sweep", help="parameter sweep / Monte Carlo study on dask "
+                       "(a TOML spec, docs/sweeps.md)")
+    p.add_argument("spec", help="the sweep spec (TOML)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N", help="local dask worker processes "
+                       "(default: one a core; 0: serially in this process, no dask)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing dask scheduler, "
+                       "tcp://host:port")
+    p.add_argument("--out", help="results folder (default: out/sweep/NAME)")
+    p.add_argument("--in-process", action="store_true", help="run Scenario.simulate, no FMUs")
+    p.add_argument("--fmus", choices=["native", "python"], help="FMU kind (default: the "
+                   "spec's, else native)")
+    p.add_argument("--fmu-dir", help="the build folder of the FMUs (default build; the "
+                   "native ones in its native/)")
+    p.add_argument("--resume", action="store_true", help="run only the runs missing in --out")
+    p.add_argument("--limit", type=_count, metavar="N", help="run at most N of the missing "
+                   "runs (finish later with --resume)")
+    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.set_defaults(func=cmd_sweep)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -482,22 +482,61 @@ class RecedingHorizonController:
         sol = self._solve_riccati(A, B)
         if sol is None:
             return self._hold(Status.RICCATI_FAILED_HELD)
-        u = u_s - sol.K.dot(x - x_s)      # ndarray.dot: @, called faster
-        step = self._limited_step(u) if all_finite(u) else None
-        if step is None or not all_finite(step.w):   # overflowed far from hover
-            d.riccati_failed += 1
+        step = self._control(u_s - sol.K.dot(x - x_s))      # ndarray.dot: @, called faster
+        if step is None:
             return self._hold(Status.RICCATI_FAILED_HELD)
-        if step.status is Status.SATURATED:
-            d.saturated += 1
         self._last = step
+        return step
+
+    def _control(self, u: np.ndarray) -> ControlStep | None:
+        """The rotor command of the control u (limited as the rotors and the limiter
+        require), counted if saturated; None, counted as a failed step, where u or its
+        rotor speeds overflowed (far from hover)."""
+        step = self._limited_step(u) if all_finite(u) else None
+        if step is None or not all_finite(step.w):
+            self.diagnostics.riccati_failed += 1
+            return None
+        if step.status is Status.SATURATED:
+            self.diagnostics.saturated += 1
         return step
 
     def _step_extended(self, x, y_ref, y_ref_rate, y_ref_accel) -> ControlStep:
         """:meth:`step` with the additions (class docstring); the same steps 1-6."""
-        p = self.params
-        d = self.diagnostics
-        d.steps += 1
-        # Reference derivatives (feedforward).
+        self.diagnostics.steps += 1
+        y_ref, rate, accel = self._moving_reference(y_ref, y_ref_rate, y_ref_accel)
+        x = self._observe(x, y_ref)
+        A, B, e = self._extended_model(x)
+        lu, piv = self._factor_F(A, B)
+        if lu is None:
+            return self._hold(Status.SINGULAR_F_HELD)
+        top = -e
+        if self.feedforward:
+            top[_OUTPUT_ROWS] += rate
+            top[OUTPUT_RATE_ROWS] += accel
+        steady, change, gap, r_c = self._steady_states(lu, piv, top, x, y_ref + self.xi)
+        if not all_finite(steady):
+            self.diagnostics.singular_F += 1
+            return self._hold(Status.SINGULAR_F_HELD)
+        sol = self._solve_riccati(A, B)
+        if sol is None:
+            return self._hold(Status.RICCATI_FAILED_HELD)
+        K = sol.K
+        if self.governs:
+            steady = self._govern(A, B, K, x, steady, change, gap, r_c)
+        x_s, u_s = steady[:N_STATES], steady[N_STATES:]
+        step = self._control(u_s - K.dot(x - x_s))
+        if step is None:
+            return self._hold(Status.RICCATI_FAILED_HELD)
+        if self.observer_gain > 0.0:
+            self._predict(A, B, e, x, step)
+        self._last = step
+        return step
+
+    def _moving_reference(self, y_ref, y_ref_rate, y_ref_accel):
+        """(y_ref, rate, accel): the reference the steady state holds and, with the
+        feedforward, its velocity and acceleration (the host's, else backward
+        differences; None without the feedforward), steps shaped by the shaper."""
+        rate = accel = None
         if self.feedforward:
             rate, accel = self._differentiator.update(y_ref)
             if y_ref_rate is not None:
@@ -510,8 +549,13 @@ class RecedingHorizonController:
             if self.feedforward:
                 rate = rate - offset_rate
                 accel = accel - offset_accel
-        # Disturbance observer: innovation of the last step's prediction; a held
-        # measurement (equal to the last one to the bit) is replaced by the prediction.
+        return y_ref, rate, accel
+
+    def _observe(self, x: np.ndarray, y_ref: np.ndarray) -> np.ndarray:
+        """The state the step works from, and the observer's and the integrator's
+        updates. Disturbance observer: the innovation of the last step's prediction
+        moves d_hat; a held measurement (equal to the last one to the bit) is
+        replaced by the prediction. Integral action integrates the output error."""
         if self.observer_gain > 0.0:
             held = self._prediction is not None and np.array_equal(x, self._measured)
             self._measured = x.copy()
@@ -523,72 +567,64 @@ class RecedingHorizonController:
         self._prediction = None
         if self.integral_gain > 0.0:
             self.xi += self.integral_gain * self.delta * (y_ref - x[_OUTPUT_ROWS])
-        u_prev = self._last.u
-        u_v = u_prev
+        return x
+
+    def _extended_model(self, x: np.ndarray):
+        """(A, B, e) of the linear model around x and the last control (its thrust
+        raised to the thrust floor), with the disturbance estimate in e."""
+        p = self.params
+        u_v = self._last.u
         if self.thrust_floor > 0.0 and u_v[0] < self.thrust_floor * p.m * p.g:
             u_v = u_v.copy()
             u_v[0] = self.thrust_floor * p.m * p.g
         A, B, e = self._linearize(x, u_v, p)
-        e = e + self.d_hat
-        lu, piv = self._factor_F(A, B)
-        if lu is None:
-            return self._hold(Status.SINGULAR_F_HELD)
-        top = -e
-        if self.feedforward:
-            top[_OUTPUT_ROWS] += rate
-            top[OUTPUT_RATE_ROWS] += accel
-        target = y_ref + self.xi
-        if self.governs:
-            r_c = x[_OUTPUT_ROWS] + self.xi if self.r_c is None else self.r_c
-            rhs = self._rhs2
-            rhs[:N_STATES, 0] = top
-            rhs[N_STATES:, 0] = r_c
-            gap = target - r_c
-            rhs[N_STATES:, 1] = gap
-            sol2, _ = dgetrs(lu, piv, rhs)
-            steady, change = sol2[:, 0], sol2[:, 1:]
-        else:
+        return A, B, e + self.d_hat
+
+    def _steady_states(self, lu, piv, top, x, target):
+        """(steady, change, gap, r_c): F's steady state for the right-hand side
+        (top, r), with r the target, or, when the governor acts, its reference r_c
+        (the vehicle's outputs at the first step), with the change of the steady state
+        per unit move toward the target (gap = target - r_c) as a second column."""
+        if not self.governs:
             rhs = self._rhs
             rhs[:N_STATES] = top
             rhs[N_STATES:] = target
             steady, _ = dgetrs(lu, piv, rhs)
-        if not all_finite(steady):
-            d.singular_F += 1
-            return self._hold(Status.SINGULAR_F_HELD)
-        sol = self._solve_riccati(A, B)
-        if sol is None:
-            return self._hold(Status.RICCATI_FAILED_HELD)
-        K = sol.K
-        if self.governs:
-            # r_c already at the reference (gap = 0): the change is 0, so b = 0, and
-            # largest_fraction returns 1 whatever a is; the prediction is skipped.
-            kappa = 1.0
-            if gap.any():
-                n = int(self.governor_points)
-                Phi = closed_loop_transition(A, B, K, self.governor_horizon / n)
-                x_s0, u_s0 = steady[:N_STATES], steady[N_STATES:]
-                X, U = change[:N_STATES], change[N_STATES:]
-                a, b = predict_rotor_squares(Phi, K, self._M_inv, x - x_s0, u_s0, X, U, n)
-                kappa = largest_fraction(a, b[0], self._top)      # one common kappa
-            self.kappa = kappa
-            self.r_c = r_c + kappa * gap
-            steady = steady + kappa * change[:, 0]
-        x_s, u_s = steady[:N_STATES], steady[N_STATES:]
-        u = u_s - K.dot(x - x_s)
-        step = self._limited_step(u) if all_finite(u) else None
-        if step is None or not all_finite(step.w):
-            d.riccati_failed += 1
-            return self._hold(Status.RICCATI_FAILED_HELD)
-        if step.status is Status.SATURATED:
-            d.saturated += 1
-        if self.observer_gain > 0.0:
-            # x_hat_(k+1): this model over delta with the control the plant gets.
-            applied = self._last if self.computation_delay else step
-            u_applied = self._lagged_input(applied.w) if self.lags else applied.u
-            fx = A.dot(x) + B.dot(u_applied) + e
-            self._prediction = x + self.delta * fx + (0.5 * self.delta ** 2) * A.dot(fx)
-        self._last = step
-        return step
+            return steady, None, None, None
+        r_c = x[_OUTPUT_ROWS] + self.xi if self.r_c is None else self.r_c
+        rhs = self._rhs2
+        rhs[:N_STATES, 0] = top
+        rhs[N_STATES:, 0] = r_c
+        gap = target - r_c
+        rhs[N_STATES:, 1] = gap
+        sol2, _ = dgetrs(lu, piv, rhs)
+        return sol2[:, 0], sol2[:, 1:], gap, r_c
+
+    def _govern(self, A, B, K, x, steady, change, gap, r_c) -> np.ndarray:
+        """The reference governor: the largest fraction kappa of the move toward the
+        target whose predicted rotor squares stay in the envelope; moves r_c and
+        returns the steady state of r_c + kappa gap."""
+        # r_c already at the reference (gap = 0): the change is 0, so b = 0, and
+        # largest_fraction returns 1 whatever a is; the prediction is skipped.
+        kappa = 1.0
+        if gap.any():
+            n = int(self.governor_points)
+            Phi = closed_loop_transition(A, B, K, self.governor_horizon / n)
+            x_s0, u_s0 = steady[:N_STATES], steady[N_STATES:]
+            X, U = change[:N_STATES], change[N_STATES:]
+            a, b = predict_rotor_squares(Phi, K, self._M_inv, x - x_s0, u_s0, X, U, n)
+            kappa = largest_fraction(a, b[0], self._top)      # one common kappa
+        self.kappa = kappa
+        self.r_c = r_c + kappa * gap
+        return steady + kappa * change[:, 0]
+
+    def _predict(self, A, B, e, x, step: ControlStep) -> None:
+        """The observer's x_hat_(k+1): this model over delta with the control the
+        plant gets (the last one with a computation delay; through the motors' lag)."""
+        applied = self._last if self.computation_delay else step
+        u_applied = self._lagged_input(applied.w) if self.lags else applied.u
+        fx = A.dot(x) + B.dot(u_applied) + e
+        self._prediction = x + self.delta * fx + (0.5 * self.delta ** 2) * A.dot(fx)
 
     @property
     def lags(self) -> bool:

@@ -1,9 +1,11 @@
-"""The import graph of the package and the bench, read from the sources (ast): no cycle
-anywhere, the CLI on top (no module imports ``quad_fmu.cli``), and the library and its
-FMI layer free of the bench."""
+"""The structure of the code, read from the sources: the import graph of the package and
+the bench (ast) has no cycle, the CLI is on top (no module imports ``quad_fmu.cli``),
+the library and its FMI layer are free of the bench; no function is longer than
+:data:`LONGEST` lines outside the numerical kernels named in :data:`KERNELS`."""
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -136,3 +138,49 @@ def test_the_library_core_is_free_of_fmi(graph):
         "quad_fmu.") and n not in layers]
     users = sorted(n for n in core if any(d.startswith("quad_fmu.fmi") for d in graph[n]))
     assert core and users == [], f"library core modules import the FMI layer: {users}"
+
+
+#: The longest function allowed [lines, from its signature to its last line].
+LONGEST = 80
+#: Numerical kernels that stay one function (their comments say why).
+KERNELS = {("fmu_src/native/linalg.c", "qf_real_schur")}
+
+
+def python_functions(root: Path = ROOT):
+    """(file, name, lines) of every Python function of the package and the bench."""
+    for folder in PACKAGES:
+        for path in sorted((root / folder).rglob("*.py")):
+            for node in ast.walk(ast.parse(path.read_text())):
+                if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                    yield (path.relative_to(root).as_posix(), node.name,
+                           node.end_lineno - node.lineno + 1)
+
+
+def c_functions(root: Path = ROOT):
+    """(file, name, lines) of every function defined in the native C sources: a
+    signature starting in column 0, its body from a "{" to a "}" in column 0."""
+    signature = re.compile(r"^[A-Za-z_][\w \t\*]*?\b(\w+)\s*\(")
+    for path in sorted((root / "fmu_src" / "native").glob("*.c")):
+        name = start = None
+        for number, line in enumerate(path.read_text().splitlines(), 1):
+            found = signature.match(line)
+            if found and not line.rstrip().endswith(";"):
+                name, start = found.group(1), number
+            elif line.startswith("}") and name is not None:
+                yield path.relative_to(root).as_posix(), name, number - start + 1
+                name = None
+
+
+def test_the_function_scanners_see_the_functions():
+    python = {(f, n): lines for f, n, lines in python_functions()}
+    c = {(f, n): lines for f, n, lines in c_functions()}
+    assert python[("quad_fmu/cli.py", "main")] > 5
+    assert c[("fmu_src/native/linalg.c", "qf_real_schur")] > LONGEST
+    assert 10 < c[("fmu_src/native/model.c", "qf_controller_step_rates")] <= LONGEST
+    assert len(c) > 50 and len(python) > 500
+
+
+def test_no_function_is_longer_than_the_limit():
+    long = [f"{f}: {n} ({lines} lines)" for f, n, lines in
+            [*python_functions(), *c_functions()] if lines > LONGEST and (f, n) not in KERNELS]
+    assert long == [], "functions over " + str(LONGEST) + " lines:\n  " + "\n  ".join(long)

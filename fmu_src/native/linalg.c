@@ -374,7 +374,11 @@ static int sign_iterate(int n, double *z)
  * double-shift QR iteration (Golub and Van Loan, algorithms 7.4.2 and 7.5.2):
  * a (n x n) is overwritten by T = U' a U, upper quasi-triangular (1 x 1 blocks and
  * 2 x 2 blocks, the latter not standardized), and u receives U. Returns 0, or -1
- * if a block needs more than SCHUR_MAX_ITER sweeps. */
+ * if a block needs more than SCHUR_MAX_ITER sweeps. One function on purpose: the
+ * reduction, the deflation tests and the double-shift sweep share the working arrays
+ * and indices of the textbook algorithms, and written as they are there it can be
+ * read against them line by line; split, every part would take most of them as
+ * arguments. */
 #define A_(i, j) a[(i) * n + (j)]
 /* U is accumulated transposed (ut = U'), so that applying a reflector to its columns
  * is a row update, which vectorizes; every entry gets the same operations, in the

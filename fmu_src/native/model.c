@@ -1102,6 +1102,137 @@ int qf_controller_step(qf_controller *c, const double *x, const double *y_ref)
     return qf_controller_step_rates(c, x, y_ref, NULL, NULL);
 }
 
+/* _moving_reference of the controller: the feedforward's reference derivatives (the
+ * host's where given, accel 0 if not) and the step shaper's shaped reference y - o, its
+ * derivatives less o', o''; rate and accel are written only with the feedforward. */
+static void moving_reference(qf_controller *c, int shaping, double *y_ref,
+                             const double *y_rate, const double *y_accel,
+                             double *rate, double *accel)
+{
+    const qf_additions *a = &c->add;
+    if (a->feedforward) {
+        differentiate(c, y_ref, rate, accel);
+        if (y_rate != NULL)
+            for (int i = 0; i < QF_NY; ++i) {
+                rate[i] = y_rate[i];
+                accel[i] = y_accel != NULL ? y_accel[i] : 0.0;
+            }
+    }
+    if (shaping) {
+        double o[QF_NY], o_rate[QF_NY], o_accel[QF_NY];
+        shape_steps(c, y_ref, o, o_rate, o_accel);
+        for (int i = 0; i < QF_NY; ++i) {
+            y_ref[i] = y_ref[i] - o[i];
+            if (a->feedforward) {
+                rate[i] = rate[i] - o_rate[i];
+                accel[i] = accel[i] - o_accel[i];
+            }
+        }
+    }
+}
+
+/* _observe: the disturbance observer (the innovation of the last step's prediction
+ * moves d_hat; a held measurement, equal to the last one to the bit, is replaced in x
+ * by the prediction) and integral action on the output error. */
+static void observe(qf_controller *c, double *x, const double *y_ref)
+{
+    const qf_additions *a = &c->add;
+    if (a->observer_gain > 0.0) {
+        const int held = c->have_prediction && c->have_measured
+            && equal_vectors(x, c->measured, QF_NX);
+        memcpy(c->measured, x, sizeof c->measured);
+        c->have_measured = 1;
+        if (held)
+            memcpy(x, c->prediction, sizeof c->prediction);
+        else if (c->have_prediction)
+            for (int k = 0; k < 6; ++k) {
+                int i = RATE_ROWS[k];
+                c->d_hat[i] += (a->observer_gain / a->delta) * (x[i] - c->prediction[i]);
+            }
+    }
+    c->have_prediction = 0;
+    if (a->integral_gain > 0.0)
+        for (int i = 0; i < QF_NY; ++i)
+            c->xi[i] += a->integral_gain * a->delta * (y_ref[i] - x[OUTPUT_ROWS[i]]);
+}
+
+/* _govern: the reference governor moves r_c toward the reference by kappa, the largest
+ * fraction whose predicted rotor squares stay in the envelope, and the steady state
+ * (rhs) with it. r_c already at the reference (gap = 0): change = 0, so b = 0 and the
+ * fraction is 1 whatever a is; the prediction is skipped. */
+static void govern(qf_controller *c, const double *A, const double *B, const double *K,
+                   const double *x, double *rhs, const double *change, const double *r_c,
+                   const double *gap)
+{
+    int moved = 0;
+    for (int i = 0; i < QF_NY; ++i) moved |= gap[i] != 0.0;
+    double kappa = moved ? governor_fraction(c, A, B, K, x, rhs, change) : 1.0;
+    c->kappa = kappa;
+    for (int i = 0; i < QF_NY; ++i) c->r_c[i] = r_c[i] + kappa * gap[i];
+    c->have_r_c = 1;
+    for (int i = 0; i < NF; ++i) rhs[i] = rhs[i] + kappa * change[i];
+}
+
+/* _predict: the observer's x_hat_(k+1), this model over delta with the control the
+ * plant gets (the last one with a computation delay; the mean input of the rotors
+ * lagging toward it with the motor model), by a second-order Taylor step. */
+static void predict(qf_controller *c, const double *A, const double *B, const double *e,
+                    const double *x, const double *u_prev, const double *u_out,
+                    const double *w)
+{
+    const qf_additions *a = &c->add;
+    const double *ua = a->computation_delay ? u_prev : u_out;
+    double fx[QF_NX], u_lagged[QF_NU];
+    if (lags(c)) {      /* the mean input of the rotors lagging toward the applied w */
+        lagged_input(c, a->computation_delay ? c->w : w, u_lagged);
+        ua = u_lagged;
+    }
+    for (int i = 0; i < QF_NX; ++i) {
+        double ax = 0.0, bu = 0.0;
+        for (int j = 0; j < QF_NX; ++j) ax += A[i * QF_NX + j] * x[j];
+        for (int j = 0; j < QF_NU; ++j) bu += B[i * QF_NU + j] * ua[j];
+        fx[i] = ax + bu + e[i];
+    }
+    const double h2 = 0.5 * a->delta * a->delta;
+    for (int i = 0; i < QF_NX; ++i) {
+        double afx = 0.0;
+        for (int j = 0; j < QF_NX; ++j) afx += A[i * QF_NX + j] * fx[j];
+        c->prediction[i] = x[i] + a->delta * fx[i] + h2 * afx;
+    }
+    c->have_prediction = 1;
+}
+
+/* Step 3: the steady state F [x_s; u_s] = [x_dot_des - e; y_ref + xi] (the paper:
+ * [-e; y_ref]) in rhs; with the governor, for its reference r_c, and its change per unit
+ * kappa F [X; U] = [0; gap] in change. Nonzero where F's solution is not finite. */
+static int steady_state(qf_controller *c, int extended, int governs, const double *lu,
+                        const int *piv, const double *e, const double *x,
+                        const double *y_ref, const double *rate, const double *accel,
+                        double *rhs, double *change, double *r_c, double *gap)
+{
+    for (int i = 0; i < QF_NX; ++i) rhs[i] = -e[i];
+    if (extended && c->add.feedforward)
+        for (int i = 0; i < QF_NY; ++i) {
+            rhs[OUTPUT_ROWS[i]] += rate[i];
+            rhs[OUTPUT_RATE_ROWS[i]] += accel[i];
+        }
+    for (int i = 0; i < QF_NY; ++i) rhs[QF_NX + i] = extended ? y_ref[i] + c->xi[i] : y_ref[i];
+    if (governs) {
+        for (int i = 0; i < QF_NY; ++i) {
+            r_c[i] = c->have_r_c ? c->r_c[i] : x[OUTPUT_ROWS[i]] + c->xi[i];
+            gap[i] = rhs[QF_NX + i] - r_c[i];
+            rhs[QF_NX + i] = r_c[i];
+        }
+        memset(change, 0, NF * sizeof *change);
+        for (int i = 0; i < QF_NY; ++i) change[QF_NX + i] = gap[i];
+        qf_lu_solve(NF, lu, piv, change);
+    }
+    qf_lu_solve(NF, lu, piv, rhs);
+    for (int i = 0; i < NF; ++i)
+        if (!isfinite(rhs[i])) return 1;
+    return 0;
+}
+
 int qf_controller_step_rates(qf_controller *c, const double *x_in, const double *y_in,
                              const double *y_rate, const double *y_accel)
 {
@@ -1123,46 +1254,8 @@ int qf_controller_step_rates(qf_controller *c, const double *x_in, const double 
     memcpy(u_prev, c->u, sizeof u_prev);
     memcpy(u_v, c->u, sizeof u_v);
     if (extended) {
-        /* reference derivatives (feedforward) */
-        if (a->feedforward) {
-            differentiate(c, y_ref, rate, accel);
-            if (y_rate != NULL)          /* the host's derivatives (accel 0 if not given) */
-                for (int i = 0; i < QF_NY; ++i) {
-                    rate[i] = y_rate[i];
-                    accel[i] = y_accel != NULL ? y_accel[i] : 0.0;
-                }
-        }
-        /* step shaping: the shaped reference y - o, its derivatives less o', o'' */
-        if (shaping) {
-            double o[QF_NY], o_rate[QF_NY], o_accel[QF_NY];
-            shape_steps(c, y_ref, o, o_rate, o_accel);
-            for (int i = 0; i < QF_NY; ++i) {
-                y_ref[i] = y_ref[i] - o[i];
-                if (a->feedforward) {
-                    rate[i] = rate[i] - o_rate[i];
-                    accel[i] = accel[i] - o_accel[i];
-                }
-            }
-        }
-        /* disturbance observer: the innovation of the last step's prediction; a held
-         * measurement (equal to the last one to the bit) is replaced by the prediction */
-        if (a->observer_gain > 0.0) {
-            const int held = c->have_prediction && c->have_measured
-                && equal_vectors(x, c->measured, QF_NX);
-            memcpy(c->measured, x, sizeof c->measured);
-            c->have_measured = 1;
-            if (held)
-                memcpy(x, c->prediction, sizeof x);
-            else if (c->have_prediction)
-                for (int k = 0; k < 6; ++k) {
-                    int i = RATE_ROWS[k];
-                    c->d_hat[i] += (a->observer_gain / a->delta) * (x[i] - c->prediction[i]);
-                }
-        }
-        c->have_prediction = 0;
-        if (a->integral_gain > 0.0)
-            for (int i = 0; i < QF_NY; ++i)
-                c->xi[i] += a->integral_gain * a->delta * (y_ref[i] - x[OUTPUT_ROWS[i]]);
+        moving_reference(c, shaping, y_ref, y_rate, y_accel, rate, accel);
+        observe(c, x, y_ref);
         if (a->thrust_floor > 0.0 && u_v[0] < a->thrust_floor * c->p.m * c->p.g)
             u_v[0] = a->thrust_floor * c->p.m * c->p.g;
     }
@@ -1175,31 +1268,11 @@ int qf_controller_step_rates(qf_controller *c, const double *x_in, const double 
         ++d->singular_F;
         return hold(c, QF_SINGULAR_F_HELD);
     }
-    /* 3. steady state F [x_s; u_s] = [x_dot_des - e; y_ref + xi] (the paper: [-e; y_ref]),
-     * for the governor's reference r_c, and its change per unit kappa F [X; U] = [0; gap] */
-    for (int i = 0; i < QF_NX; ++i) rhs[i] = -e[i];
-    if (extended && a->feedforward)
-        for (int i = 0; i < QF_NY; ++i) {
-            rhs[OUTPUT_ROWS[i]] += rate[i];
-            rhs[OUTPUT_RATE_ROWS[i]] += accel[i];
-        }
-    for (int i = 0; i < QF_NY; ++i) rhs[QF_NX + i] = extended ? y_ref[i] + c->xi[i] : y_ref[i];
-    if (governs) {
-        for (int i = 0; i < QF_NY; ++i) {
-            r_c[i] = c->have_r_c ? c->r_c[i] : x[OUTPUT_ROWS[i]] + c->xi[i];
-            gap[i] = rhs[QF_NX + i] - r_c[i];
-            rhs[QF_NX + i] = r_c[i];
-        }
-        memset(change, 0, sizeof change);
-        for (int i = 0; i < QF_NY; ++i) change[QF_NX + i] = gap[i];
-        qf_lu_solve(NF, lu, piv, change);
-    }
-    qf_lu_solve(NF, lu, piv, rhs);
-    for (int i = 0; i < NF; ++i) {
-        if (!isfinite(rhs[i])) {
-            ++d->singular_F;
-            return hold(c, QF_SINGULAR_F_HELD);
-        }
+    /* 3. the steady state (and the governor's change per unit kappa) */
+    if (steady_state(c, extended, governs, lu, piv, e, x, y_ref, rate, accel, rhs, change,
+                     r_c, gap) != 0) {
+        ++d->singular_F;
+        return hold(c, QF_SINGULAR_F_HELD);
     }
     /* 4. Riccati */
     if (qf_riccati_solve(&c->riccati, A, B, L, K, &residual, &c->method) != 0) {
@@ -1210,17 +1283,7 @@ int qf_controller_step_rates(qf_controller *c, const double *x_in, const double 
     d->riccati_residual = residual;
     if (residual > d->worst_riccati_residual) d->worst_riccati_residual = residual;
     /* 4b. the reference governor moves r_c toward the reference by kappa */
-    if (governs) {
-        /* r_c already at the reference (gap = 0): change = 0, so b = 0 and the
-         * fraction is 1 whatever a is; the prediction is skipped */
-        int moved = 0;
-        for (int i = 0; i < QF_NY; ++i) moved |= gap[i] != 0.0;
-        double kappa = moved ? governor_fraction(c, A, B, K, x, rhs, change) : 1.0;
-        c->kappa = kappa;
-        for (int i = 0; i < QF_NY; ++i) c->r_c[i] = r_c[i] + kappa * gap[i];
-        c->have_r_c = 1;
-        for (int i = 0; i < NF; ++i) rhs[i] = rhs[i] + kappa * change[i];
-    }
+    if (governs) govern(c, A, B, K, x, rhs, change, r_c, gap);
     memcpy(c->x_s, rhs, sizeof c->x_s);
     memcpy(c->u_s, rhs + QF_NX, sizeof c->u_s);
     /* 5. u = u_s - K (x - x_s), then the rotor limits */
@@ -1236,29 +1299,8 @@ int qf_controller_step_rates(qf_controller *c, const double *x_in, const double 
         return hold(c, QF_RICCATI_FAILED_HELD);
     }
     if (sat) ++d->saturated;
-    /* 6. the observer's prediction x_hat_(k+1): this model over delta with the control
-     * the plant gets (second-order Taylor) */
-    if (extended && a->observer_gain > 0.0) {
-        const double *ua = a->computation_delay ? u_prev : u_out;
-        double fx[QF_NX], u_lagged[QF_NU];
-        if (lags(c)) {      /* the mean input of the rotors lagging toward the applied w */
-            lagged_input(c, a->computation_delay ? c->w : w, u_lagged);
-            ua = u_lagged;
-        }
-        for (int i = 0; i < QF_NX; ++i) {
-            double ax = 0.0, bu = 0.0;
-            for (int j = 0; j < QF_NX; ++j) ax += A[i * QF_NX + j] * x[j];
-            for (int j = 0; j < QF_NU; ++j) bu += B[i * QF_NU + j] * ua[j];
-            fx[i] = ax + bu + e[i];
-        }
-        const double h2 = 0.5 * a->delta * a->delta;
-        for (int i = 0; i < QF_NX; ++i) {
-            double afx = 0.0;
-            for (int j = 0; j < QF_NX; ++j) afx += A[i * QF_NX + j] * fx[j];
-            c->prediction[i] = x[i] + a->delta * fx[i] + h2 * afx;
-        }
-        c->have_prediction = 1;
-    }
+    /* 6. the observer's prediction x_hat_(k+1) */
+    if (extended && a->observer_gain > 0.0) predict(c, A, B, e, x, u_prev, u_out, w);
     memcpy(c->u, u_out, sizeof c->u);
     memcpy(c->w, w, sizeof c->w);
     c->status = sat ? QF_SATURATED : QF_OK;

@@ -339,56 +339,28 @@ class CoSimulation:
         if algorithm not in ALGORITHMS:
             raise CosimError(f"algorithm must be one of {', '.join(ALGORITHMS)}, "
                              f"got {algorithm!r}")
-        delta = sc.delta
-        n = check_run(delta, sc.stop, t0, record_every, abort_distance)
-        p, c = self.plant, self.controller
-        forced = any(np.any(sc.force(t0 + k * delta)) for k in (0, n // 2, n))
-        with_force = all(name in p.vars and p.vars[name].causality == "input"
-                         for name in FORCE_NAMES)
-        if forced and not with_force:
-            raise CosimError(f"{p.path}: scenario {sc.name!r} applies a force, but the plant "
-                             f"has no inputs {', '.join(FORCE_NAMES)}")
-        derivatives = None
-        if sc.reference_derivatives:
-            missing = [n for n in ("reference_derivatives", *REFERENCE_DERIVATIVE_NAMES)
-                       if n not in c.vars]
-            if missing:
-                raise CosimError(f"{c.path}: scenario {sc.name!r} passes the reference's "
-                                 f"derivatives, but the controller FMU has no variables "
-                                 f"{', '.join(missing)} (an older build?)")
-            derivatives = sc.ref.rates
-        for fmu, parameters, extra in (
-                (p, scenario_plant_parameters(sc), plant_parameters_extra),
-                (c, scenario_controller_parameters(sc, algorithm), controller_parameters_extra)):
-            mark = fmu.logged
-            try:
-                fmu.initialize(t0, {**parameters, **(extra or {})})
-            except CosimError:
-                raise
-            except Exception as exc:
-                raise CosimError(f"{fmu.path.name}: initialization failed: "
-                                 f"{fmu.messages_since(mark)} ({exc})", None, t0) from None
-
+        n = check_run(sc.delta, sc.stop, t0, record_every, abort_distance)
+        with_force, derivatives = self._connections(sc, t0, n)
+        self._initialize(sc, algorithm, t0, plant_parameters_extra,
+                         controller_parameters_extra)
         recorder = Recorder(self.dtype, n // record_every + 2, csv_path)
         bar = self._progress(n, progress)
-        reference = sc.ref
-        force = sc.force if with_force else None
-        measure = None if sc.sensor is None else sc.sensor.make()
         start = time.perf_counter()
-        steps = 0
         ctrl_c = _CtrlC(bar)
         try:
             with ctrl_c:
                 steps = run_closed_loop(
-                    _PlantUnit(p, with_force), _ControllerUnit(c, derivatives),
-                    reference=reference,
-                    force=force, measure=measure, record=recorder.add, t0=t0, delta=delta, n=n,
-                    algorithm=algorithm, record_every=record_every,
-                    abort_distance=abort_distance, interrupted=ctrl_c)
+                    _PlantUnit(self.plant, with_force),
+                    _ControllerUnit(self.controller, derivatives), reference=sc.ref,
+                    force=sc.force if with_force else None,
+                    measure=None if sc.sensor is None else sc.sensor.make(),
+                    record=recorder.add, t0=t0, delta=sc.delta, n=n, algorithm=algorithm,
+                    record_every=record_every, abort_distance=abort_distance,
+                    interrupted=ctrl_c)
         except KeyboardInterrupt:
             result = recorder.close()
             k = ctrl_c.steps - 1            # the step that was about to start
-            t = t0 + k * delta
+            t = t0 + k * sc.delta
             raise CosimInterrupted(
                 f"interrupted at t = {t:.6g} s after {k} of {_count(n)} steps; "
                 f"{len(result)} rows kept"
@@ -403,6 +375,44 @@ class CoSimulation:
         return CosimRun(recorder.close(), sc, algorithm, steps, wall,
                         None if csv_path is None else Path(csv_path),
                         stopped_early=steps < n, load_time=self.load_time)
+
+    def _connections(self, sc: Scenario, t0: float, n: int):
+        """(with_force, derivatives): whether the plant takes the force inputs, and the
+        reference's derivatives the controller gets (None unless the scenario passes
+        them); CosimError where the scenario needs variables an FMU does not have."""
+        p, c = self.plant, self.controller
+        forced = any(np.any(sc.force(t0 + k * sc.delta)) for k in (0, n // 2, n))
+        with_force = all(name in p.vars and p.vars[name].causality == "input"
+                         for name in FORCE_NAMES)
+        if forced and not with_force:
+            raise CosimError(f"{p.path}: scenario {sc.name!r} applies a force, but the plant "
+                             f"has no inputs {', '.join(FORCE_NAMES)}")
+        if not sc.reference_derivatives:
+            return with_force, None
+        missing = [n for n in ("reference_derivatives", *REFERENCE_DERIVATIVE_NAMES)
+                   if n not in c.vars]
+        if missing:
+            raise CosimError(f"{c.path}: scenario {sc.name!r} passes the reference's "
+                             f"derivatives, but the controller FMU has no variables "
+                             f"{', '.join(missing)} (an older build?)")
+        return with_force, sc.ref.rates
+
+    def _initialize(self, sc: Scenario, algorithm: str, t0: float, plant_extra: dict | None,
+                    controller_extra: dict | None) -> None:
+        """Both FMUs through initialization with the scenario's parameters (and the
+        extra ones, which win); CosimError naming the FMU and its log otherwise."""
+        for fmu, parameters, extra in (
+                (self.plant, scenario_plant_parameters(sc), plant_extra),
+                (self.controller, scenario_controller_parameters(sc, algorithm),
+                 controller_extra)):
+            mark = fmu.logged
+            try:
+                fmu.initialize(t0, {**parameters, **(extra or {})})
+            except CosimError:
+                raise
+            except Exception as exc:
+                raise CosimError(f"{fmu.path.name}: initialization failed: "
+                                 f"{fmu.messages_since(mark)} ({exc})", None, t0) from None
 
 
 def cosimulate(scenario: Scenario | str, plant_fmu, controller_fmu, **kwargs) -> CosimRun:

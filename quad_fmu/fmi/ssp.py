@@ -482,6 +482,29 @@ def read_ssp(path, extract_to=None, *, validate: bool = False) -> SystemSpec:
     path = Path(path)
     if not path.exists():
         raise CosimError(f"{path}: no such SSP file")
+    read, ssd_bytes, zf = _open_ssp(path)
+    try:
+        root, system = _read_ssd_root(path, ssd_bytes, validate)
+        spec = SystemSpec(root.get("name") or system.get("name") or path.stem,
+                          description=root.get("description") or "")
+        spec.units = _read_units(root, "ssd")
+        spec.connectors = _read_connectors(system)
+        for c in system.findall("ssd:Elements/ssd:Component", NS):
+            spec.components.append(_read_component(path, c, read, validate))
+        for c in system.findall("ssd:Connections/ssd:Connection", NS):
+            spec.connections.append(_read_connection(path, c))
+        _read_experiment(root, spec)
+        _place_fmus(path, spec, read, zf, extract_to)
+        return spec
+    finally:
+        if zf is not None:
+            zf.close()
+
+
+def _open_ssp(path: Path):
+    """How to read the files of an SSP at ``path`` (an existing folder, .ssd or .ssp):
+    ``read(name)`` giving a file's bytes (None if absent), the SSD's bytes (None if
+    absent) and the open zip file (None unless an .ssp archive)."""
     zf = None
     if path.is_dir():
         def read(name):
@@ -503,115 +526,136 @@ def read_ssp(path, extract_to=None, *, validate: bool = False) -> SystemSpec:
         def read(name):
             return zf.read(name) if name in members else None
         ssd_bytes = read(SSD_NAME)
+    return read, ssd_bytes, zf
+
+
+def _read_ssd_root(path: Path, ssd_bytes: bytes | None, validate: bool):
+    """The SSD's root element and its System, checked: present, valid (``validate``),
+    an SSP 1.0 SystemStructureDescription of one flat system."""
+    if ssd_bytes is None:
+        raise CosimError(f"{path}: has no {SSD_NAME}")
+    if validate:
+        errors = schema_errors(ssd_bytes, "ssd")
+        if errors:
+            raise CosimError(f"{path}: {SSD_NAME} is not valid SSP 1.0: "
+                             + "; ".join(errors))
     try:
-        if ssd_bytes is None:
-            raise CosimError(f"{path}: has no {SSD_NAME}")
+        root = ET.fromstring(ssd_bytes)
+    except ET.ParseError as exc:
+        raise CosimError(f"{path}: {SSD_NAME}: {exc}") from None
+    if root.tag != _q("ssd", "SystemStructureDescription"):
+        raise CosimError(f"{path}: {SSD_NAME} is not an SSP 1.0 SystemStructureDescription")
+    system = root.find("ssd:System", NS)
+    if system is None:
+        raise CosimError(f"{path}: {SSD_NAME} has no System")
+    unsupported = [
+        (system.find("ssd:Elements/ssd:System", NS), "a nested System"),
+        (system.find("ssd:Elements/ssd:SignalDictionaryReference", NS),
+         "a SignalDictionaryReference"),
+        (system.find("ssd:ParameterBindings", NS), "ParameterBindings on the system"),
+    ]
+    for el, what in unsupported:
+        if el is not None:
+            raise CosimError(f"{path}: {what} ({el.get('name') or el.tag}): this master "
+                             f"runs one flat system of FMU components")
+    return root, system
+
+
+def _read_component(path: Path, c, read, validate: bool) -> Component:
+    """An SSD Component element (an FMU) with the parameters of its bindings."""
+    name = c.get("name")
+    ctype = c.get("type", "application/x-fmu-sharedlibrary")
+    if ctype != "application/x-fmu-sharedlibrary":
+        raise CosimError(f"{path}: component {name}: type {ctype!r} is not an FMU")
+    comp = Component(name, c.get("source"), _read_connectors(c),
+                     implementation=c.get("implementation", "any"))
+    for b in c.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+        comp.parameters.extend(_read_binding(path, comp, b, read, validate))
+    return comp
+
+
+def _read_binding(path: Path, comp: Component, b, read, validate: bool) -> list[Parameter]:
+    """The parameters of a component's ParameterBinding: from its ``source`` .ssv (then
+    recorded as the component's ``parameter_source``) or its inline ParameterValues."""
+    where = f"{path}: component {comp.name}: ParameterBinding"
+    if b.find("ssd:ParameterMapping", NS) is not None:
+        raise CosimError(f"{where}: a ParameterMapping is not supported")
+    if b.get("prefix"):
+        raise CosimError(f"{where}: prefix {b.get('prefix')!r} is not supported")
+    source = b.get("source")
+    if source:
+        data = read(source)
+        if data is None:
+            raise CosimError(f"{where}: parameter file {source} is missing "
+                             f"from the SSP")
         if validate:
-            errors = schema_errors(ssd_bytes, "ssd")
+            errors = schema_errors(data, "ssv")
             if errors:
-                raise CosimError(f"{path}: {SSD_NAME} is not valid SSP 1.0: "
+                raise CosimError(f"{where}: {source} is not valid SSP 1.0: "
                                  + "; ".join(errors))
         try:
-            root = ET.fromstring(ssd_bytes)
+            ps = ET.fromstring(data)
         except ET.ParseError as exc:
-            raise CosimError(f"{path}: {SSD_NAME}: {exc}") from None
-        if root.tag != _q("ssd", "SystemStructureDescription"):
-            raise CosimError(f"{path}: {SSD_NAME} is not an SSP 1.0 SystemStructureDescription")
-        system = root.find("ssd:System", NS)
-        if system is None:
-            raise CosimError(f"{path}: {SSD_NAME} has no System")
-        unsupported = [
-            (system.find("ssd:Elements/ssd:System", NS), "a nested System"),
-            (system.find("ssd:Elements/ssd:SignalDictionaryReference", NS),
-             "a SignalDictionaryReference"),
-            (system.find("ssd:ParameterBindings", NS), "ParameterBindings on the system"),
-        ]
-        for el, what in unsupported:
-            if el is not None:
-                raise CosimError(f"{path}: {what} ({el.get('name') or el.tag}): this master "
-                                 f"runs one flat system of FMU components")
-        spec = SystemSpec(root.get("name") or system.get("name") or path.stem,
-                          description=root.get("description") or "")
-        spec.units = _read_units(root, "ssd")
-        spec.connectors = _read_connectors(system)
-        for c in system.findall("ssd:Elements/ssd:Component", NS):
-            name = c.get("name")
-            ctype = c.get("type", "application/x-fmu-sharedlibrary")
-            if ctype != "application/x-fmu-sharedlibrary":
-                raise CosimError(f"{path}: component {name}: type {ctype!r} is not an FMU")
-            comp = Component(name, c.get("source"), _read_connectors(c),
-                             implementation=c.get("implementation", "any"))
-            for b in c.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
-                where = f"{path}: component {name}: ParameterBinding"
-                if b.find("ssd:ParameterMapping", NS) is not None:
-                    raise CosimError(f"{where}: a ParameterMapping is not supported")
-                if b.get("prefix"):
-                    raise CosimError(f"{where}: prefix {b.get('prefix')!r} is not supported")
-                source = b.get("source")
-                if source:
-                    data = read(source)
-                    if data is None:
-                        raise CosimError(f"{where}: parameter file {source} is missing "
-                                         f"from the SSP")
-                    if validate:
-                        errors = schema_errors(data, "ssv")
-                        if errors:
-                            raise CosimError(f"{where}: {source} is not valid SSP 1.0: "
-                                             + "; ".join(errors))
-                    try:
-                        ps = ET.fromstring(data)
-                    except ET.ParseError as exc:
-                        raise CosimError(f"{where}: {source}: {exc}") from None
-                    comp.parameter_source = source
-                    where = f"{path}: {source}"
-                else:
-                    ps = b.find("ssd:ParameterValues/ssv:ParameterSet", NS)
-                    if ps is None:
-                        continue
-                comp.parameters.extend(_read_parameter_set(ps, where))
-            spec.components.append(comp)
-        for c in system.findall("ssd:Connections/ssd:Connection", NS):
-            conn = Connection(c.get("startElement"), c.get("startConnector"),
-                              c.get("endElement"), c.get("endConnector"))
-            if len(c):
-                kinds = [child.tag.split("}")[-1] for child in c
-                         if child.tag.split("}")[-1] not in ("ConnectionGeometry",
-                                                              "Annotations")]
-                if kinds:
-                    raise CosimError(f"{path}: connection {conn}: {kinds[0]} is not "
-                                     f"supported")
-            spec.connections.append(conn)
-        de = root.find("ssd:DefaultExperiment", NS)
-        if de is not None:
-            spec.start_time = float(de.get("startTime")) if de.get("startTime") else None
-            spec.stop_time = float(de.get("stopTime")) if de.get("stopTime") else None
-        for ann in root.findall("ssd:Annotations/ssc:Annotation", NS):
-            if ann.get("type") == MASTER_ANNOTATION:
-                m = ann.find(f"{{{MASTER_NS}}}Master")
-                if m is not None:
-                    if m.get("stepSize"):
-                        spec.step_size = float(m.get("stepSize"))
-                    spec.algorithm = m.get("algorithm")
-                    spec.scenario = m.get("scenario")
-        if extract_to is not None or zf is not None:
-            if extract_to is None:
-                raise CosimError(f"{path}: read_ssp needs extract_to for an .ssp archive")
-            Path(extract_to).mkdir(parents=True, exist_ok=True)
-        for comp in spec.components:
-            data = read(comp.source) if comp.source else None
-            if data is None:
-                comp.fmu = None
-            elif zf is None:
-                comp.fmu = (path if path.is_dir() else path.parent) / comp.source
-            else:
-                target = Path(extract_to) / comp.name / Path(comp.source).name
-                target.parent.mkdir(parents=True, exist_ok=True)
-                target.write_bytes(data)
-                comp.fmu = target
-        return spec
-    finally:
-        if zf is not None:
-            zf.close()
+            raise CosimError(f"{where}: {source}: {exc}") from None
+        comp.parameter_source = source
+        where = f"{path}: {source}"
+    else:
+        ps = b.find("ssd:ParameterValues/ssv:ParameterSet", NS)
+        if ps is None:
+            return []
+    return _read_parameter_set(ps, where)
+
+
+def _read_connection(path: Path, c) -> Connection:
+    """An SSD Connection element, refused if it holds more than geometry and
+    annotations (a transformation)."""
+    conn = Connection(c.get("startElement"), c.get("startConnector"),
+                      c.get("endElement"), c.get("endConnector"))
+    if len(c):
+        kinds = [child.tag.split("}")[-1] for child in c
+                 if child.tag.split("}")[-1] not in ("ConnectionGeometry",
+                                                      "Annotations")]
+        if kinds:
+            raise CosimError(f"{path}: connection {conn}: {kinds[0]} is not "
+                             f"supported")
+    return conn
+
+
+def _read_experiment(root, spec: SystemSpec) -> None:
+    """Set the spec's start and stop time (DefaultExperiment) and its step size,
+    algorithm and scenario (the org.quad-fmu.master annotation) from the SSD."""
+    de = root.find("ssd:DefaultExperiment", NS)
+    if de is not None:
+        spec.start_time = float(de.get("startTime")) if de.get("startTime") else None
+        spec.stop_time = float(de.get("stopTime")) if de.get("stopTime") else None
+    for ann in root.findall("ssd:Annotations/ssc:Annotation", NS):
+        if ann.get("type") == MASTER_ANNOTATION:
+            m = ann.find(f"{{{MASTER_NS}}}Master")
+            if m is not None:
+                if m.get("stepSize"):
+                    spec.step_size = float(m.get("stepSize"))
+                spec.algorithm = m.get("algorithm")
+                spec.scenario = m.get("scenario")
+
+
+def _place_fmus(path: Path, spec: SystemSpec, read, zf, extract_to) -> None:
+    """Set each component's ``fmu``: its file in the folder (folder or .ssd), extracted
+    to ``extract_to`` (an .ssp archive), or None if the SSP lacks it."""
+    if extract_to is not None or zf is not None:
+        if extract_to is None:
+            raise CosimError(f"{path}: read_ssp needs extract_to for an .ssp archive")
+        Path(extract_to).mkdir(parents=True, exist_ok=True)
+    for comp in spec.components:
+        data = read(comp.source) if comp.source else None
+        if data is None:
+            comp.fmu = None
+        elif zf is None:
+            comp.fmu = (path if path.is_dir() else path.parent) / comp.source
+        else:
+            target = Path(extract_to) / comp.name / Path(comp.source).name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            target.write_bytes(data)
+            comp.fmu = target
 
 
 def same_unit(units: dict[str, dict], a: str | None, b: str | None) -> bool:

@@ -23,7 +23,7 @@ import os
 import socket
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -264,6 +264,69 @@ def _progress(total: int, show: bool | None):
     return tqdm(total=total, unit="run", disable=disable, file=sys.stderr, smoothing=0.1)
 
 
+@dataclass
+class _Tally:
+    """What the finished tasks of a sweep add up to."""
+
+    ran: int = 0
+    errors: int = 0
+    lost: int = 0
+    busy: float = 0.0
+    rss: dict = field(default_factory=dict)
+
+    def add(self, rows: list, info: dict) -> None:
+        """Count a finished task: its rows, errors and lost runs, the worker's busy time
+        and memory."""
+        self.busy += info["busy_s"]
+        if info["worker"]:
+            self.rss.setdefault(info["worker"], []).append(info["rss_mb"])
+        self.ran += len(rows)
+        self.errors += sum(r["status"] == "error" for r in rows)
+        self.lost += sum(bool(r["lost"]) for r in rows)
+
+
+def _new_client(scheduler: str | None, workers: int | None):
+    """A Client of the cluster at ``scheduler``, or of a new LocalCluster of ``workers``
+    processes (default: the cores of this machine)."""
+    from distributed import Client
+    if scheduler is not None:
+        return Client(scheduler)
+    n = workers or os.cpu_count() or 1
+    return Client(local_cluster(n))
+
+
+def _close_client(own) -> None:
+    """Close a client made by :func:`run_sweep`, and its cluster if it has one."""
+    cluster = getattr(own, "cluster", None)
+    own.close()
+    if cluster is not None:
+        cluster.close()
+
+
+def _run_batches(spec: SweepSpec, batches: list[list], fmus: tuple | None, client,
+                 store: ResultStore, tally: _Tally, bar) -> bool:
+    """Run the tasks (serially here if ``client`` is None, else submitted to it), append
+    the rows of each finished one to ``store`` and count it in ``tally``; True if
+    interrupted (KeyboardInterrupt). Closes the progress ``bar``."""
+    try:
+        if client is None:
+            results = (run_batch(spec, b, fmus) for b in batches)
+        else:
+            from distributed import as_completed
+            futures = {client.submit(run_batch, spec, b, fmus, pure=False): b
+                       for b in batches}
+            results = (_outcome(f, futures[f], spec) for f in as_completed(futures))
+        for rows, info in results:
+            store.append(rows)
+            tally.add(rows, info)
+            bar.update(len(rows))
+    except KeyboardInterrupt:
+        return True
+    finally:
+        bar.close()
+    return False
+
+
 def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
               scheduler: str | None = None, resume: bool = False, fmu_dir=None,
               limit: int | None = None, progress: bool | None = None,
@@ -295,10 +358,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
         todo = todo[:limit]
     own = None
     n_workers = 1
-    interrupted = False
-    busy = 0.0
-    rss: dict = {}
-    ran = errors = lost = 0
+    tally = _Tally()
     tasks = 0
     size = 1
     start = time.perf_counter()
@@ -306,51 +366,24 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
         if todo and (client is not None or scheduler is not None or workers != 0):
             from ..fmi.errors import require
             require("distributed", "sweep", "quad-fmu sweep on dask")
-            from distributed import Client
             if client is None:
-                if scheduler is not None:
-                    own = client = Client(scheduler)
-                else:
-                    n = workers or os.cpu_count() or 1
-                    own = client = Client(local_cluster(n))
+                own = client = _new_client(scheduler, workers)
             n_workers = max(1, len(client.scheduler_info()["workers"]))
         size = batch_size(spec, len(todo), n_workers)
         batches = plan_batches(todo, size, n_workers, taper=spec.batch_size is None)
         tasks = len(batches)
         bar = _progress(len(todo), progress)
         start = time.perf_counter()
-        try:
-            if client is None:
-                results = (run_batch(spec, b, fmus) for b in batches)
-            else:
-                from distributed import as_completed
-                futures = {client.submit(run_batch, spec, b, fmus, pure=False): b
-                           for b in batches}
-                results = (_outcome(f, futures[f], spec) for f in as_completed(futures))
-            for rows, info in results:
-                store.append(rows)
-                busy += info["busy_s"]
-                if info["worker"]:
-                    rss.setdefault(info["worker"], []).append(info["rss_mb"])
-                ran += len(rows)
-                errors += sum(r["status"] == "error" for r in rows)
-                lost += sum(bool(r["lost"]) for r in rows)
-                bar.update(len(rows))
-        except KeyboardInterrupt:
-            interrupted = True
-        finally:
-            bar.close()
+        interrupted = _run_batches(spec, batches, fmus, client, store, tally, bar)
         elapsed = time.perf_counter() - start
     finally:
         if own is not None:
-            cluster = getattr(own, "cluster", None)
-            own.close()
-            if cluster is not None:
-                cluster.close()
+            _close_client(own)
         if client is None:
             close_cosimulations()
-    outcome = SweepOutcome(Path(out_dir), len(runs), skipped, ran, errors, lost, elapsed,
-                           busy, n_workers, size, tasks, rss,
-                           interrupted or (limit is not None and skipped + ran < len(runs)))
+    stopped = limit is not None and skipped + tally.ran < len(runs)
+    outcome = SweepOutcome(Path(out_dir), len(runs), skipped, tally.ran, tally.errors,
+                           tally.lost, elapsed, tally.busy, n_workers, size, tasks,
+                           tally.rss, interrupted or stopped)
     store.finish(runs, outcome.as_dict())
     return outcome

@@ -326,6 +326,7 @@ def _count(where: str, what: str, n: int) -> None:
 
 
 def _dimension(name: str, d, samples: int | None, seed: int) -> Dimension:
+    """A [parameters] entry checked into a Dimension: its grid values or random draws."""
     where = f"parameter {name!r}"
     canonical = ALIASES.get(name, name)
     if canonical not in PARAMETERS:
@@ -337,12 +338,30 @@ def _dimension(name: str, d, samples: int | None, seed: int) -> Dimension:
     unknown = set(d) - _DIM_KEYS
     if unknown:
         raise SweepSpecError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}")
+    scale = _scale(where, info, d)
+    kind = _dimension_kind(where, info, d)
+    if kind == "values":
+        return Dimension(canonical, "grid", _grid_values(where, info, d["values"]), scale,
+                         dict(d))
+    if kind == "range":
+        return Dimension(canonical, "grid", _range_values(where, d), scale, dict(d))
+    return Dimension(canonical, "random", _random_values(where, canonical, d, samples, seed),
+                     scale, dict(d))
+
+
+def _scale(where: str, info: ParamInfo, d: dict) -> bool:
+    """The entry's ``scale`` flag, checked against what the parameter allows."""
     scale = d.get("scale", False)
     if not isinstance(scale, bool):
         raise SweepSpecError(f"{where}: scale must be true or false, got {scale!r}")
     if scale and not info.scalable:
         raise SweepSpecError(f"{where}: scale does not apply to it"
                              + (" (it is a factor already)" if info.always_scale else ""))
+    return scale
+
+
+def _dimension_kind(where: str, info: ParamInfo, d: dict) -> str:
+    """The one form the entry takes: "values", "range" or "distribution"."""
     kinds = [k for k, keys in (("values", {"values"}), ("range", {"start", "stop", "count",
                                                                     "spacing"}),
                                 ("distribution", {"distribution", "low", "high", "mean",
@@ -354,45 +373,56 @@ def _dimension(name: str, d, samples: int | None, seed: int) -> Dimension:
     kind = kinds[0]
     if info.choices is not None and kind != "values":
         raise SweepSpecError(f"{where}: takes values = [...] of {', '.join(map(str, info.choices))}")
-    if kind == "values":
-        values = d["values"]
-        if not isinstance(values, list) or not values:
-            raise SweepSpecError(f"{where}: empty values (expected a non-empty list)")
-        if info.choices is not None:
-            for v in values:
-                if v not in info.choices or (isinstance(v, bool) != isinstance(
-                        info.choices[0], bool)):
-                    raise SweepSpecError(f"{where}: unknown value {v!r}; known: "
-                                         f"{', '.join(map(str, info.choices))}")
-            values = tuple(values)
-        else:
-            values = tuple(_number(where, "each value", v) for v in values)
-        if len(set(values)) != len(values):
-            raise SweepSpecError(f"{where}: repeated values")
-        return Dimension(canonical, "grid", values, scale, dict(d))
-    if kind == "range":
-        missing = {"start", "stop", "count"} - set(d)
-        if missing:
-            raise SweepSpecError(f"{where}: a range needs start, stop and count "
-                                 f"(missing {', '.join(sorted(missing))})")
-        a, b = _number(where, "start", d["start"]), _number(where, "stop", d["stop"])
-        count = d["count"]
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise SweepSpecError(f"{where}: empty range (count must be an integer >= 1, "
-                                 f"got {count!r})")
-        _count(where, "count", count)
-        if count > 1 and a == b:
-            raise SweepSpecError(f"{where}: empty range (start == stop with count {count})")
-        spacing = d.get("spacing", "linear")
-        if spacing == "linear":
-            values = np.linspace(a, b, count)
-        elif spacing == "log":
-            if a <= 0 or b <= 0:
-                raise SweepSpecError(f"{where}: a log range needs start and stop > 0")
-            values = np.geomspace(a, b, count)
-        else:
-            raise SweepSpecError(f"{where}: spacing must be linear or log, got {spacing!r}")
-        return Dimension(canonical, "grid", tuple(float(v) for v in values), scale, dict(d))
+    return kind
+
+
+def _grid_values(where: str, info: ParamInfo, values) -> tuple:
+    """The checked ``values = [...]`` of an entry: choices of the parameter, or numbers."""
+    if not isinstance(values, list) or not values:
+        raise SweepSpecError(f"{where}: empty values (expected a non-empty list)")
+    if info.choices is not None:
+        for v in values:
+            if v not in info.choices or (isinstance(v, bool) != isinstance(
+                    info.choices[0], bool)):
+                raise SweepSpecError(f"{where}: unknown value {v!r}; known: "
+                                     f"{', '.join(map(str, info.choices))}")
+        values = tuple(values)
+    else:
+        values = tuple(_number(where, "each value", v) for v in values)
+    if len(set(values)) != len(values):
+        raise SweepSpecError(f"{where}: repeated values")
+    return values
+
+
+def _range_values(where: str, d: dict) -> tuple[float, ...]:
+    """The values of a range entry (start, stop, count, linear or log spacing)."""
+    missing = {"start", "stop", "count"} - set(d)
+    if missing:
+        raise SweepSpecError(f"{where}: a range needs start, stop and count "
+                             f"(missing {', '.join(sorted(missing))})")
+    a, b = _number(where, "start", d["start"]), _number(where, "stop", d["stop"])
+    count = d["count"]
+    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+        raise SweepSpecError(f"{where}: empty range (count must be an integer >= 1, "
+                             f"got {count!r})")
+    _count(where, "count", count)
+    if count > 1 and a == b:
+        raise SweepSpecError(f"{where}: empty range (start == stop with count {count})")
+    spacing = d.get("spacing", "linear")
+    if spacing == "linear":
+        values = np.linspace(a, b, count)
+    elif spacing == "log":
+        if a <= 0 or b <= 0:
+            raise SweepSpecError(f"{where}: a log range needs start and stop > 0")
+        values = np.geomspace(a, b, count)
+    else:
+        raise SweepSpecError(f"{where}: spacing must be linear or log, got {spacing!r}")
+    return tuple(float(v) for v in values)
+
+
+def _random_values(where: str, canonical: str, d: dict, samples: int | None,
+                   seed: int) -> tuple[float, ...]:
+    """The ``samples`` draws of a distribution entry, from the parameter's own stream."""
     dist = d.get("distribution")
     if not isinstance(dist, str) or dist not in DISTRIBUTIONS:
         raise SweepSpecError(f"{where}: unknown distribution {dist!r}; known: "
@@ -415,8 +445,7 @@ def _dimension(name: str, d, samples: int | None, seed: int) -> Dimension:
     key = int(hashlib.sha256(canonical.encode()).hexdigest()[:8], 16)
     rng = np.random.default_rng([seed, key])
     draw = {"uniform": rng.uniform, "normal": rng.normal, "lognormal": rng.lognormal}[dist]
-    values = tuple(float(v) for v in draw(a, b, samples))
-    return Dimension(canonical, "random", values, scale, dict(d))
+    return tuple(float(v) for v in draw(a, b, samples))
 
 
 def _metrics(selected, names: tuple[str, ...]) -> tuple[str, ...]:
@@ -437,6 +466,23 @@ def _metrics(selected, names: tuple[str, ...]) -> tuple[str, ...]:
 def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
                fmus: str | None = None) -> SweepSpec:
     """Check a spec (the TOML as a dict) whole; SweepSpecError naming the culprit."""
+    sw = _sweep_table(data)
+    name = _sweep_name(sw, source)
+    sc_name = _scenario_name(sw)
+    overrides = _overrides(sw)
+    base, vehicle_name = _base(sw, sc_name, overrides)
+    faults = _faults(sw)
+    samples, seed = _samples_and_seed(sw)
+    dims = _dimensions(data, samples, seed)
+    ip, kind = _runner_choice(sw, dims, in_process, fmus)
+    batch = _batch_size(sw)
+    metrics, plot_metric = _kept_metrics(sw, base, faults)
+    return SweepSpec(name, sc_name, overrides, tuple(faults), dims, metrics, samples, seed,
+                     ip, kind, batch, plot_metric, source, vehicle_name)
+
+
+def _sweep_table(data: dict) -> dict:
+    """The [sweep] table, after checking the spec's tables and the table's keys."""
     unknown = set(data) - {"sweep", "parameters"}
     if unknown:
         raise SweepSpecError(f"unknown table(s) {', '.join(sorted(unknown))} "
@@ -446,16 +492,31 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
     if unknown:
         raise SweepSpecError(f"[sweep]: unknown key(s) {', '.join(sorted(unknown))}; "
                              f"known: {', '.join(sorted(_SWEEP_KEYS))}")
+    return sw
+
+
+def _sweep_name(sw: dict, source: str) -> str:
+    """The sweep's name (its results folder): [sweep] name, else the spec file's stem."""
     name = sw.get("name", Path(source).stem if source else "sweep")
     if not isinstance(name, str) or name in ("", ".", "..") or Path(name).name != name \
             or "\\" in name:
         raise SweepSpecError(f"[sweep] name must be a folder name (the results go to "
                              f"out/sweep/NAME), got {name!r}")
+    return name
+
+
+def _scenario_name(sw: dict) -> str:
+    """The base scenario's name, checked to be a known scenario."""
     sc_name = sw.get("scenario")
     if sc_name is None:
         raise SweepSpecError("[sweep]: scenario = NAME is missing (see quad-fmu list)")
     if not isinstance(sc_name, str) or sc_name not in SCENARIOS:
         raise SweepSpecError(f"unknown scenario {sc_name!r}; known: {', '.join(SCENARIOS)}")
+    return sc_name
+
+
+def _overrides(sw: dict) -> dict:
+    """The [sweep] overrides of the scenario (model, delta, algorithm, stop), typed."""
     overrides = {k: sw[k] for k in ("model", "delta", "algorithm", "stop") if k in sw}
     for k, v in overrides.items():
         if k in ("model", "algorithm"):
@@ -463,6 +524,11 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
                 raise SweepSpecError(f"[sweep] {k} must be a name, got {v!r}")
         else:
             _number("[sweep]", k, v)
+    return overrides
+
+
+def _base(sw: dict, sc_name: str, overrides: dict) -> tuple[Scenario, str | None]:
+    """The base scenario with the overrides and the [sweep] vehicle, and that vehicle."""
     try:
         base = SCENARIOS[sc_name].with_overrides(**overrides)
     except QuadFmuError as exc:
@@ -473,12 +539,22 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
             raise SweepSpecError(f"[sweep] unknown vehicle {vehicle_name!r}; known: "
                                  f"{', '.join(VEHICLES)}")
         base = on_vehicle(base, vehicle_name)
+    return base, vehicle_name
+
+
+def _faults(sw: dict) -> list:
+    """The faults switched on in every run, checked to be known ones."""
     faults = sw.get("faults", [])
     if not isinstance(faults, list):
         raise SweepSpecError(f"[sweep] faults must be a list of names, got {faults!r}")
     for f in faults:
         if not isinstance(f, str) or f not in FAULTS:
             raise SweepSpecError(f"unknown fault {f!r}; known: {', '.join(FAULTS)}")
+    return faults
+
+
+def _samples_and_seed(sw: dict) -> tuple[int | None, int]:
+    """The draws of the random parameters (None if not given) and their seed."""
     samples = sw.get("samples")
     if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int)
                                 or samples < 1):
@@ -488,6 +564,12 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
     seed = sw.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SweepSpecError(f"[sweep] seed must be an integer >= 0, got {seed!r}")
+    return samples, seed
+
+
+def _dimensions(data: dict, samples: int | None, seed: int) -> list[Dimension]:
+    """The [parameters] as dimensions, checked one by one and together (each parameter
+    once, the number of runs, samples with random parameters, weights with variants)."""
     params = _flatten(_table("[parameters]", data.get("parameters", {})))
     if not params:
         raise SweepSpecError("[parameters]: nothing to vary")
@@ -506,6 +588,13 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
         raise SweepSpecError(f"parameter {weights[0]!r}: the variant {tuned[0]!r} flies its "
                              f"tuned weights, not Q and R: sweep the weights with variant "
                              f"none or additions")
+    return dims
+
+
+def _runner_choice(sw: dict, dims: list[Dimension], in_process: bool | None,
+                   fmus: str | None) -> tuple[bool, str]:
+    """Whether the runs are in process and the FMU kind (the CLI's choice over the
+    spec's), checked against parameters that are in process only."""
     ip = sw.get("in_process", False) if in_process is None else in_process
     if not isinstance(ip, bool):
         raise SweepSpecError(f"[sweep] in_process must be true or false, got {ip!r}")
@@ -518,10 +607,20 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
                 raise SweepSpecError(f"parameter {d.name!r} is in process only (the FMUs "
                                      f"hold the RHC): set in_process = true or pass "
                                      f"--in-process")
+    return ip, kind
+
+
+def _batch_size(sw: dict) -> int | None:
+    """The [sweep] batch_size (runs per task), None if not given."""
     batch = sw.get("batch_size")
     if batch is not None and (isinstance(batch, bool) or not isinstance(batch, int)
                               or batch < 1):
         raise SweepSpecError(f"[sweep] batch_size must be an integer >= 1, got {batch!r}")
+    return batch
+
+
+def _kept_metrics(sw: dict, base: Scenario, faults: list) -> tuple[tuple[str, ...], str]:
+    """The metric columns kept and the numeric one plotted."""
     metrics = _metrics(sw.get("metrics"), metric_names(with_faults(base, faults)))
     numeric = [m for m in metrics if METRIC_TYPES.get(m) not in ("string", "bool")]
     plot_metric = sw.get("plot_metric", "max_position_error" if "max_position_error" in
@@ -529,8 +628,7 @@ def parse_spec(data: dict, source: str = "", *, in_process: bool | None = None,
     if plot_metric not in metrics or METRIC_TYPES.get(plot_metric) in ("string", "bool"):
         raise SweepSpecError(f"[sweep] plot_metric {plot_metric!r} is not a numeric metric "
                              f"kept ({', '.join(numeric)})")
-    return SweepSpec(name, sc_name, overrides, tuple(faults), dims, metrics, samples, seed,
-                     ip, kind, batch, plot_metric, source, vehicle_name)
+    return metrics, plot_metric
 
 
 def with_faults(sc: Scenario, faults) -> Scenario:
