@@ -10,7 +10,7 @@ as :meth:`Scenario.make_controller` does.
 
 Unit tier: the parameters the master hands the FMU and the pythonfmu slave's
 controller built from them; the C twin (fmu_src/native/model.c, through a ctypes
-harness like tests/test_native.py's) against the library step by step along a
+harness like tests/fmi/test_native.py's) against the library step by step along a
 crazyflie2 run with held steps (the motors' speeds, the observer's prediction, the
 control), its refusals against the library's, and copies of model.c without the lag in
 the prediction or in a held step caught by that comparison.

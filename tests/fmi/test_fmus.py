@@ -713,8 +713,8 @@ def test_a_damaged_serialized_state_is_refused_and_changes_nothing(either_fmus):
     unsound (native: a Riccati solver of another order; pythonfmu: a mass of -1, which
     leaves the instance's values as they were). A native held-steps count past
     2^31 - 1 reads as 2^31 - 1 (the cast would be undefined). In a process of its own
-    (tests/native/damaged_states.py)."""
-    script = Path(__file__).parent / "native" / "damaged_states.py"
+    (tests/helpers/native/damaged_states.py)."""
+    script = Path(__file__).resolve().parents[1] / "helpers" / "native" / "damaged_states.py"
     proc = subprocess.run([sys.executable, str(script), str(either_fmus["plant"]),
                            str(either_fmus["controller"])],
                           capture_output=True, text=True, timeout=900)

@@ -39,8 +39,8 @@ from call_sequences import run_programs  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
-HOST = Path(__file__).resolve().parent / "native" / "host.c"
-FLIGHTS = Path(__file__).resolve().parent / "native" / "sanitized_flights.py"
+HOST = Path(__file__).resolve().parents[1] / "helpers" / "native" / "host.c"
+FLIGHTS = Path(__file__).resolve().parents[1] / "helpers" / "native" / "sanitized_flights.py"
 
 
 def _variables(fmu):
@@ -519,7 +519,7 @@ def test_native_invalid_parameter_fails_initialization(native_fmus, role, parame
 
 
 def _host(native_fmus, tmp_path, platform="linux64"):
-    """The command running tests/native/host.c, compiled for ``platform``, on the
+    """The command running tests/helpers/native/host.c, compiled for ``platform``, on the
     native FMUs' binaries of that platform."""
     if platform == "linux64":
         exe, flags = tmp_path / "host", ["-mcpu=baseline", "-ldl", "-lm"]
@@ -578,7 +578,7 @@ def _cosimulation_functions(fmu) -> set[str]:
 @pytest.mark.parametrize("role", ["plant", "controller"])
 def test_darwin64_and_win64_binaries_export_fmi2_and_need_only_the_system(native_fmus, role,
                                                                           tmp_path):
-    """The binaries no test here can load, read from the files (tests/binaries.py):
+    """The binaries no test here can load, read from the files (tests/helpers/binaries.py):
     x86_64 Mach-O dylib and PE32+ DLL; each exports every FMI 2.0 co-simulation
     function and no other fmi2 symbol; the dylib needs only libSystem, the DLL only
     KERNEL32 and the Universal C runtime (api-ms-win-crt-*), both part of the OS.
@@ -753,7 +753,7 @@ def sanitized(native_fmus, tmp_path_factory):
 def test_native_fmus_fly_clean_under_address_and_undefined_behaviour_sanitizers(sanitized,
                                                                                  tmp_path):
     """The FMUs' C, built with AddressSanitizer and UBSan, any report fatal: the flights
-    of tests/native/sanitized_flights.py (every scenario, paper and tuned, every fault,
+    of tests/helpers/native/sanitized_flights.py (every scenario, paper and tuned, every fault,
     the settings that once overflowed) through FMPy with the runtimes preloaded, and
     the C host's closed loop and bad inputs, the host built with the same checks.
     valgrind (above) sees invalid memory use; these also see an out-of-bounds access
@@ -786,7 +786,7 @@ CALL_PROGRAMS, CALL_SEED = 2000, 2015
 
 
 def test_any_sequence_of_fmi_calls_is_answered_under_the_sanitizers(sanitized):
-    """tests/call_sequences.py: random programs of FMI calls in any order on two
+    """tests/helpers/call_sequences.py: random programs of FMI calls in any order on two
     instances of each sanitized native FMU in one process (set-up, initialization,
     terminate and reset anywhere, steps of any size, gets and sets of any value
     reference, states got, set, freed, serialized and deserialized from good, damaged

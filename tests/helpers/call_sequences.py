@@ -1,7 +1,7 @@
 """Random sequences of FMI 2.0 calls, in any order, on the two FMUs of one kind loaded in
-one process (tests/test_native_fmus.py runs this on native binaries built with
+one process (tests/fmi/test_native_fmus.py runs this on native binaries built with
 AddressSanitizer and UBSan, their runtime preloaded: a report aborts the process with a
-non-zero status; tests/test_fmi_boundary.py on the pythonfmu FMUs).
+non-zero status; tests/fmi/test_fmi_boundary.py on the pythonfmu FMUs).
 
     python call_sequences.py PLANT.fmu CONTROLLER.fmu SEED PROGRAMS [native|pythonfmu]
 

@@ -29,7 +29,7 @@ from pathlib import Path
 from quad_fmu.sweep import SweepSpecError, load_spec, parse_spec, read_results, run_sweep
 
 TIMING = ("wall_time_s", "load_time_s", "real_time_factor", "run_time_s", "worker")
-EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def _spec(parameters, **sweep):

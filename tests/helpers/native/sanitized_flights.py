@@ -1,5 +1,5 @@
 """Flights through two native FMUs whose binaries were built with AddressSanitizer and
-UndefinedBehaviorSanitizer (tests/test_native_fmus.py runs this in a process with the
+UndefinedBehaviorSanitizer (tests/fmi/test_native_fmus.py runs this in a process with the
 sanitizer runtime preloaded; a report aborts the process with a non-zero status).
 
     python sanitized_flights.py PLANT.fmu CONTROLLER.fmu

@@ -12,7 +12,7 @@ For each mutation the script copies ``quad_fmu/``, ``tests/``, ``bench/`` and
 touched), applies the mutation there and runs::
 
     python -m pytest -x -q -p no:cacheprovider -m "not integration" \
-        tests/test_equations.py tests/test_library.py
+        tests/library/test_equations.py tests/library/test_library.py
 
 with that directory as cwd and first on PYTHONPATH. A mutation is *killed* if the
 tests fail, and *survives* if they pass. Before anything runs, every replacement
@@ -22,8 +22,8 @@ pass, and must import ``quad_fmu`` from the temporary directory.
 
 Run it from anywhere::
 
-    python tests/mutations.py            # all mutations, 2 processes
-    python tests/mutations.py -j 1 -k gyro   # only those whose name contains "gyro"
+    python tests/helpers/mutations.py            # all mutations, 2 processes
+    python tests/helpers/mutations.py -j 1 -k gyro    # only those whose name contains "gyro"
 
 It prints a table (mutation, killed/SURVIVED, seconds) and exits with 1 if any
 mutation survived (or could not be run), 0 otherwise.
@@ -41,9 +41,9 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 COPIED = ("quad_fmu", "tests", "bench", "pyproject.toml")
-TEST_FILES = ("tests/test_equations.py", "tests/test_library.py")
+TEST_FILES = ("tests/library/test_equations.py", "tests/library/test_library.py")
 PYTEST = ("-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "-m", "not integration")
 TIMEOUT = 600.0  # seconds for one test run
 

@@ -285,8 +285,8 @@ def test_lyapunov_matches_scipy_and_detects_instability(lib):
 def _gust_closed_loop() -> tuple[np.ndarray, np.ndarray]:
     """A - B K and Q + K' R K of a Newton iterate of the gust scenario (t = 1.03 s), on
     which exceptional shifts about 0 leave the QR iteration unsplit."""
-    data = json.loads((Path(__file__).parent / "data" / "clustered_closed_loop.json")
-                      .read_text())
+    data = json.loads((Path(__file__).resolve().parents[1] / "helpers" / "data"
+                       / "clustered_closed_loop.json").read_text())
     return arr(data["A"]), arr(data["W"])
 
 

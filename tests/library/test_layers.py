@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 #: Source folder -> the package it is imported as (pyproject.toml's package-dir).
 PACKAGES = {"quad_fmu": "quad_fmu", "fmu_src": "quad_fmu.fmi.slaves", "bench": "bench"}
 

@@ -1,5 +1,5 @@
 """Every trajectory of the bench's tracking table (every scenario x every controller)
-and every fault on hover, against the numbers recorded in tests/data before the
+and every fault on hover, against the numbers recorded in tests/helpers/data before the
 library and the FMI layer were split: restructuring the code must not move them.
 The rotor-limit cells of the two controllers that use the priority limiter (the
 tuned RHC and the cascaded PID) were recorded again when the limiter was made
@@ -36,7 +36,8 @@ from quad_fmu.metrics import tracking_metrics
 from quad_fmu.names import INPUT_NAMES, STATE_NAMES
 from quad_fmu.scenarios import FAULTS, SCENARIOS, scenario, with_fault
 
-RECORDED = json.loads((Path(__file__).parent / "data" / "bench_trajectories.json").read_text())
+RECORDED = json.loads((Path(__file__).resolve().parents[1] / "helpers" / "data"
+                       / "bench_trajectories.json").read_text())
 
 
 def check(sc, result, expected: dict) -> None:

@@ -16,7 +16,7 @@ test instead of taking pytest down:
   step sizes (zero, negative, huge, NaN, +-inf among them) over a few steps,
   and sometimes a reset and a fresh initialization at the end.
 - and, straight through ctypes rather than FMPy, random programs of FMI calls
-  in any order on the pythonfmu FMUs (tests/call_sequences.py, with the rules
+  in any order on the pythonfmu FMUs (tests/helpers/call_sequences.py, with the rules
   it states; test_native_fmus.py runs it on the native FMUs under the
   sanitizers).
 

@@ -1,7 +1,7 @@
 """The tuned weights computed inside the controller FMU (its parameter ``tuned_weights``).
 
 Unit tier: the C twin ``qf_tuned_weights`` (fmu_src/native/model.c, through the ctypes
-harness of tests/test_native.py) against :func:`quad_fmu.weights.tuned_weights` on every
+harness of tests/fmi/test_native.py) against :func:`quad_fmu.weights.tuned_weights` on every
 preset and on random vehicles and designs, its refusals against the library's, and a
 copy of it with the pitch chain's input weight over Ix instead of Iy caught by the
 preset comparison; the FMU parameters of a tuned scenario (the master), the pythonfmu
@@ -30,7 +30,7 @@ from quad_fmu.weights import TUNED_TARGETS, tuned_weights
 
 from test_native import D, Vehicle, lib, vehicle  # noqa: F401  (lib: the harness fixture)
 
-USING_THE_FMUS = (Path(__file__).resolve().parent.parent / "docs"
+USING_THE_FMUS = (Path(__file__).resolve().parents[2] / "docs"
                   / "using-the-fmus.md").read_text()
 #: The design parameters in the order of the C's QF_W_XY .. QF_YAW_LENGTH.
 TARGET_NAMES = tuple(TUNED_TARGETS)

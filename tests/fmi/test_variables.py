@@ -18,7 +18,7 @@ from quad_fmu.fmi.slaves import variables as V
 from quad_fmu.names import FORCE_NAMES, INPUT_NAMES, REFERENCE_NAMES, ROTOR_NAMES, STATE_NAMES
 from quad_fmu.scenarios import scenario, with_fault
 
-VARIABLES_DOC = (Path(__file__).resolve().parent.parent / "docs"
+VARIABLES_DOC = (Path(__file__).resolve().parents[2] / "docs"
                  / "fmu-variables.md").read_text()
 
 

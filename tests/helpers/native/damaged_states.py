@@ -1,5 +1,5 @@
 """Serialized FMU states damaged on their way back, fed to an FMU's
-fmi2DeSerializeFMUstate and fmi2SetFMUstate (run by tests/test_fmus.py in a process of
+fmi2DeSerializeFMUstate and fmi2SetFMUstate (run by tests/fmi/test_fmus.py in a process of
 its own, so that a crash fails the test instead of taking pytest down).
 
     python damaged_states.py PLANT.fmu CONTROLLER.fmu
