@@ -152,8 +152,23 @@ def _reference_derivatives(differentiator: ReferenceDifferentiator, y_ref: np.nd
     return rate, accel
 
 
+class _Baseline:
+    """What the baselines share: the hover input before the first step, the reference's
+    differentiator (``_differentiator``) and the control applied (``_last``)."""
+
+    def reset(self) -> None:
+        """Hover input, no reference history."""
+        self._last = hover_step(self.params, self._w_max)
+        self._differentiator.reset()
+
+    @property
+    def last(self) -> ControlStep:
+        """The control currently applied (the hover input before the first step)."""
+        return self._last
+
+
 @dataclass
-class HoverLQR:
+class HoverLQR(_Baseline):
     """Fixed-gain LQR about hover: u = u_s(y_ref) - K (x - x_s(y_ref)).
 
     K solves the Riccati equation of BL1 at hover (x = 0, u1 = m g) once; the
@@ -207,14 +222,6 @@ class HoverLQR:
         self._differentiator = ReferenceDifferentiator(self.delta, self.step_threshold)
         self.reset()
 
-    def reset(self) -> None:
-        self._last = hover_step(self.params, self._w_max)
-        self._differentiator.reset()
-
-    @property
-    def last(self) -> ControlStep:
-        return self._last
-
     def step(self, x: np.ndarray, y_ref: np.ndarray, rate: np.ndarray | None = None,
              accel: np.ndarray | None = None) -> ControlStep:
         """One control step; ``rate``, ``accel`` (4,) the reference's derivatives (used
@@ -262,7 +269,7 @@ class GeometricCommand:
     euler_accel: np.ndarray
 
 
-class SE3Control:
+class SE3Control(_Baseline):
     """Geometric tracking control on SE(3) (Lee, Leok, McClamroch, CDC 2010), for eq. 5.
 
     Every period, with p, v the position and velocity, R = Rz(psi) Ry(theta) Rx(phi)
@@ -384,15 +391,6 @@ class SE3Control:
                 f"limiter={self.limiter!r}, feedforward={self.feedforward!r}, "
                 f"tilt_max={self.tilt_max!r}, targets={self.targets!r})")
 
-    def reset(self) -> None:
-        """Hover input, no reference history."""
-        self._last = hover_step(self.params, self._w_max)
-        self._differentiator.reset()
-
-    @property
-    def last(self) -> ControlStep:
-        return self._last
-
     def step(self, x: np.ndarray, y_ref: np.ndarray, rate: np.ndarray | None = None,
              accel: np.ndarray | None = None) -> ControlStep:
         """One control step.
@@ -482,7 +480,7 @@ class SE3Control:
         return GeometricCommand(u, force, R_des, e_R, e_W, alpha, euler_accel)
 
 
-class CascadedPID:
+class CascadedPID(_Baseline):
     """Cascaded PID: position -> attitude -> Euler-angle rates -> torques, with feedforward.
 
     The controller an engineer would fly instead of the receding-horizon one.
@@ -606,13 +604,8 @@ class CascadedPID:
 
     def reset(self) -> None:
         """Hover input, integrators at zero, no reference history."""
-        self._last = hover_step(self.params, self._w_max)
+        super().reset()
         self.integral = np.zeros(3)
-        self._differentiator.reset()
-
-    @property
-    def last(self) -> ControlStep:
-        return self._last
 
     def step(self, x: np.ndarray, y_ref: np.ndarray, rate: np.ndarray | None = None,
              accel: np.ndarray | None = None) -> ControlStep:
