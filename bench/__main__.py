@@ -57,4 +57,8 @@ def main(argv: list[str] | None = None, prog: str = "python -m bench") -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from quad_fmu.errors import QuadFmuError
+    try:
+        sys.exit(main())
+    except QuadFmuError as exc:             # a missing extra, a failed build: one line
+        sys.exit(f"python -m bench: error: {exc}")
