@@ -15,7 +15,7 @@ and:
 4. solves A' L + L A - L B R^-1 B' L + Q = 0 for the stabilizing L (none: holds
    the last control, status 3), Q = diag(q1..q12), R = diag(r1..r4); with
    tuned_weights = true, Q and R are computed once, at initialization, from the
-   controller's m, Ix, Iy, Iz, g and the design parameters w_xy .. yaw_length
+   controller's m, Ix, Iy, Iz, g and the design parameters w_xy .. authority_angle
    (quad_fmu.weights.tuned_weights: the hover closed-loop poles of each chain),
    and q1..r4 are not used;
 5. outputs u = u_s - R^-1 B' L (x_k - x_s) and the rotor speeds w1..w4 that

@@ -206,7 +206,8 @@ TUNED_WEIGHT_VARIABLES: tuple[Var, ...] = (
     Var("tuned_weights", "parameter", type="Boolean", start=False,
         description="false: Q and R are q1 .. q12, r1 .. r4 (the paper); true: Q and R "
                     "are computed at initialization from the controller's m, Ix, Iy, Iz, g "
-                    "and the design parameters w_xy .. yaw_length (quad_fmu.weights."
+                    "and the design parameters w_xy .. authority_angle (with rotor_limits "
+                    "also b, l, d, w_max: the torque-authority bound; quad_fmu.weights."
                     "tuned_weights), and q1 .. r4 are not used"),
     *(Var(name, "parameter", unit=TUNED_TARGET_UNITS[name], start=float(TUNED_TARGETS[name]),
           min=0.0, description=TUNED_TARGET_DESCRIPTIONS[name])
@@ -388,8 +389,8 @@ def tuned_diagonals(params: VehicleParams, values: dict) -> tuple[np.ndarray, np
     """
     try:
         with np.errstate(over="ignore", divide="ignore", invalid="ignore"):  # checked below
-            w = tuned_weights(params, **{n: values.get(n, TUNED_TARGETS[n])
-                                         for n in TUNING_NAMES})
+            w = tuned_weights(params, rotor_limits=bool(values.get("rotor_limits", False)),
+                              **{n: values.get(n, TUNED_TARGETS[n]) for n in TUNING_NAMES})
     except ParameterError as exc:
         raise ParameterError(f"tuned_weights: {exc}") from None
     except OverflowError:                   # the library's tilt_length ** 2, yaw_length ** 2

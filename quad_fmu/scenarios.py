@@ -25,7 +25,7 @@ from .references import Reference, reference
 from .closed_loop import check_algorithm, check_timing
 from .simulate import simulate
 from .step_shaper import STEP_RATE_NAMES
-from .weights import tuned_weights
+from .weights import design, tuned_weights
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,8 @@ class Scenario:
         the controller is not told.
     weights : {"paper", "tuned"}
         "paper": Q and R are ``q`` and ``r``; "tuned": both come from
-        :func:`quad_fmu.weights.tuned_weights` for the controller's vehicle.
+        :func:`quad_fmu.weights.tuned_weights` for the controller's vehicle and
+        rotor limits (:attr:`design`).
     feedforward, observer_gain, integral_gain, thrust_floor, limiter, governor
         The controller's additions beyond the paper (all off by default;
         :class:`~quad_fmu.controller.RecedingHorizonController`). The
@@ -176,7 +177,7 @@ class Scenario:
     def weight_diagonals(self) -> tuple[np.ndarray, np.ndarray]:
         """(q, r): the diagonals of Q and R the controller uses."""
         if self.weights == "tuned":
-            w = tuned_weights(self.controller_params)
+            w = tuned_weights(self.controller_params, rotor_limits=self.rotor_limits)
             return w.q, w.r
         return np.asarray(self.q, dtype=float), np.asarray(self.r, dtype=float)
 
@@ -204,10 +205,17 @@ class Scenario:
             return HoverLQR(p, np.diag(q), np.diag(r), rotor_limits=self.rotor_limits,
                             feedforward=self.feedforward, delta=self.delta)
         if kind == "SE3":
-            return SE3Control(p, self.delta, rotor_limits=self.rotor_limits)
+            return SE3Control(p, self.delta, rotor_limits=self.rotor_limits, **self.design)
         if kind == "CascadedPID":
-            return CascadedPID(p, self.delta, rotor_limits=self.rotor_limits)
+            return CascadedPID(p, self.delta, rotor_limits=self.rotor_limits, **self.design)
         raise ScenarioError(f"unknown baseline {kind!r}; known: {', '.join(BASELINES)}")
+
+    @property
+    def design(self) -> dict:
+        """The tuned design the controller's vehicle flies (:func:`quad_fmu.weights.design`):
+        the default targets, held within the rotors' torque authority with rotor limits.
+        The tuned weights and the baselines' gains place their hover poles there."""
+        return design(self.controller_params, rotor_limits=self.rotor_limits)
 
     @property
     def controller_tau_motor(self) -> float:

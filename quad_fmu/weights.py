@@ -75,11 +75,11 @@ from .params import VehicleParams
 #: see docs section 12): frequencies [rad/s] and damping ratios per chain.
 TUNED_TARGETS = {"w_xy": 2.4, "zeta_xy": 0.75, "attitude_ratio": 1.6,
                  "w_z": 7.0, "zeta_z": 0.75, "w_psi": 5.2, "zeta_psi": 0.75,
-                 "tilt_length": 2.0, "yaw_length": 0.4}
+                 "tilt_length": 2.0, "yaw_length": 0.4, "authority_angle": 0.2}
 #: Units of the design parameters (the controller FMU's parameters of the same names).
 TUNED_TARGET_UNITS = {"w_xy": "rad/s", "zeta_xy": "1", "attitude_ratio": "1",
                       "w_z": "rad/s", "zeta_z": "1", "w_psi": "rad/s", "zeta_psi": "1",
-                      "tilt_length": "m", "yaw_length": "m"}
+                      "tilt_length": "m", "yaw_length": "m", "authority_angle": "rad"}
 #: One line on each design parameter.
 TUNED_TARGET_DESCRIPTIONS = {
     "w_xy": "tuned weights: frequency of the x and y chains' outer (position) pole pair",
@@ -93,6 +93,10 @@ TUNED_TARGET_DESCRIPTIONS = {
                    "r_norm = tilt_length^2 (normalized inputs)",
     "yaw_length": "tuned weights: yaw input weight relative to thrust, "
                   "r_norm = yaw_length^2 (normalized inputs)",
+    "authority_angle": "tuned weights with rotor limits: the roll/pitch pair's and the yaw "
+                       "pair's frequencies are at most sqrt(alpha / authority_angle), alpha "
+                       "the angular acceleration the rotors give about hover (the x and y "
+                       "chains slowed by the same factor)",
 }
 
 
@@ -146,23 +150,92 @@ class TunedWeights:
     poles: dict
 
 
-def tuned_weights(params: VehicleParams, *, r_norm=None, **targets: float) -> TunedWeights:
+def torque_authority(params: VehicleParams) -> tuple[float, float]:
+    """(alpha_tilt, alpha_yaw) [rad/s^2]: the angular accelerations that rotors in
+    [0, w_max] give about hover at unchanged thrust.
+
+    From hover (every rotor square w_h^2 = m g / (4 b)) a rotor square can move by
+    delta = min(w_max^2 - w_h^2, w_h^2) either way. Moving it up on one rotor and down on
+    the opposite one rolls or pitches with 2 l b delta (eq. 4), moving it up on one pair
+    and down on the other yaws with 4 d delta; divided by the inertia (the larger of Ix,
+    Iy for the tilt). ``w_max``: ``params.max_rotor_speed``.
+
+    >>> from quad_fmu.params import VCCA2015
+    >>> [round(a, 3) for a in torque_authority(VCCA2015)]     # w_max = 2 w_h: delta = w_h^2
+    [0.736, 0.938]
+    """
+    hover, top = params.hover_speed, params.max_rotor_speed
+    hover2 = hover * hover
+    delta = min(top * top - hover2, hover2)
+    return (2.0 * params.l * params.b * delta / max(params.Ix, params.Iy),
+            4.0 * params.d * delta / params.Iz)
+
+
+def design(params: VehicleParams, *, rotor_limits: bool = False,
+           **targets: float) -> dict[str, float]:
+    """The design parameters of :data:`TUNED_TARGETS` a vehicle flies: the given ones
+    (None or missing: the default), checked, and with ``rotor_limits`` the pole pairs
+    held within the rotors' torque authority.
+
+    A pole pair s^2 + 2 zeta w s + w^2 corrects an angle error e with an angular
+    acceleration of about w^2 e. With rotor limits the roll/pitch pair's frequency
+    n w_xy (n = attitude_ratio) is at most sqrt(alpha_tilt / authority_angle), and the
+    yaw pair's w_psi at most sqrt(alpha_yaw / authority_angle)
+    (:func:`torque_authority`): an error of ``authority_angle`` is corrected within
+    what the rotors give. The x and y chains keep their shape (w_xy falls with the
+    roll/pitch pair). On the real presets the bounds lie 1.8 to 12 times above the
+    design's frequencies and change nothing; on the paper's vehicle (0.74 rad/s^2
+    about roll and pitch, 0.94 about yaw) they halve its x and y pairs and its yaw pair
+    (docs section 12).
+
+    Raises ParameterError naming an unknown design parameter or one that is not
+    positive and finite.
+    """
+    unknown = set(targets) - set(TUNED_TARGETS)
+    if unknown:
+        raise ParameterError(f"unknown tuning parameter(s) {sorted(unknown)}; "
+                             f"known: {', '.join(TUNED_TARGETS)}")
+    t = {**TUNED_TARGETS, **{k: v for k, v in targets.items() if v is not None}}
+    for name, v in t.items():
+        try:
+            v = float(v)
+        except (TypeError, ValueError):
+            raise ParameterError(f"{name} must be a number, got {v!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise ParameterError(f"{name} must be positive and finite, got {v!r}")
+        t[name] = v
+    if rotor_limits:
+        alpha_tilt, alpha_yaw = torque_authority(params)
+        attitude = math.sqrt(alpha_tilt / t["authority_angle"])
+        if attitude < t["attitude_ratio"] * t["w_xy"]:
+            t["w_xy"] = attitude / t["attitude_ratio"]
+        t["w_psi"] = min(t["w_psi"], math.sqrt(alpha_yaw / t["authority_angle"]))
+    return t
+
+
+def tuned_weights(params: VehicleParams, *, r_norm=None, rotor_limits: bool = False,
+                  **targets: float) -> TunedWeights:
     """Diagonal Q and R that place the hover closed-loop poles of BL1 (module docstring).
 
     Parameters
     ----------
     params : VehicleParams
-        The controller's vehicle (m, Ix, Iy, Iz, g are used).
+        The controller's vehicle (m, Ix, Iy, Iz, g are used; with ``rotor_limits``
+        also b, l, d and w_max).
     r_norm : (4,) array, optional
         Input weights in normalized inputs a = G u; (1, tilt_length^2,
         tilt_length^2, yaw_length^2) if None (module docstring).
+    rotor_limits : bool
+        The controller has rotor limits: the pole pairs are held within the rotors'
+        torque authority (:func:`design`).
     **targets : float
         Design parameters of :data:`TUNED_TARGETS` (each defaults to its value there):
         ``w_xy``, ``zeta_xy`` the outer pair of the x and y chains, s^2 + 2 zeta w s + w^2
         [rad/s]; ``attitude_ratio`` the roll/pitch pair of those chains at
         attitude_ratio * w_xy, same damping; ``w_z``, ``zeta_z``, ``w_psi``,
         ``zeta_psi`` the altitude and yaw pairs; ``tilt_length``, ``yaw_length`` [m]
-        the input weights' lengths.
+        the input weights' lengths; ``authority_angle`` [rad] the torque-authority
+        bound of :func:`design`.
 
     Returns
     -------
@@ -182,19 +255,7 @@ def tuned_weights(params: VehicleParams, *, r_norm=None, **targets: float) -> Tu
     >>> round(float(w.q[4]), 1)                 # q_z = r_z w_z^4 = 7^4
     2401.0
     """
-    unknown = set(targets) - set(TUNED_TARGETS)
-    if unknown:
-        raise ParameterError(f"unknown tuning parameter(s) {sorted(unknown)}; "
-                             f"known: {', '.join(TUNED_TARGETS)}")
-    t = {**TUNED_TARGETS, **{k: v for k, v in targets.items() if v is not None}}
-    for name, v in t.items():
-        try:
-            v = float(v)
-        except (TypeError, ValueError):
-            raise ParameterError(f"{name} must be a number, got {v!r}") from None
-        if not (math.isfinite(v) and v > 0):
-            raise ParameterError(f"{name} must be positive and finite, got {v!r}")
-        t[name] = v
+    t = design(params, rotor_limits=rotor_limits, **targets)
     G = np.array((1.0 / params.m, 1.0 / params.Ix, 1.0 / params.Iy, 1.0 / params.Iz))
     if r_norm is None:
         rn = np.array((1.0, t["tilt_length"] ** 2, t["tilt_length"] ** 2,

@@ -299,7 +299,7 @@ static const fmi2ValueReference ACCEL_VR[QF_NY] = {
 /* The design parameters of the tuned weights, in the order of model.h's QF_W_XY .. */
 static const fmi2ValueReference TUNING_VR[QF_N_TUNING] = {
     VR_w_xy, VR_zeta_xy, VR_attitude_ratio, VR_w_z, VR_zeta_z, VR_w_psi, VR_zeta_psi,
-    VR_tilt_length, VR_yaw_length};
+    VR_tilt_length, VR_yaw_length, VR_authority_angle};
 
 /* quad_fmu.fmi.slaves.variables.tuned_diagonals: q and r of the vehicle p and the design
  * parameters, with its messages. */
@@ -309,7 +309,7 @@ static int tuned_diagonals(const double *v, const qf_vehicle *p, double *q, doub
     double targets[QF_N_TUNING];
     char why[QF_MSG / 2];                  /* room for the prefix in msg */
     for (int i = 0; i < QF_N_TUNING; ++i) targets[i] = v[TUNING_VR[i]];
-    if (qf_tuned_weights(p, targets, q, r, why, sizeof why) != 0) {
+    if (qf_tuned_weights(p, targets, v[VR_rotor_limits] != 0.0, q, r, why, sizeof why) != 0) {
         snprintf(msg, size, "tuned_weights: %s", why);
         return -1;
     }

@@ -67,7 +67,7 @@ int qf_vehicle_check(const qf_vehicle *p, char *msg, size_t size)
 
 static const char *const TUNING_NAMES[QF_N_TUNING] = {
     "w_xy", "zeta_xy", "attitude_ratio", "w_z", "zeta_z", "w_psi", "zeta_psi",
-    "tilt_length", "yaw_length"};
+    "tilt_length", "yaw_length", "authority_angle"};
 
 /* weights.pair: s^2 + 2 zeta w s + w^2, highest power first */
 static void pair(double w, double zeta, double *D)
@@ -119,17 +119,35 @@ static int chain_weights(int n, const double *D, double r, const double *gains,
     return 0;
 }
 
-int qf_tuned_weights(const qf_vehicle *p, const double *targets, double *q, double *r,
-                     char *msg, size_t size)
+/* weights.design with rotor limits: the roll/pitch pair (and with it w_xy) and the yaw
+ * pair held at most sqrt(alpha / authority_angle), alpha of weights.torque_authority. */
+static void authority_bound(const qf_vehicle *p, double *t)
 {
-    const double *t = targets;
+    double hover = qf_hover_speed(p), hover2 = hover * hover;
+    double up = p->w_max * p->w_max - hover2;
+    double delta = up < hover2 ? up : hover2;
+    double alpha_tilt = 2.0 * p->l * p->b * delta / (p->Ix > p->Iy ? p->Ix : p->Iy);
+    double alpha_yaw = 4.0 * p->d * delta / p->Iz;
+    double attitude = sqrt(alpha_tilt / t[QF_AUTHORITY_ANGLE]);
+    if (attitude < t[QF_ATTITUDE_RATIO] * t[QF_W_XY])
+        t[QF_W_XY] = attitude / t[QF_ATTITUDE_RATIO];
+    double yaw = sqrt(alpha_yaw / t[QF_AUTHORITY_ANGLE]);
+    if (yaw < t[QF_W_PSI]) t[QF_W_PSI] = yaw;
+}
+
+int qf_tuned_weights(const qf_vehicle *p, const double *targets, int rotor_limits,
+                     double *q, double *r, char *msg, size_t size)
+{
+    double t[QF_N_TUNING];
     for (int i = 0; i < QF_N_TUNING; ++i) {
+        t[i] = targets[i];
         if (!(isfinite(t[i]) && t[i] > 0.0)) {
             snprintf(msg, size, "%s must be positive and finite, got %.17g", TUNING_NAMES[i],
                      t[i]);
             return -1;
         }
     }
+    if (rotor_limits) authority_bound(p, t);
     const double G[QF_NU] = {1.0 / p->m, 1.0 / p->Ix, 1.0 / p->Iy, 1.0 / p->Iz};
     const double rn[QF_NU] = {1.0, t[QF_TILT_LENGTH] * t[QF_TILT_LENGTH],
                               t[QF_TILT_LENGTH] * t[QF_TILT_LENGTH],

@@ -44,16 +44,17 @@ double qf_hover_speed(const qf_vehicle *p);
  * The design parameters, in the order of quad_fmu.weights.TUNED_TARGETS (the controller
  * FMU's parameters of the same names). */
 enum { QF_W_XY, QF_ZETA_XY, QF_ATTITUDE_RATIO, QF_W_Z, QF_ZETA_Z, QF_W_PSI, QF_ZETA_PSI,
-       QF_TILT_LENGTH, QF_YAW_LENGTH, QF_N_TUNING };
+       QF_TILT_LENGTH, QF_YAW_LENGTH, QF_AUTHORITY_ANGLE, QF_N_TUNING };
 
-/* tuned_weights(p, **targets) with r_norm = None: the diagonals q (12) and r (4) that
- * place the hover closed-loop poles of each chain (uses p's m, Ix, Iy, Iz, g; p checked
- * by the caller). 0, or -1 with the library's message naming the design parameter (one
+/* tuned_weights(p, rotor_limits, **targets) with r_norm = None: the diagonals q (12) and
+ * r (4) that place the hover closed-loop poles of each chain (uses p's m, Ix, Iy, Iz, g,
+ * with rotor_limits also b, l, d, w_max: weights.design's torque-authority bound; p
+ * checked by the caller). 0, or -1 with the library's message naming the design parameter (one
  * not positive and finite, or a damping no positive diagonal Q reaches; or a length whose
  * square overflows, where the library raises OverflowError); q and r are then not all
  * written. */
-int qf_tuned_weights(const qf_vehicle *p, const double *targets, double *q, double *r,
-                     char *msg, size_t size);
+int qf_tuned_weights(const qf_vehicle *p, const double *targets, int rotor_limits,
+                     double *q, double *r, char *msg, size_t size);
 
 /* eq. 5: xdot = f(x, u) (+ force / m if force != NULL) */
 void qf_f(const double *x, const double *u, const qf_vehicle *p, const double *force,

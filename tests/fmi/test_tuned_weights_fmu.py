@@ -40,23 +40,24 @@ WEIGHT_RTOL = 1e-12
 TRAJECTORY_TOL = 1e-9
 
 
-def c_tuned_weights(lib, params: VehicleParams, targets: dict):
+def c_tuned_weights(lib, params: VehicleParams, targets: dict, rotor_limits: bool = False):
     """qf_tuned_weights: (return code, q (12,), r (4,), message)."""
     fn = lib.qf_tuned_weights
-    fn.argtypes = [ctypes.POINTER(Vehicle), D, D, D, ctypes.c_char_p, ctypes.c_size_t]
+    fn.argtypes = [ctypes.POINTER(Vehicle), D, ctypes.c_int, D, D, ctypes.c_char_p,
+                   ctypes.c_size_t]
     t = np.array([float(targets.get(n, TUNED_TARGETS[n])) for n in TARGET_NAMES])
     q, r = np.full(12, np.nan), np.full(4, np.nan)
     msg = ctypes.create_string_buffer(512)
     p = vehicle(params)
-    rc = fn(ctypes.byref(p), t.ctypes.data_as(D), q.ctypes.data_as(D), r.ctypes.data_as(D),
-            msg, len(msg))
+    rc = fn(ctypes.byref(p), t.ctypes.data_as(D), int(rotor_limits), q.ctypes.data_as(D),
+            r.ctypes.data_as(D), msg, len(msg))
     return rc, q, r, msg.value.decode()
 
 
-def relative_gap(lib, params: VehicleParams, targets: dict) -> float:
+def relative_gap(lib, params: VehicleParams, targets: dict, rotor_limits: bool = False) -> float:
     """Largest |C - library| / |library| over q and r (both must succeed)."""
-    py = tuned_weights(params, **targets)
-    rc, q, r, msg = c_tuned_weights(lib, params, targets)
+    py = tuned_weights(params, rotor_limits=rotor_limits, **targets)
+    rc, q, r, msg = c_tuned_weights(lib, params, targets, rotor_limits)
     assert rc == 0, msg
     ref, got = np.concatenate([py.q, py.r]), np.concatenate([q, r])
     return float(np.max(np.abs(got - ref) / np.abs(ref)))
@@ -69,10 +70,28 @@ def _shape(message: str) -> str:
 
 # --- the C function against the library -------------------------------------------------------
 
+@pytest.mark.parametrize("rotor_limits", [False, True])
 @pytest.mark.parametrize("name", list(PRESETS))
-def test_native_tuned_weights_are_the_librarys_on_every_preset(lib, name):
-    gap = relative_gap(lib, PRESETS[name], {})
+def test_native_tuned_weights_are_the_librarys_on_every_preset(lib, name, rotor_limits):
+    gap = relative_gap(lib, PRESETS[name], {}, rotor_limits)
     assert gap <= WEIGHT_RTOL, f"{name}: q, r {gap:.2e} apart (relative) from the library's"
+
+
+def test_native_torque_authority_bound_is_the_librarys_on_random_rotor_limits(lib):
+    """With rotor limits the design's pairs are held within the torque authority: random
+    vehicles, random w_max from just above hover to 4 x hover (both sides of delta's
+    min(w_max^2 - w_h^2, w_h^2)) and random authority angles: on some the bound binds."""
+    rng = np.random.default_rng(30)
+    bound = 0
+    for _ in range(300):
+        params = _random_vehicle(rng)
+        params = params.replace(w_max=params.hover_speed * rng.uniform(1.05, 4.0))
+        design = {"authority_angle": 10.0 ** rng.uniform(-2.0, 0.0)}
+        gap = relative_gap(lib, params, design, rotor_limits=True)
+        assert gap <= WEIGHT_RTOL, (params, design, gap)
+        bound += not np.allclose(tuned_weights(params, rotor_limits=True, **design).q,
+                                 tuned_weights(params, **design).q)
+    assert 30 < bound < 270, f"the bound acted on {bound} of 300 vehicles: not both cases"
 
 
 def _random_vehicle(rng) -> VehicleParams:
@@ -176,11 +195,14 @@ def test_a_tuned_scenario_hands_the_fmu_the_switch_not_the_numbers():
     assert [paper[n] for n in V.R_NAMES] == [1.0, 1000.0, 1000.0, 1000.0]
 
 
+@pytest.mark.parametrize("rotor_limits", [False, True])
 @pytest.mark.parametrize("name", list(PRESETS))
-def test_the_slaves_controller_with_tuned_weights_steps_as_the_scenarios(name):
+def test_the_slaves_controller_with_tuned_weights_steps_as_the_scenarios(name, rotor_limits):
     """build_controller (the pythonfmu slave's) with tuned_weights true computes the
-    scenario's weights from the vehicle parameters: the same control, bit for bit."""
-    sc = with_variant(SCENARIOS["vcca2015-fig3"], "tuned").with_overrides(preset=name)
+    scenario's weights from the vehicle parameters (and its rotor limits): the same
+    control, bit for bit."""
+    sc = with_variant(SCENARIOS["vcca2015-fig3"], "tuned").with_overrides(
+        preset=name, rotor_limits=rotor_limits)
     a, b = V.build_controller(scenario_controller_parameters(sc)), sc.make_controller()
     np.testing.assert_array_equal(np.diag(a.Q), np.diag(b.Q))
     np.testing.assert_array_equal(np.diag(a.R), np.diag(b.R))
@@ -244,22 +266,25 @@ def trajectory_gaps(res, ref) -> tuple[float, float]:
 @pytest.mark.integration
 @pytest.mark.parametrize("kind", ["pythonfmu", "native"])
 def test_tuned_controller_fmu_flies_the_library_run_on_every_preset(request, kind):
-    """fig3 with the tuned variant on each preset, 3 s: the master gives the controller
-    FMU tuned_weights true and q1 .. r4 = 1 (the tuned numbers only the FMU computes);
-    every state within 1e-9 of the in-process run, the controls likewise (relative to
-    their size), the statuses equal."""
+    """fig3 with the tuned variant on each preset, 3 s, and on the paper's vehicle with
+    rotor limits (where the design is held within its torque authority): the master
+    gives the controller FMU tuned_weights true and q1 .. r4 = 1 (the tuned numbers only
+    the FMU computes); every state within 1e-9 of the in-process run, the controls
+    likewise (relative to their size), the statuses equal."""
     from quad_fmu.fmi.master import CoSimulation
 
     fmus = request.getfixturevalue("built_fmus" if kind == "pythonfmu" else "native_fmus")
     gaps = {}
+    cases = [(name, False) for name in PRESETS] + [("vcca2015", True)]
     with CoSimulation(fmus["plant"], fmus["controller"]) as cs:
-        for name in PRESETS:
+        for preset, limits in cases:
+            name = preset + (" rotor limits" if limits else "")
             sc = with_variant(SCENARIOS["vcca2015-fig3"], "tuned").with_overrides(
-                preset=name, stop=3.0)
+                preset=preset, stop=3.0, rotor_limits=limits)
             res, ref = cs.run(sc).result, sc.simulate()
             assert len(res) == len(ref), name
             assert np.array_equal(res["status"], ref["status"]), name
-            assert np.ptp(ref["x"]) > 0.5, name                   # the step is flown
+            assert np.ptp(ref["x"]) > 0.4, name                   # the step is flown
             gaps[name] = trajectory_gaps(res, ref)
     print(f"{kind}: " + ", ".join(f"{n} states {s:.1e} controls {u:.1e}"
                                   for n, (s, u) in gaps.items()))
