@@ -17,7 +17,10 @@ mass-mismatch cell when the tuned weights' input normalization stopped depending
 believed mass (r_norm = (1, tilt_length^2, tilt_length^2, yaw_length^2) instead of
 (m^2, Ix^2, Iy^2, Iz^2), which on the true vcca2015 is the same problem and moves no
 other cell); the tuned hover LQR, SE(3), the fast-circle and big-steps scenarios and the
-mass+20 and mass-20 faults were recorded when they were added.
+mass+20 and mass-20 faults were recorded when they were added. The tuned RHC, the tuned
+hover LQR, SE(3) and the cascaded PID on both rotor-limit scenarios were recorded again
+when the tuned design came to be held within the rotors' torque authority under rotor
+limits (quad_fmu.weights.design), which binds on vcca2015 only.
 
 The recorded runs are in-process; the FMU path is checked against the in-process
 one trajectory by trajectory in the integration tier (test_cosim.py).
