@@ -140,6 +140,149 @@ def _floats(values) -> list:
     return [float(v) for v in values]
 
 
+class Unit(Protocol):
+    """A unit of :func:`run_units`: anything stepped at the communication points and
+    read between them. Where a unit's outputs go and where its inputs come from is
+    the unit's own business (a master wires the units before the run)."""
+
+    def read(self, record: bool):
+        """Fetch the current outputs (for the units that consume them) and return the
+        unit's part of a recorded row if ``record`` (what it likes otherwise)."""
+
+    def set_inputs(self, t: float) -> None:
+        """Take the inputs for the step from t from the latest outputs."""
+
+    def step(self, t: float, h: float) -> None:
+        """Advance from t to t + h with the inputs held."""
+
+
+def run_units(units: Sequence[Unit], *, signals: Callable[[float], object],
+              record: Callable[[float, object, list], None], t0: float, delta: float,
+              n: int, algorithm: str = DEFAULT_ALGORITHM, order: Sequence[int] | None = None,
+              after: Sequence[bool] | None = None, record_every: int = 1,
+              stop: Callable[[], bool] | None = None,
+              interrupted: Callable[[], bool] | None = None) -> int:
+    """The two master algorithms over N units, n periods of delta from t0; returns the
+    steps done. The one implementation of both, for every master of the project.
+
+    At every communication point t_k (k = 0 .. n): ``signals(t_k)`` sets the system's
+    inputs (its value is passed to ``record``); the units are read; ``stop()`` is
+    asked (True ends the run at t_k, recorded); then
+
+    - ``jacobi``: every unit takes its inputs from the values at t_k, then every unit
+      steps;
+    - ``gauss-seidel``: the units step one after another in ``order`` (indices into
+      ``units``; default as given), each taking its inputs from the latest outputs,
+      and each but the last is read again after its step, for the units after it.
+
+    ``record(t_k, signals, outputs)`` gets every ``record_every``-th point, the last
+    and the one where the run stopped, with ``outputs[i]`` unit i's part of the row:
+    at t_k, or, for a unit with ``after[i]`` true under Gauss-Seidel, after its step
+    from t_k (the values its consumers received), recorded as soon as it is complete
+    (an error in a later unit's step keeps it). A unit read after its step is not
+    read again at the next point unless its row entry needs ``record``.
+    ``interrupted()`` is asked between steps (raises KeyboardInterrupt if true).
+    """
+    gauss_seidel = check_algorithm(algorithm) == "gauss-seidel"
+    count = len(units)
+    order = list(range(count)) if order is None else list(order)
+    after = [False] * count if after is None else list(after)
+    if sorted(order) != list(range(count)) or len(after) != count:
+        raise ParameterError(f"order must be a permutation of the {count} units and after "
+                             f"one flag a unit, got {order!r} and {after!r}")
+    loop = _gauss_seidel if gauss_seidel else _jacobi
+    return loop(units, order, after, signals, record, stop, interrupted, t0, delta, n,
+                record_every)
+
+
+def _jacobi(units, order, after, signals, record, stop, interrupted, t0, delta, n,
+            record_every) -> int:
+    """:func:`run_units`' Jacobi loop: every unit read at every point."""
+    reads = [u.read for u in units]
+    sets = [u.set_inputs for u in units]
+    steps = [u.step for u in units]
+    k = 0
+    for k in range(n + 1):
+        if interrupted is not None and interrupted():
+            raise KeyboardInterrupt
+        t = t0 + k * delta
+        s = signals(t)
+        rec = k % record_every == 0 or k == n
+        latest = [read(rec) for read in reads]
+        if (stop is not None and stop()) or k == n:
+            record(t, s, latest if rec else [read(True) for read in reads])
+            break
+        if rec:
+            record(t, s, latest)
+        for set_inputs in sets:
+            set_inputs(t)
+        for step in steps:
+            step(t, delta)
+    return k
+
+
+def _gauss_seidel(units, order, after, signals, record, stop, interrupted, t0, delta, n,
+                  record_every) -> int:
+    """:func:`run_units`' Gauss-Seidel loop: each unit read after its step (the last
+    in the order at the next point), the row recorded once complete."""
+    count = len(units)
+    reads = [u.read for u in units]
+    early, last_set, last_step, complete = _gauss_seidel_plan(units, order, after)
+    latest: list = [None] * count           # unit i's part of a row, from its last read
+    recorded = [False] * count              # the last read of unit i was with record
+    stale = [True] * count                  # unit i must be read at the next point
+    k = 0
+    for k in range(n + 1):
+        if interrupted is not None and interrupted():
+            raise KeyboardInterrupt
+        t = t0 + k * delta
+        s = signals(t)
+        rec = k % record_every == 0 or k == n
+        for i in range(count):
+            if stale[i] or (rec and not recorded[i] and not after[i]):
+                latest[i] = reads[i](rec)
+                recorded[i] = rec
+        if (stop is not None and stop()) or k == n:
+            for i in range(count):
+                if not recorded[i]:
+                    latest[i] = reads[i](True)
+            record(t, s, latest)
+            break
+        outputs = list(latest)
+        if rec and complete < 0:
+            record(t, s, outputs)
+        for p, (i, set_inputs, step, read, take) in enumerate(early):
+            set_inputs(t)
+            step(t, delta)
+            latest[i] = value = read(rec)
+            recorded[i] = rec
+            stale[i] = False
+            if take:
+                outputs[i] = value
+            if rec and p == complete:
+                record(t, s, outputs)
+        if last_set is not None:
+            last_set(t)
+            last_step(t, delta)
+    return k
+
+
+def _gauss_seidel_plan(units, order, after):
+    """(early, last set_inputs, last step, complete): the units stepped and read again
+    after their step (all but the last in ``order``) as (index, set_inputs, step,
+    read, after), the last one's calls, and the position in ``early`` after which a
+    Gauss-Seidel row is complete (-1: before the first step)."""
+    early = [(i, units[i].set_inputs, units[i].step, units[i].read, after[i])
+             for i in order[:-1]]
+    if not order:
+        return early, None, None, -1
+    if after[order[-1]]:
+        raise ParameterError("the last unit of the Gauss-Seidel order has no consumer after "
+                             "it: its row entry cannot be taken after its step")
+    return (early, units[order[-1]].set_inputs, units[order[-1]].step,
+            max((p for p, i in enumerate(order[:-1]) if after[i]), default=-1))
+
+
 def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
                     reference: Callable[[float], Sequence[float]],
                     force: Callable[[float], Sequence[float]] | None,
@@ -148,18 +291,19 @@ def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
                     algorithm: str = DEFAULT_ALGORITHM, record_every: int = 1,
                     abort_distance: float = 1e3,
                     interrupted: Callable[[], bool] | None = None) -> int:
-    """Co-simulate n periods of delta from t0; returns the steps done.
+    """Co-simulate n periods of delta from t0 (:func:`run_units` over the plant and
+    the controller); returns the steps done.
 
     At every communication point t_k (k = 0 .. n) the loop reads the plant,
     stops early if the vehicle is lost (:func:`lost`), passes the measured
     state (``measure(t, x)``, the true state if None) and ``reference(t)`` to
     the controller, records the row ``(t, *plant outputs, *reference, *force,
     *controller outputs)`` for every ``record_every``-th point, the last one and
-    the one where it stopped, and steps both units by the algorithm's order.
+    the one where it stopped, and steps both units by the algorithm's order
+    (Gauss-Seidel: the controller first, its output recorded after its step).
     ``interrupted()`` is asked between steps (raises KeyboardInterrupt if true).
     """
-    gauss_seidel = check_algorithm(algorithm) == "gauss-seidel"
-    no_force = (0.0, 0.0, 0.0)
+    check_algorithm(algorithm)
     if force is _zero_force:
         force = None                        # the same zeros, without a call a period
     # A Reference gives its values as floats directly; any other callable is converted.
@@ -170,29 +314,64 @@ def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
     check_signal(f"reference({t0!r})", reference(t0), OUTPUT_NAMES)
     if force is not None:
         check_signal(f"force({t0!r})", force(t0), FORCE_NAMES)
-    # The units' calls bound once: the loop runs them every period.
-    plant_read, plant_set_inputs, plant_step = plant.read, plant.set_inputs, plant.step
-    controller_read, controller_step = controller.read, controller.step
-    k = 0
-    for k in range(n + 1):
-        if interrupted is not None and interrupted():
-            raise KeyboardInterrupt
-        t = t0 + k * delta
-        r = floats(t)
-        f = no_force if force is None else _floats(force(t))
-        x, plant_outputs = plant_read()
-        stop_now = lost(x, r, abort_distance)
-        y = x if measure is None or stop_now else measure(t, np.asarray(x, dtype=float))
-        if gauss_seidel and k < n and not stop_now:
-            controller_step(t, delta, y, r)
-        recorded = stop_now or k % record_every == 0 or k == n
-        u, controller_outputs = controller_read(recorded)
-        if recorded:
-            record((t, *plant_outputs, *r, *f, *controller_outputs))
-        if stop_now or k == n:
-            break
-        plant_set_inputs(u, f)
-        if not gauss_seidel:
-            controller_step(t, delta, y, r)
-        plant_step(t, delta)
-    return k
+    loop = _Loop(plant, controller, floats, force, measure, abort_distance)
+    # The controller first: under Jacobi it steps from x(t_k) before the plant moves.
+    return run_units(
+        (loop.controller_unit, loop.plant_unit), signals=loop.signals,
+        record=lambda t, s, out: record((t, *out[1], *s[0], *s[1], *out[0])), t0=t0,
+        delta=delta, n=n, algorithm=algorithm, order=(0, 1), after=(True, False),
+        record_every=record_every, stop=loop.lost, interrupted=interrupted)
+
+
+class _Bound:
+    """A unit of :func:`run_units` from three functions (read, set_inputs, step)."""
+
+    __slots__ = ("read", "set_inputs", "step")
+
+    def __init__(self, read, set_inputs, step) -> None:
+        self.read, self.set_inputs, self.step = read, set_inputs, step
+
+
+class _Loop:
+    """The plant and the controller as two units of :func:`run_units`, wired through
+    the values held here: the plant's state x, the command u, the reference r and the
+    force f."""
+
+    def __init__(self, plant: PlantUnit, controller: ControllerUnit, floats, force, measure,
+                 abort_distance: float) -> None:
+        no_force = (0.0, 0.0, 0.0)
+        plant_read, plant_set_inputs, plant_step = plant.read, plant.set_inputs, plant.step
+        controller_read, controller_step = controller.read, controller.step
+        values = self                       # x, u, r, f, y as attributes
+
+        def signals(t: float):
+            values.r = r = floats(t)
+            values.f = f = no_force if force is None else _floats(force(t))
+            return r, f
+
+        def read_plant(record: bool):
+            values.x, outputs = plant_read()
+            return outputs
+
+        def read_controller(record: bool):
+            values.u, outputs = controller_read(record)
+            return outputs
+
+        def set_plant(t: float) -> None:
+            plant_set_inputs(values.u, values.f)
+
+        def set_controller(t: float) -> None:
+            """Nothing to do: the controller's step takes x and r (the plant steps
+            after it under both algorithms)."""
+
+        if measure is None:
+            def step_controller(t: float, h: float) -> None:
+                controller_step(t, h, values.x, values.r)
+        else:
+            def step_controller(t: float, h: float) -> None:
+                controller_step(t, h, measure(t, np.asarray(values.x, dtype=float)), values.r)
+
+        self.signals = signals
+        self.lost = lambda: lost(values.x, values.r, abort_distance)
+        self.plant_unit = _Bound(read_plant, set_plant, plant_step)
+        self.controller_unit = _Bound(read_controller, set_controller, step_controller)

@@ -5,11 +5,15 @@ A result is a NumPy structured array with one row per communication point t_k
 and the rotor speeds the actuator runs at just before t_k's command), the
 references and external forces set at t_k, and the controller outputs that the
 plant receives over [t_k, t_{k+1}). The in-process simulator and the FMU master
-record the same columns through the same :class:`Recorder`.
+record the same columns through the same :class:`Recorder`, and every run, in
+process, through the FMU master or of an SSP system, is described by one
+:class:`RunResult`.
 """
 from __future__ import annotations
 
 import csv
+import math
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -121,3 +125,54 @@ class Recorder:
             self._file.close()
             self._file = None
         return self.result()
+
+
+@dataclass
+class RunResult:
+    """The outcome of one run: in process, through the FMU master
+    (:class:`quad_fmu.fmi.master.CoSimulation`) or of an SSP system
+    (:class:`quad_fmu.fmi.system.SystemSimulation`).
+
+    Attributes
+    ----------
+    result : numpy structured array, one row per recorded communication point
+    algorithm : str
+    steps : int
+        Communication steps done.
+    wall_time : float
+        Seconds spent stepping (loading excluded).
+    step_size : float
+        The communication step [s].
+    scenario : Scenario or None
+        The scenario run (None for an SSP system run without one).
+    csv_path : Path or None
+    stopped_early : bool
+        The vehicle was lost before the end (see :func:`quad_fmu.closed_loop.lost`).
+    load_time : float
+        Seconds the FMUs took to load (0 in process).
+    order : list of str
+        The components in Gauss-Seidel order (an SSP system's; empty otherwise).
+    quadrotor : bool
+        The result has the closed loop's columns (:func:`result_columns`).
+    warnings : list of str
+        What the set-up noticed and went on with (an SSP system's).
+    """
+
+    result: np.ndarray
+    algorithm: str
+    steps: int
+    wall_time: float
+    step_size: float
+    scenario: object = None
+    csv_path: Path | None = None
+    stopped_early: bool = False
+    load_time: float = 0.0
+    order: list = field(default_factory=list)
+    quadrotor: bool = True
+    warnings: list = field(default_factory=list)
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        simulated = self.steps * self.step_size
+        return simulated / self.wall_time if self.wall_time > 0 else math.inf

@@ -26,12 +26,10 @@ acceleration -> ``x_ref_dot .. psi_ref_ddot``.
 """
 from __future__ import annotations
 
-import math
 import signal
 import sys
 import threading
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +37,7 @@ import numpy as np
 from ..closed_loop import ALGORITHMS, check_run, run_closed_loop
 from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_DERIVATIVE_NAMES, REFERENCE_NAMES,
                      STATE_NAMES)
-from ..records import Recorder, result_columns, result_dtype
+from ..records import Recorder, RunResult, result_columns, result_dtype
 from ..scenarios import Scenario, scenario as named_scenario
 from .errors import CosimError, CosimInterrupted
 from .instance import FmuInstance
@@ -169,42 +167,6 @@ class _ControllerUnit:
         self.step = step
 
 
-@dataclass
-class CosimRun:
-    """The outcome of one co-simulation run.
-
-    Attributes
-    ----------
-    result : numpy structured array, one row per recorded communication point
-    scenario : Scenario
-    algorithm : str
-    steps : int
-        Communication steps done.
-    wall_time : float
-        Seconds spent stepping (FMU loading excluded).
-    csv_path : Path or None
-    stopped_early : bool
-        The vehicle was lost before the end (see :func:`quad_fmu.closed_loop.lost`).
-    load_time : float
-        Seconds the FMUs took to load.
-    """
-
-    result: np.ndarray
-    scenario: Scenario
-    algorithm: str
-    steps: int
-    wall_time: float
-    csv_path: Path | None = None
-    stopped_early: bool = False
-    load_time: float = math.nan
-
-    @property
-    def real_time_factor(self) -> float:
-        """Simulated seconds per wall-clock second."""
-        simulated = self.steps * self.scenario.delta
-        return simulated / self.wall_time if self.wall_time > 0 else math.inf
-
-
 class _CtrlC:
     """Ctrl-C as a flag checked between steps, so that it never lands inside an FMU's
     own code (a pythonfmu FMU would turn it into an FMU error); asked once a step,
@@ -306,7 +268,7 @@ class CoSimulation:
             record_every: int = 1, csv_path=None, progress: bool | None = None,
             plant_parameters_extra: dict | None = None,
             controller_parameters_extra: dict | None = None,
-            abort_distance: float = 1e3, t0: float = 0.0) -> CosimRun:
+            abort_distance: float = 1e3, t0: float = 0.0) -> RunResult:
         """Initialize both FMUs for the scenario and co-simulate it.
 
         Parameters
@@ -372,9 +334,9 @@ class CoSimulation:
             if bar is not None:
                 bar.close()
         wall = time.perf_counter() - start
-        return CosimRun(recorder.close(), sc, algorithm, steps, wall,
-                        None if csv_path is None else Path(csv_path),
-                        stopped_early=steps < n, load_time=self.load_time)
+        return RunResult(recorder.close(), algorithm, steps, wall, sc.delta, sc,
+                         None if csv_path is None else Path(csv_path),
+                         stopped_early=steps < n, load_time=self.load_time)
 
     def _connections(self, sc: Scenario, t0: float, n: int):
         """(with_force, derivatives): whether the plant takes the force inputs, and the
@@ -415,7 +377,7 @@ class CoSimulation:
                                  f"{fmu.messages_since(mark)} ({exc})", None, t0) from None
 
 
-def cosimulate(scenario: Scenario | str, plant_fmu, controller_fmu, **kwargs) -> CosimRun:
+def cosimulate(scenario: Scenario | str, plant_fmu, controller_fmu, **kwargs) -> RunResult:
     """Load both FMUs, run one scenario, free everything; ``kwargs`` go to
     :meth:`CoSimulation.run`."""
     with CoSimulation(plant_fmu, controller_fmu) as cs:

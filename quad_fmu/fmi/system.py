@@ -32,29 +32,27 @@ Algorithms (``h`` from the SSP's ``org.quad-fmu.master`` annotation or the calle
   from t_k: after its step if its first consumer in the order comes after it,
   else (and for a component nobody consumes) the outputs at t_k.
 
-For the quadrotor loop (:func:`~quad_fmu.fmi.ssp.quadrotor_system`: a plant and a
-controller, the controller first in the SSD) both algorithms are the built-in
-master's (:class:`quad_fmu.fmi.master.CoSimulation`) and the result has its
-columns (:mod:`quad_fmu.records`); for any other system the columns are ``time``
-and every connected output as ``component.variable``.
+Both are :func:`quad_fmu.closed_loop.run_units`, the algorithms of the built-in
+master (:class:`quad_fmu.fmi.master.CoSimulation`) too. For the quadrotor loop
+(:func:`~quad_fmu.fmi.ssp.quadrotor_system`: a plant and a controller, the
+controller first in the SSD) the run is the built-in master's and the result has
+its columns (:mod:`quad_fmu.records`); for any other system the columns are
+``time`` and every connected output as ``component.variable``.
 """
 from __future__ import annotations
 
-import math
 import shutil
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
-import numpy as np
 
-from ..closed_loop import ALGORITHMS, check_run, lost
+from ..closed_loop import ALGORITHMS, check_run, lost, run_units
 from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_ACCEL_NAMES,
                      REFERENCE_DERIVATIVE_NAMES, REFERENCE_NAMES, REFERENCE_RATE_NAMES,
                      STATE_NAMES)
-from ..records import Recorder, result_columns, result_dtype
+from ..records import Recorder, RunResult, result_columns, result_dtype
 from .errors import CosimError, CosimInterrupted
 from .instance import FmuInstance
 from .ssp import Component, SystemSpec, read_ssp, same_unit
@@ -107,29 +105,6 @@ class SystemCheckError(CosimError):
         self.problems = problems
 
 
-@dataclass
-class SystemRun:
-    """The outcome of a system run (the fields of :class:`quad_fmu.fmi.master.CosimRun`
-    that apply)."""
-
-    result: np.ndarray
-    algorithm: str
-    steps: int
-    wall_time: float
-    step_size: float
-    order: list[str]
-    quadrotor: bool
-    csv_path: Path | None = None
-    stopped_early: bool = False
-    load_time: float = math.nan
-    warnings: list[str] = field(default_factory=list)
-
-    @property
-    def real_time_factor(self) -> float:
-        simulated = self.steps * self.step_size
-        return simulated / self.wall_time if self.wall_time > 0 else math.inf
-
-
 class _Unit:
     """One loaded component: its instance, and readers of all its outputs."""
 
@@ -147,6 +122,8 @@ class _Unit:
         self._read_real = fmu.reader(self.real)
         self._read_int = fmu.reader(self.integer, "Integer")
         self._unknown = unknown
+        self._keys = [(self.name, n) for n in self.outputs]
+        self.values: dict = {}                  # the system's values, shared by the units
         self.real_inputs: list[tuple[str, tuple]] = []   # (input, source key)
         self.other_inputs: list[tuple[str, tuple]] = []
         self._write = None
@@ -158,8 +135,10 @@ class _Unit:
         self._write = self.fmu.writer([n for n, _ in self.real_inputs])
         self._real_keys = [k for _, k in self.real_inputs]
 
-    def read(self, values: dict) -> None:
-        """Put the current outputs into ``values`` under (component, output)."""
+    def read(self, record: bool = True) -> list:
+        """Put the current outputs into :attr:`values` under (component, output); they
+        are returned in the order of :attr:`outputs` (the unit's part of a row)."""
+        values = self.values
         mark = self.fmu.logged
         try:
             for n, v in zip(self.real, self._read_real()):
@@ -172,8 +151,11 @@ class _Unit:
                     values[(self.name, n)] = bool(v)
         except Exception as exc:
             raise self.fmu.error(exc, mark) from None
+        return [values[key] for key in self._keys]
 
-    def set_inputs(self, values: dict) -> None:
+    def set_inputs(self, t: float) -> None:
+        """Set the connected inputs from :attr:`values`."""
+        values = self.values
         mark = self.fmu.logged
         try:
             if self._real_keys:
@@ -442,7 +424,7 @@ class SystemSimulation:
             algorithm: str | None = None, scenario=None,
             inputs: Callable[[float], dict] | None = None, t0: float | None = None,
             record_every: int = 1, csv_path=None, abort_distance: float = 1e3,
-            interrupted: Callable[[], bool] | None = None) -> SystemRun:
+            interrupted: Callable[[], bool] | None = None) -> RunResult:
         """Initialize every component with its parameter binding and co-simulate.
 
         Parameters
@@ -506,10 +488,10 @@ class SystemSimulation:
             exc.result = recorder.close()
             raise
         wall = time.perf_counter() - start
-        return SystemRun(recorder.close(), algorithm, k, wall, h, list(self.order),
-                         self.quadrotor, None if csv_path is None else Path(csv_path),
-                         stopped_early=k < n, load_time=self.load_time,
-                         warnings=list(self.warnings))
+        return RunResult(recorder.close(), algorithm, k, wall, h, sc,
+                         None if csv_path is None else Path(csv_path), stopped_early=k < n,
+                         load_time=self.load_time, order=list(self.order),
+                         quadrotor=self.quadrotor, warnings=list(self.warnings))
 
     def _signals(self, sc, inputs, t0) -> Callable[[float], dict]:
         """t -> values of every system input; refuses one that nothing drives."""
@@ -547,55 +529,43 @@ class SystemSimulation:
 
     def _loop(self, signal, t0, h, n, algorithm, record_every, record, abort_distance,
               interrupted) -> int:
-        gauss_seidel = algorithm == "gauss-seidel"
-        by_name = {u.name: u for u in self.units}
-        order = [by_name[name] for name in self.order]
-        position = {name: i for i, name in enumerate(self.order)}
-        after = {name: bool(cons) and position[min(cons, key=position.get)] > position[name]
-                 for name, cons in self._consumers.items()}
-        row_keys = self._row_keys
-        quad = self.quadrotor
-        if quad:
-            plant_name = self.plant.name
-            state_keys = [(plant_name, s) for s in STATE_NAMES]
-            ref_keys = [("system", r) for r in REFERENCE_NAMES]
+        """The run: :func:`quad_fmu.closed_loop.run_units` over the components, wired
+        through one dict of values keyed (component, variable) and ("system", input)."""
         values: dict = {}
-        k = 0
-        for k in range(n + 1):
-            if interrupted is not None and interrupted():
-                raise KeyboardInterrupt
-            t = t0 + k * h
-            for name, v in signal(t).items():
+        for unit in self.units:
+            unit.values = values
+        index = {u.name: i for i, u in enumerate(self.units)}
+        row_sources = [(-1, name) if e == "system"
+                       else (index[e], self.units[index[e]].outputs.index(name))
+                       for e, name in self._row_keys]
+
+        def signals(t: float) -> dict:
+            s = signal(t)
+            for name, v in s.items():
                 values[("system", name)] = v
-            for unit in self.units:
-                unit.read(values)
-            stop_now = quad and lost([values[key] for key in state_keys],
-                                     [values[key] for key in ref_keys], abort_distance)
-            last = stop_now or k == n
-            if last or not gauss_seidel:
-                if last or k % record_every == 0:
-                    record((t, *(values[key] for key in row_keys)))
-                if last:
-                    break
-                for unit in self.units:
-                    unit.set_inputs(values)
-                for unit in self.units:
-                    unit.step(t, h)
-            else:
-                row = dict(values)
-                for unit in order:
-                    unit.set_inputs(values)
-                    unit.step(t, h)
-                    unit.read(values)
-                    if after[unit.name]:
-                        for out in unit.outputs:
-                            row[(unit.name, out)] = values[(unit.name, out)]
-                if k % record_every == 0:
-                    record((t, *(row[key] for key in row_keys)))
-        return k
+            return s
+
+        def add(t: float, s: dict, outputs: list) -> None:
+            record((t, *(s[j] if i < 0 else outputs[i][j] for i, j in row_sources)))
+
+        stop = None
+        if self.quadrotor:
+            state_keys = [(self.plant.name, x) for x in STATE_NAMES]
+            ref_keys = [("system", r) for r in REFERENCE_NAMES]
+
+            def stop() -> bool:
+                return lost([values[key] for key in state_keys],
+                            [values[key] for key in ref_keys], abort_distance)
+        position = {name: i for i, name in enumerate(self.order)}
+        after = [bool(cons) and position[min(cons, key=position.get)] > position[u.name]
+                 for u, cons in ((u, self._consumers[u.name]) for u in self.units)]
+        return run_units(self.units, signals=signals, record=add, t0=t0, delta=h, n=n,
+                         algorithm=algorithm, order=[index[name] for name in self.order],
+                         after=after, record_every=record_every, stop=stop,
+                         interrupted=interrupted)
 
 
-def simulate_ssp(path, *, replace: dict | None = None, **kwargs) -> SystemRun:
+def simulate_ssp(path, *, replace: dict | None = None, **kwargs) -> RunResult:
     """Load an .ssp, run it once (``kwargs`` go to :meth:`SystemSimulation.run`), free all."""
     with SystemSimulation(path, replace=replace) as sim:
         return sim.run(**kwargs)

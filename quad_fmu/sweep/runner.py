@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from ..metrics import run_summary
+from ..records import RunResult
 from .results import ResultStore, flatten
 from .spec import Run, SweepSpec
 
@@ -85,21 +86,6 @@ def close_cosimulations() -> None:
         drop_cosimulation(*key)
 
 
-@dataclass
-class _InProcessRun:
-    """What quad-fmu simulate's summary reads from a run, for an in-process one."""
-
-    algorithm: str
-    steps: int
-    wall_time: float
-    delta: float
-    load_time: float = 0.0
-
-    @property
-    def real_time_factor(self) -> float:
-        return self.steps * self.delta / self.wall_time if self.wall_time > 0 else math.inf
-
-
 def _controller(kind: str, sc):
     return None if kind == "RHC" else sc.make_baseline(kind)
 
@@ -117,7 +103,7 @@ def run_one(spec: SweepSpec, run: Run, fmus: tuple | None) -> dict:
             t = time.perf_counter()
             result = sc.simulate(_controller(kind, sc))
             wall = time.perf_counter() - t
-            info = _InProcessRun(sc.algorithm, len(result) - 1, wall, sc.delta)
+            info = RunResult(result, sc.algorithm, len(result) - 1, wall, sc.delta, sc)
         else:
             try:
                 cr = cached_cosimulation(*fmus).run(sc, progress=False)
