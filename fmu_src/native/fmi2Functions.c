@@ -36,7 +36,7 @@
 
 #define QF_MSG 1024
 #define QF_SERIAL_MAGIC 0x554d4651u /* "QFMU" */
-#define QF_SERIAL_VERSION 6u      /* 6: the controller's tau_motor and w_hat */
+#define QF_SERIAL_VERSION 7u      /* 7: fixed-width counters, one layout on every platform */
 
 /* Everything an FMU state holds; tag (QF_STATE_TAG) first, so that a state of
  * another FMU handed to fmi2SetFMUstate is recognized and refused. */
@@ -369,6 +369,7 @@ static int build(qf_state *s, char *msg, size_t size)
     }
     /* RecedingHorizonController.__post_init__'s rules for the additions */
     qf_additions add;
+    memset(&add, 0, sizeof add);        /* its padding is copied into the state */
     add.delta = v[VR_delta];
     add.feedforward = v[VR_feedforward] != 0.0;
     add.step_threshold = v[VR_step_threshold];
@@ -941,11 +942,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     publish(s);
 #ifdef QF_ROLE_CONTROLLER
     if (s->core.status == QF_SINGULAR_F_HELD || s->core.status == QF_RICCATI_FAILED_HELD)
-        log_msg(inst, fmi2OK, "t = %.17g: the last control held (%s); held steps so far: %ld",
+        log_msg(inst, fmi2OK, "t = %.17g: the last control held (%s); held steps so far: %lld",
                 t, s->core.status == QF_SINGULAR_F_HELD
                        ? "F singular or too ill-conditioned for the steady state"
                        : "no stabilizing Riccati solution, or the control not finite",
-                qf_controller_held(&s->core));
+                (long long)qf_controller_held(&s->core));
 #endif
     return fmi2OK;
 }

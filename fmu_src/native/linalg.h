@@ -32,6 +32,8 @@
 #ifndef QF_LINALG_H
 #define QF_LINALG_H
 
+#include <stdint.h>
+
 #define QF_NMAX 16
 #define QF_MMAX 8
 
@@ -85,7 +87,7 @@ typedef struct {
     int have;
     double L[QF_NMAX * QF_NMAX], L_prev[QF_NMAX * QF_NMAX], L_prev2[QF_NMAX * QF_NMAX];
     /* counters, as the Python solver's */
-    long newton_steps, schur_fallbacks;
+    int64_t newton_steps, schur_fallbacks;  /* fixed width: one state layout everywhere */
 } qf_riccati;
 
 /* Returns 0, or -1 if the sizes are out of range or R is singular. */

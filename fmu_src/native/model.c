@@ -942,7 +942,7 @@ static void lagged_input(qf_controller *c, const double *w_cmd, double *u)
     qf_mat4_vec(c->M, mean_square, u);
 }
 
-long qf_controller_held(const qf_controller *c)
+int64_t qf_controller_held(const qf_controller *c)
 {
     return c->diag.singular_F + c->diag.riccati_failed;
 }

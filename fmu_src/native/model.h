@@ -15,6 +15,7 @@
 #define QF_MODEL_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 #include "linalg.h"
 
@@ -119,7 +120,7 @@ void qf_largest_entries(const double *x, const char *const *names, int skip_zero
  * default; with all of them off the step is the paper's. */
 typedef struct {
     double cond_F, riccati_residual, worst_riccati_residual;
-    long steps, saturated, singular_F, riccati_failed;
+    int64_t steps, saturated, singular_F, riccati_failed;  /* fixed width: portable states */
 } qf_diagnostics;
 
 /* RecedingHorizonController's fields delta .. step_rate_psi (same defaults). */
@@ -233,7 +234,7 @@ int qf_controller_step(qf_controller *c, const double *x, const double *y_ref);
  * NULL: the differences; y_accel NULL: acceleration 0. */
 int qf_controller_step_rates(qf_controller *c, const double *x, const double *y_ref,
                              const double *y_rate, const double *y_accel);
-long qf_controller_held(const qf_controller *c);
+int64_t qf_controller_held(const qf_controller *c);
 /* RecedingHorizonController.check_step_size: 0 if steps of h seconds suit the additions
  * on (differences: the feedforward differences the reference), else -1 with the same
  * message. */

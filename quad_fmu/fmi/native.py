@@ -23,7 +23,8 @@ the variables of the pythonfmu ones, and the master drives either unchanged.
 
 The compiler is zig's clang (``python -m ziglang cc``, the ``ziglang`` package),
 which cross-compiles to every FMI platform from one machine: ``x86_64-linux-gnu.2.17``
-(linux64), ``x86_64-windows-gnu`` (win64), ``x86_64-macos`` (darwin64).
+(linux64), ``x86_64-windows-gnu`` (win64), ``x86_64-macos.10.13`` (darwin64, macOS 10.13 and
+newer).
 ``-ffp-contract=off`` keeps the arithmetic that of the Python reference (no fused
 multiply-add), so the native FMUs agree with the library to rounding.
 ``-fno-math-errno``: the sources never read errno, so sqrt is one instruction and
@@ -53,11 +54,15 @@ C_HEADERS = ("linalg.h", "model.h", "fmi2/fmi2Functions.h", "fmi2/fmi2FunctionTy
              "fmi2/fmi2TypesPlatform.h")
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off",
           "-fno-math-errno")
+#: The oldest macOS the darwin64 binaries load on (their LC_VERSION_MIN_MACOSX): High
+#: Sierra, so every Intel Mac of the last decade; a bare ``x86_64-macos`` target would
+#: take zig's default, the newest macOS.
+MACOS_MIN_VERSION = "10.13"
 #: FMI 2.0 platform folder -> (zig target, shared library suffix).
 PLATFORMS: dict[str, tuple[str, str]] = {
     "linux64": ("x86_64-linux-gnu.2.17", ".so"),
     "win64": ("x86_64-windows-gnu", ".dll"),
-    "darwin64": ("x86_64-macos", ".dylib"),
+    "darwin64": (f"x86_64-macos.{MACOS_MIN_VERSION}", ".dylib"),
 }
 _CAUSALITY = {"input": "QF_INPUT", "output": "QF_OUTPUT", "parameter": "QF_PARAMETER"}
 _TYPE = {"Real": "QF_REAL", "Integer": "QF_INTEGER", "Boolean": "QF_BOOLEAN"}

@@ -80,8 +80,8 @@ EXPORT const double *shim_controller_u(const qf_controller *c) { return c->u; }
 EXPORT const double *shim_controller_w(const qf_controller *c) { return c->w; }
 EXPORT int shim_controller_status(const qf_controller *c) { return c->status; }
 EXPORT const qf_diagnostics *shim_controller_diag(const qf_controller *c) { return &c->diag; }
-EXPORT long shim_controller_newton(const qf_controller *c) { return c->riccati.newton_steps; }
-EXPORT long shim_controller_fallbacks(const qf_controller *c)
+EXPORT int64_t shim_controller_newton(const qf_controller *c) { return c->riccati.newton_steps; }
+EXPORT int64_t shim_controller_fallbacks(const qf_controller *c)
     { return c->riccati.schur_fallbacks; }
 EXPORT int shim_lyapunov(int n, const double *A, const double *W, double *X)
     { return qf_lyapunov(n, A, W, X); }
@@ -127,9 +127,9 @@ class Vehicle(ctypes.Structure):
 
 class Diag(ctypes.Structure):
     _fields_ = [("cond_F", ctypes.c_double), ("riccati_residual", ctypes.c_double),
-                ("worst_riccati_residual", ctypes.c_double), ("steps", ctypes.c_long),
-                ("saturated", ctypes.c_long), ("singular_F", ctypes.c_long),
-                ("riccati_failed", ctypes.c_long)]
+                ("worst_riccati_residual", ctypes.c_double), ("steps", ctypes.c_int64),
+                ("saturated", ctypes.c_int64), ("singular_F", ctypes.c_int64),
+                ("riccati_failed", ctypes.c_int64)]
 
 
 class Additions(ctypes.Structure):
@@ -180,8 +180,8 @@ def lib(tmp_path_factory):
     for name in ("shim_plant_x", "shim_plant_w", "shim_controller_u", "shim_controller_w"):
         getattr(lib, name).restype = D
     lib.shim_controller_diag.restype = ctypes.POINTER(Diag)
-    lib.shim_controller_newton.restype = ctypes.c_long
-    lib.shim_controller_fallbacks.restype = ctypes.c_long
+    lib.shim_controller_newton.restype = ctypes.c_int64
+    lib.shim_controller_fallbacks.restype = ctypes.c_int64
     lib.shim_cond1.restype = ctypes.c_double
     lib.qf_plant_advance.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_char_p,
                                      ctypes.c_size_t]

@@ -581,7 +581,8 @@ def test_darwin64_and_win64_binaries_export_fmi2_and_need_only_the_system(native
     """The binaries no test here can load, read from the files (tests/helpers/binaries.py):
     x86_64 Mach-O dylib and PE32+ DLL; each exports every FMI 2.0 co-simulation
     function and no other fmi2 symbol; the dylib needs only libSystem, the DLL only
-    KERNEL32 and the Universal C runtime (api-ms-win-crt-*), both part of the OS.
+    KERNEL32 and the Universal C runtime (api-ms-win-crt-*), both part of the OS; the
+    dylib declares macOS 10.13 as its minimum.
     The linux64 binary, which the C host runs, gives the same functions to dlsym."""
     fmu = native_fmus[role]
     wanted = _cosimulation_functions(fmu)
@@ -592,6 +593,9 @@ def test_darwin64_and_win64_binaries_export_fmi2_and_need_only_the_system(native
     assert (mac.format, mac.machine, mac.kind) == ("Mach-O", "x86_64", "dylib")
     assert {n for n in mac.exports if n.startswith("fmi2")} == wanted
     assert mac.needs == ["/usr/lib/libSystem.B.dylib"]
+    # Loads on macOS 10.13 and newer: every Intel Mac of the last decade (a bare
+    # x86_64-macos target gives zig's default, the newest macOS: 15.0 with zig 0.17).
+    assert mac.min_os == (10, 13)
     assert (win.format, win.machine, win.kind) == ("PE", "x86_64", "dll")
     assert {n for n in win.exports if n.startswith("fmi2")} == wanted
     assert all(n.lower() == "kernel32.dll" or n.lower().startswith("api-ms-win-crt-")
@@ -879,3 +883,48 @@ def test_steps_that_suit_the_additions_are_taken(native_fmus, built_fmus, kind, 
         for k in range(3):
             fmu.step(k * h, h)
         assert fmu.get(["u1"])[0] > 0.0 and not fmu.errors()
+
+
+_LAYOUT_PROBE = r"""
+#include "fmi2Functions.c"
+#include <stdio.h>
+#ifdef STATE_SIZE
+_Static_assert(sizeof(qf_state) == STATE_SIZE, "the FMU state has another size here");
+_Static_assert(sizeof(qf_serial_header) == HEADER_SIZE, "the header has another size here");
+_Static_assert(offsetof(qf_state, core) == CORE_OFFSET, "the core is elsewhere here");
+#endif
+int main(void)
+{
+    printf("%u %u %u\n", (unsigned)sizeof(qf_state), (unsigned)sizeof(qf_serial_header),
+           (unsigned)offsetof(qf_state, core));
+    return 0;
+}
+"""
+
+
+@pytest.mark.parametrize("role", ["plant", "controller"])
+def test_a_serialized_state_has_one_layout_on_every_platform(role, tmp_path):
+    """fmi2SerializeFMUstate writes the state struct as it is in memory: a state
+    serialized by one platform's binary deserializes in another's only if the struct
+    has the same size and layout there. A probe compiled with the FMU's own sources
+    prints the sizes on linux64 and asserts them (at compile time) for win64 (where a
+    C ``long`` is 4 bytes, not 8), darwin64 and aarch64 Linux."""
+    from quad_fmu.fmi.native import CFLAGS, config_header
+
+    (tmp_path / "config.h").write_text(config_header(role))
+    probe = tmp_path / "probe.c"
+    probe.write_text(_LAYOUT_PROBE)
+    include = [f"-I{d}" for d in (tmp_path, NATIVE_SOURCES, NATIVE_SOURCES / "fmi2")]
+    exe = tmp_path / "probe"
+    build = subprocess.run([*compiler(), *CFLAGS, *include, str(probe),
+                            str(NATIVE_SOURCES / "model.c"), str(NATIVE_SOURCES / "linalg.c"),
+                            "-o", str(exe), "-lm"], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    state, header, core = subprocess.run([str(exe)], capture_output=True, text=True,
+                                         check=True).stdout.split()
+    sizes = [f"-DSTATE_SIZE={state}", f"-DHEADER_SIZE={header}", f"-DCORE_OFFSET={core}"]
+    for target in [PLATFORMS["win64"][0], PLATFORMS["darwin64"][0], "aarch64-linux-gnu"]:
+        check = subprocess.run([*compiler(), *CFLAGS, "-target", target, "-c", *include,
+                                *sizes, str(probe), "-o", str(tmp_path / f"{target}.o")],
+                               capture_output=True, text=True)
+        assert check.returncode == 0, f"{target}:\n{check.stderr}"

@@ -2,7 +2,7 @@
 
 For the native FMUs' binaries of the platforms these tests cannot run: a Mach-O 64
 dylib (darwin64) and a PE32+ DLL (win64). Only the parts of the formats needed for
-that are read (Mach-O: the header, LC_SYMTAB, the dylib load commands; PE: the COFF
+that are read (Mach-O: the header, LC_SYMTAB, the dylib load commands, the minimum macOS; PE: the COFF
 and optional headers, the section table, the export and import directories).
 """
 from __future__ import annotations
@@ -18,6 +18,7 @@ class Library:
     kind: str            #: "dylib" or "dll"
     exports: set[str]    #: defined external symbols (Mach-O: without the leading "_")
     needs: list[str]     #: libraries loaded at run time
+    min_os: tuple | None = None   #: Mach-O: the oldest macOS it loads on, (major, minor)
 
 
 MH_MAGIC_64 = 0xFEEDFACF
@@ -25,6 +26,7 @@ CPU_TYPE_X86_64 = 0x01000007
 MH_DYLIB = 6
 LC_SYMTAB, LC_LOAD_DYLIB, LC_LOAD_WEAK_DYLIB, LC_REEXPORT_DYLIB = 0x2, 0xC, 0x80000018, \
     0x8000001F
+LC_VERSION_MIN_MACOSX, LC_BUILD_VERSION = 0x24, 0x32    # version: xxxx.yy.zz nibbles
 N_EXT, N_TYPE, N_SECT = 0x01, 0x0E, 0x0E
 
 
@@ -32,7 +34,7 @@ def read_macho(data: bytes) -> Library:
     magic, cputype, _, filetype, ncmds, _, _, _ = struct.unpack_from("<IiiIIIII", data, 0)
     if magic != MH_MAGIC_64:
         raise ValueError(f"not a 64-bit little-endian Mach-O file (magic {magic:#x})")
-    exports, needs = set(), []
+    exports, needs, min_os = set(), [], None
     offset = 32
     for _ in range(ncmds):
         cmd, size = struct.unpack_from("<II", data, offset)
@@ -43,13 +45,18 @@ def read_macho(data: bytes) -> Library:
                 if ntype & N_EXT and (ntype & N_TYPE) == N_SECT:
                     end = data.index(b"\0", stroff + strx)
                     exports.add(data[stroff + strx:end].decode().removeprefix("_"))
+        elif cmd in (LC_VERSION_MIN_MACOSX, LC_BUILD_VERSION):
+            # LC_VERSION_MIN_MACOSX: version, sdk; LC_BUILD_VERSION: platform, minos, ...
+            version, = struct.unpack_from("<I", data, offset + (8 if cmd == 0x24 else 12))
+            min_os = (version >> 16, (version >> 8) & 0xFF)
         elif cmd in (LC_LOAD_DYLIB, LC_LOAD_WEAK_DYLIB, LC_REEXPORT_DYLIB):
             name_offset, = struct.unpack_from("<I", data, offset + 8)
             end = data.index(b"\0", offset + name_offset)
             needs.append(data[offset + name_offset:end].decode())
         offset += size
     return Library("Mach-O", "x86_64" if cputype == CPU_TYPE_X86_64 else hex(cputype),
-                   "dylib" if filetype == MH_DYLIB else str(filetype), exports, needs)
+                   "dylib" if filetype == MH_DYLIB else str(filetype), exports, needs,
+                   min_os)
 
 
 def read_pe(data: bytes) -> Library:

@@ -2,7 +2,8 @@
  * FMUs' linux64 binaries with dlopen (or the win64 ones with LoadLibrary), runs the paper's Fig. 3 closed loop (Jacobi,
  * delta = 0.01 s, 20 s) with plain FMI 2.0 calls, checks that every output settles at
  * its reference, then checks that bad inputs and parameters give fmi2Error (never a
- * crash) and that the instances stay usable for reset/terminate/free.
+ * crash), that two instances in the same state serialize it to the same bytes, and that
+ * the instances stay usable for reset/terminate/free.
  *
  *   host PLANT.so CONTROLLER.so PLANT_GUID CONTROLLER_GUID RESOURCE_URI
  *
@@ -48,6 +49,9 @@ typedef struct {
     fmi2GetFMUstateTYPE *get_state;
     fmi2SetFMUstateTYPE *set_state;
     fmi2FreeFMUstateTYPE *free_state;
+    fmi2SerializedFMUstateSizeTYPE *serialized_size;
+    fmi2SerializeFMUstateTYPE *serialize;
+    fmi2DeSerializeFMUstateTYPE *deserialize;
 } fmu;
 
 static int errors_logged = 0;
@@ -99,6 +103,24 @@ static void load(fmu *f, const char *path)
     f->get_state = (fmi2GetFMUstateTYPE *)sym(f->handle, "fmi2GetFMUstate");
     f->set_state = (fmi2SetFMUstateTYPE *)sym(f->handle, "fmi2SetFMUstate");
     f->free_state = (fmi2FreeFMUstateTYPE *)sym(f->handle, "fmi2FreeFMUstate");
+    f->serialized_size = (fmi2SerializedFMUstateSizeTYPE *)sym(f->handle,
+                                                               "fmi2SerializedFMUstateSize");
+    f->serialize = (fmi2SerializeFMUstateTYPE *)sym(f->handle, "fmi2SerializeFMUstate");
+    f->deserialize = (fmi2DeSerializeFMUstateTYPE *)sym(f->handle, "fmi2DeSerializeFMUstate");
+}
+
+/* The serialized bytes of an instance's current state (malloc'd, *n its size), or NULL. */
+static char *serialized(fmu *f, fmi2Component c, size_t *n)
+{
+    fmi2FMUstate s = NULL;
+    char *bytes = NULL;
+    if (f->get_state(c, &s) == fmi2OK && f->serialized_size(c, s, n) == fmi2OK
+        && (bytes = malloc(*n)) != NULL && f->serialize(c, s, bytes, *n) != fmi2OK) {
+        free(bytes);
+        bytes = NULL;
+    }
+    f->free_state(c, &s);
+    return bytes;
 }
 
 #define CHECK(cond, what) do { if (!(cond)) { fprintf(stderr, "FAILED: %s\n", what); \
@@ -203,6 +225,35 @@ int main(int argc, char **argv)
     CHECK(ctrl.set_integer(c, &model_vr, 1, &four) == fmi2OK, "set linear_model");
     CHECK(ctrl.exit_init(c) == fmi2Error, "linear_model = 4 refused");
     CHECK(ctrl.do_step(c, 0.0, delta, fmi2True) == fmi2Error, "no step uninitialized");
+    CHECK(ctrl.reset(c) == fmi2OK && init(&ctrl, c), "reset and initialize again");
+
+    /* Serialized states: two instances in the same state give the same bytes (no byte
+     * of them left uninitialized: valgrind sees the checksum read every one), and the
+     * bytes, deserialized into the other instance, step it as the first. */
+    fmi2Component c2 = ctrl.instantiate("controller2", fmi2CoSimulation, argv[4],
+                                        "file:/tmp", &CALLBACKS, fmi2False, fmi2False);
+    CHECK(c2 != NULL && init(&ctrl, c2), "a second controller");
+    size_t n1 = 0, n2 = 0;
+    char *bytes1 = serialized(&ctrl, c, &n1), *bytes2 = serialized(&ctrl, c2, &n2);
+    CHECK(bytes1 != NULL && bytes2 != NULL, "serialize both");
+    CHECK(n1 == n2 && memcmp(bytes1, bytes2, n1) == 0, "equal states, equal bytes");
+    double x1[12] = {0.3, 0.0, -0.2, 0.0, 1.0, 0.0, 0.05, 0.0, -0.04, 0.0, 0.2, 0.0};
+    CHECK(ctrl.do_step(c2, 0.0, delta, fmi2True) == fmi2OK, "step the second");
+    fmi2FMUstate back = NULL;
+    CHECK(ctrl.deserialize(c2, bytes1, n1, &back) == fmi2OK
+          && ctrl.set_state(c2, back) == fmi2OK, "deserialize into the second");
+    ctrl.free_state(c2, &back);
+    double u1[4], u2[4];
+    CHECK(ctrl.set_real(c, c_x, 12, x1) == fmi2OK && ctrl.set_real(c2, c_x, 12, x1) == fmi2OK
+          && ctrl.do_step(c, 0.0, delta, fmi2True) == fmi2OK
+          && ctrl.do_step(c2, 0.0, delta, fmi2True) == fmi2OK
+          && ctrl.get_real(c, c_u, 4, u1) == fmi2OK && ctrl.get_real(c2, c_u, 4, u2) == fmi2OK,
+          "both step");
+    CHECK(memcmp(u1, u2, sizeof u1) == 0, "the deserialized state steps as the original");
+    free(bytes1);
+    free(bytes2);
+    ctrl.terminate(c2);
+    ctrl.free_instance(c2);
     CHECK(ctrl.reset(c) == fmi2OK && init(&ctrl, c), "reset and initialize again");
     CHECK(ctrl.do_step(c, 0.0, delta, fmi2True) == fmi2OK, "steps again");
 
