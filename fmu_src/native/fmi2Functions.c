@@ -10,13 +10,25 @@
  *   build_plant / build_controller and VehicleParams (fmi2Error naming the
  *   parameter and the rule) and, with the controller's tuned_weights true,
  *   computes its Q and R (qf_tuned_weights); after it they are fixed (setting one:
- *   fmi2Warning);
+ *   fmi2Error);
+ * - the state machine of FMI 2.0 co-simulation (section 4.2.4): every call is taken
+ *   only in the states the standard allows it in (Instantiated, InitializationMode,
+ *   StepComplete, Terminated), otherwise fmi2Error naming the call and the state; an
+ *   fmi2Error leaves the instance in the state it was in (the standard lets a host
+ *   only reset, free, restore or read it then; the FMU keeps answering the other
+ *   calls by the same rules);
+ * - the FMU keeps its own clock: fmi2ExitInitializationMode sets it to the
+ *   startTime of fmi2SetupExperiment, each step must start where the last one ended
+ *   (currentCommunicationPoint equal to the FMU's time within a millionth of the
+ *   step: a gap, or a step back without fmi2SetFMUstate, is fmi2Error) and may not
+ *   pass a defined stopTime;
  * - fmi2DoStep refuses a non-finite input or step size and a step the plant
  *   cannot take (fmi2Error, naming the variable), leaving the state as it was;
  * - all state is in one instance struct (allocated by fmi2Instantiate, freed by
- *   fmi2FreeInstance); an FMU state is a copy of its qf_state part, and its
- *   serialization those bytes behind a header (same build and platform only) that
- *   carries their checksum: bytes changed on the way back are refused, never read.
+ *   fmi2FreeInstance); an FMU state is a copy of its qf_state part (with the state
+ *   machine's state and the clock), and its serialization those bytes behind a header
+ *   (same build; one layout on every platform) that carries their checksum: bytes
+ *   changed on the way back are refused, never read.
  * Every refused call logs through the host's logger and returns fmi2Error; the
  * instance stays usable for fmi2Terminate, fmi2Reset and fmi2FreeInstance.
  */
@@ -35,6 +47,16 @@
 #endif
 
 #define QF_MSG 1024
+
+/* The states of the FMI 2.0 co-simulation state machine a call can find an instance in
+ * (StepInProgress, StepFailed and StepCanceled never arise: steps are synchronous and
+ * a refused step leaves the instance in StepComplete). */
+enum { QF_INSTANTIATED, QF_INITIALIZATION_MODE, QF_STEP_COMPLETE, QF_TERMINATED, QF_PHASES };
+static const char *const QF_PHASE_NAMES[QF_PHASES] = {
+    "Instantiated", "InitializationMode", "StepComplete", "Terminated"};
+#define IN(phase) (1u << (phase))
+#define QF_READABLE (IN(QF_INITIALIZATION_MODE) | IN(QF_STEP_COMPLETE) | IN(QF_TERMINATED))
+#define QF_SETTABLE (IN(QF_INSTANTIATED) | IN(QF_INITIALIZATION_MODE) | IN(QF_STEP_COMPLETE))
 #define QF_SERIAL_MAGIC 0x554d4651u /* "QFMU" */
 #define QF_SERIAL_VERSION 7u      /* 7: fixed-width counters, one layout on every platform */
 
@@ -43,7 +65,8 @@
 typedef struct {
     unsigned tag;
     double values[QF_N_VARIABLES];
-    int initialized;
+    int phase;                  /* QF_INSTANTIATED .. QF_TERMINATED */
+    double time;                /* the FMU's clock: where the next step starts */
 #ifdef QF_ROLE_PLANT
     qf_plant core;
 #else
@@ -68,6 +91,8 @@ typedef struct {
     char *instance_name;
     char *resource_path;
     unsigned log_mask;          /* bit k: QF_LOG_CATEGORIES[k] is logged */
+    double start_time, stop_time;   /* fmi2SetupExperiment's */
+    int stop_defined;
     qf_state s;
 } qf_instance;
 
@@ -437,12 +462,31 @@ static int reset_state(qf_instance *inst)
     char msg[QF_MSG];
     inst->s.tag = QF_STATE_TAG;
     for (int i = 0; i < QF_N_VARIABLES; ++i) inst->s.values[i] = QF_VARIABLES[i].start;
-    inst->s.initialized = 0;
+    inst->s.phase = QF_INSTANTIATED;
+    inst->s.time = 0.0;
+    inst->start_time = inst->stop_time = 0.0;
+    inst->stop_defined = 0;
     if (build(&inst->s, msg, sizeof msg) != 0) {
         log_msg(inst, fmi2Error, "default parameters rejected: %s", msg);
         return -1;
     }
     publish(&inst->s);
+    return 0;
+}
+
+/* 1 if the instance is in one of the states ``phases`` (IN(..) bits), else 0 with the
+ * fmi2Error logged: the call, the state it found and the states that allow it. */
+static int allowed(const qf_instance *inst, const char *fn, unsigned phases)
+{
+    char list[128] = "";
+    if (phases & IN(inst->s.phase)) return 1;
+    for (int k = 0; k < QF_PHASES; ++k)
+        if (phases & IN(k)) {
+            if (list[0] != '\0') strncat(list, ", ", sizeof list - strlen(list) - 1);
+            strncat(list, QF_PHASE_NAMES[k], sizeof list - strlen(list) - 1);
+        }
+    log_msg(inst, fmi2Error, "%s is not allowed in the state %s (FMI 2.0 co-simulation; "
+            "allowed in %s)", fn, QF_PHASE_NAMES[inst->s.phase], list);
     return 0;
 }
 
@@ -535,34 +579,66 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined,
                                fmi2Real tolerance, fmi2Real startTime,
                                fmi2Boolean stopTimeDefined, fmi2Real stopTime)
 {
-    (void)toleranceDefined; (void)tolerance; (void)startTime; (void)stopTimeDefined;
-    (void)stopTime;
-    return c == NULL ? fmi2Error : fmi2OK;
+    qf_instance *inst = c;
+    (void)toleranceDefined; (void)tolerance;        /* fixed-step: no tolerance to keep */
+    if (inst == NULL) return fmi2Error;
+    if (!allowed(inst, "fmi2SetupExperiment", IN(QF_INSTANTIATED))) return fmi2Error;
+    if (!isfinite(startTime)) {
+        log_msg(inst, fmi2Error, "fmi2SetupExperiment: startTime must be finite, got %.17g",
+                startTime);
+        return fmi2Error;
+    }
+    if (stopTimeDefined && !(isfinite(stopTime) && stopTime >= startTime)) {
+        log_msg(inst, fmi2Error, "fmi2SetupExperiment: stopTime must be finite and >= "
+                "startTime = %.17g, got %.17g", startTime, stopTime);
+        return fmi2Error;
+    }
+    inst->start_time = startTime;
+    inst->stop_defined = stopTimeDefined != fmi2False;
+    inst->stop_time = inst->stop_defined ? stopTime : 0.0;
+    return fmi2OK;
+}
+
+/* A call that only moves the state machine from the states ``from`` to ``to``. */
+static fmi2Status transition(fmi2Component c, const char *fn, unsigned from, int to)
+{
+    qf_instance *inst = c;
+    if (inst == NULL) return fmi2Error;
+    if (!allowed(inst, fn, from)) return fmi2Error;
+    inst->s.phase = to;
+    return fmi2OK;
 }
 
 fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 {
-    if (c == NULL) return fmi2Error;
-    return fmi2OK;
+    return transition(c, "fmi2EnterInitializationMode", IN(QF_INSTANTIATED),
+                      QF_INITIALIZATION_MODE);
 }
 
+/* A refused initialization stays in InitializationMode: the parameters it names can be
+ * set again and fmi2ExitInitializationMode called again (or the instance reset). */
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     qf_instance *inst = c;
     char msg[QF_MSG];
     if (inst == NULL) return fmi2Error;
+    if (!allowed(inst, "fmi2ExitInitializationMode", IN(QF_INITIALIZATION_MODE)))
+        return fmi2Error;
     qf_state *s = &inst->s;
-    s->initialized = 0;
     if (build(s, msg, sizeof msg) != 0) {
         log_msg(inst, fmi2Error, "%s", msg);
         return fmi2Error;
     }
     publish(s);
-    s->initialized = 1;
+    s->phase = QF_STEP_COMPLETE;
+    s->time = inst->start_time;
     return fmi2OK;
 }
 
-fmi2Status fmi2Terminate(fmi2Component c) { return c == NULL ? fmi2Error : fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c)
+{
+    return transition(c, "fmi2Terminate", IN(QF_STEP_COMPLETE), QF_TERMINATED);
+}
 
 fmi2Status fmi2Reset(fmi2Component c)
 {
@@ -603,6 +679,7 @@ static fmi2Status get_values(fmi2Component c, const char *fn, const fmi2ValueRef
 {
     qf_instance *inst = c;
     if (inst == NULL) return fmi2Error;
+    if (!allowed(inst, fn, QF_READABLE)) return fmi2Error;
     if (nvr > 0 && (vr == NULL || (r == NULL && i == NULL && b == NULL))) {
         log_msg(inst, fmi2Error, "%s: null array", fn);
         return fmi2Error;
@@ -622,8 +699,8 @@ static fmi2Status set_values(fmi2Component c, const char *fn, const fmi2ValueRef
                              const fmi2Boolean *b)
 {
     qf_instance *inst = c;
-    fmi2Status status = fmi2OK;
     if (inst == NULL) return fmi2Error;
+    if (!allowed(inst, fn, QF_SETTABLE)) return fmi2Error;
     if (nvr > 0 && (vr == NULL || (r == NULL && i == NULL && b == NULL))) {
         log_msg(inst, fmi2Error, "%s: null array", fn);
         return fmi2Error;
@@ -636,15 +713,14 @@ static fmi2Status set_values(fmi2Component c, const char *fn, const fmi2ValueRef
             log_msg(inst, fmi2Error, "%s: %s is an output and cannot be set", fn, var->name);
             return fmi2Error;
         }
-        if (var->causality == QF_PARAMETER && inst->s.initialized) {
-            log_msg(inst, fmi2Warning, "parameter %s is fixed after initialization; the "
-                    "value %.17g is ignored", var->name, v);
-            status = fmi2Warning;
-            continue;
+        if (var->causality == QF_PARAMETER && inst->s.phase == QF_STEP_COMPLETE) {
+            log_msg(inst, fmi2Error, "%s: parameter %s is fixed after initialization "
+                    "(variability fixed); the value %.17g is refused", fn, var->name, v);
+            return fmi2Error;
         }
         inst->s.values[vr[k]] = v;
     }
-    return status;
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -777,13 +853,13 @@ static void serial_header(qf_serial_header *h)
  * this keeps bytes written to match it from reaching memory out of bounds. */
 static int state_sound(const qf_state *s, char *msg, size_t size)
 {
-    if (s->initialized != 0 && s->initialized != 1) {
-        snprintf(msg, size, "initialized is %d", s->initialized);
+    if (s->phase < QF_INSTANTIATED || s->phase >= QF_PHASES || !isfinite(s->time)) {
+        snprintf(msg, size, "its state machine state is %d, its time %g", s->phase, s->time);
         return -1;
     }
 #ifdef QF_ROLE_CONTROLLER
     const qf_riccati *r = &s->core.riccati;
-    if (!s->initialized) return 0;      /* the core is built by initialization */
+    if (s->phase < QF_STEP_COMPLETE) return 0;  /* the core is built by initialization */
     if (r->n != QF_NX || r->m != QF_NU || r->have < 0 || r->have > QF_RICCATI_KEPT
             || r->max_iter < 1 || r->max_iter > 100) {
         snprintf(msg, size, "its Riccati solver has n = %d, m = %d, have = %d, max_iter = %d",
@@ -908,6 +984,36 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     return fmi2Error;
 }
 
+/* Two times the same for a step of h: within a millionth of the step (a master's step
+ * sizes may be off by that much: the controller takes a step of delta to 1e-9), or to
+ * rounding (a master's t0 + k h and the FMU's sum of its steps differ by a few units in
+ * the last place, more than a millionth of a short step at a large time). */
+static int same_time(double a, double b, double h)
+{
+    return fabs(a - b) <= 1e-6 * h + 1024.0 * 2.220446049250313e-16
+                                     * fmax(1.0, fmax(fabs(a), fabs(b)));
+}
+
+/* 0 if a step of h from t starts at the FMU's time and ends by a defined stopTime; else
+ * -1 with the fmi2Error logged. */
+static int check_clock(const qf_instance *inst, double t, double h)
+{
+    if (!same_time(t, inst->s.time, h)) {
+        log_msg(inst, fmi2Error, "fmi2DoStep: currentCommunicationPoint %.17g is not the "
+                "FMU's time %.17g: a step starts where the last one ended (startTime "
+                "first; fmi2SetFMUstate goes back to the time of the state it sets)", t,
+                inst->s.time);
+        return -1;
+    }
+    if (inst->stop_defined && t + h > inst->stop_time
+            && !same_time(t + h, inst->stop_time, h)) {
+        log_msg(inst, fmi2Error, "fmi2DoStep: the step from %.17g by %.17g ends past the "
+                "stopTime %.17g of fmi2SetupExperiment", t, h, inst->stop_time);
+        return -1;
+    }
+    return 0;
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                       fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
@@ -917,16 +1023,18 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
     (void)noSetFMUStatePriorToCurrentPoint;
     if (inst == NULL) return fmi2Error;
     qf_state *s = &inst->s;
-    if (!s->initialized) {
+    if (s->phase < QF_STEP_COMPLETE) {
         log_msg(inst, fmi2Error, "doStep before a successful initialization: call "
                 "fmi2ExitInitializationMode first (and fix the parameters it reported)");
         return fmi2Error;
     }
+    if (!allowed(inst, "fmi2DoStep", IN(QF_STEP_COMPLETE))) return fmi2Error;
     if (!(isfinite(h) && h >= 0.0)) {
         log_msg(inst, fmi2Error, "communication step size must be finite and >= 0, got %.17g",
                 h);
         return fmi2Error;
     }
+    if (check_clock(inst, t, h) != 0) return fmi2Error;
     for (int k = 0; k < N_REAL_INPUTS; ++k) {
         double v = s->values[REAL_INPUT_VR[k]];
         if (!isfinite(v)) {
@@ -939,6 +1047,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
         log_msg(inst, fmi2Error, "%s; step from t = %.17g refused", msg, t);
         return fmi2Error;
     }
+    s->time = t + h;                    /* the master's time, to keep rounding from drifting */
     publish(s);
 #ifdef QF_ROLE_CONTROLLER
     if (s->core.status == QF_SINGULAR_F_HELD || s->core.status == QF_RICCATI_FAILED_HELD)

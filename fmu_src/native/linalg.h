@@ -34,6 +34,8 @@
 
 #include <stdint.h>
 
+#include "prefix.h"
+
 #define QF_NMAX 16
 #define QF_MMAX 8
 

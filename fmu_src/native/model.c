@@ -791,7 +791,8 @@ static void matmul(int n, const double *a, const double *b, double *c)
 void qf_closed_loop_transition(int n, int m, const double *A, const double *B,
                                const double *K, double h, double *Phi)
 {
-    double Mx[QF_NMAX * QF_NMAX], T[QF_NMAX * QF_NMAX], P[QF_NMAX * QF_NMAX];
+    /* Mx zeroed: gcc cannot see that n > 0 writes every entry qf_norm1 reads */
+    double Mx[QF_NMAX * QF_NMAX] = {0}, T[QF_NMAX * QF_NMAX], P[QF_NMAX * QF_NMAX];
     for (int i = 0; i < n; ++i)
         for (int j = 0; j < n; ++j) {
             double bk = 0.0;

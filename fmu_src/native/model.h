@@ -18,6 +18,7 @@
 #include <stdint.h>
 
 #include "linalg.h"
+#include "prefix.h"
 
 #define QF_NX 12
 #define QF_NU 4

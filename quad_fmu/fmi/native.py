@@ -50,8 +50,8 @@ from .slaves.variables import LOG_CATEGORIES, MODEL_IDENTIFIERS, VARIABLES, Var
 #: The C sources (``fmu_src/native`` in the source tree).
 NATIVE_SOURCES = Path(slaves.__file__).resolve().parent / "native"
 C_SOURCES = ("linalg.c", "model.c", "fmi2Functions.c")
-C_HEADERS = ("linalg.h", "model.h", "fmi2/fmi2Functions.h", "fmi2/fmi2FunctionTypes.h",
-             "fmi2/fmi2TypesPlatform.h")
+C_HEADERS = ("linalg.h", "model.h", "prefix.h", "fmi2/fmi2Functions.h",
+             "fmi2/fmi2FunctionTypes.h", "fmi2/fmi2TypesPlatform.h")
 CFLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-O2", "-ffp-contract=off",
           "-fno-math-errno")
 #: The oldest macOS the darwin64 binaries load on (their LC_VERSION_MIN_MACOSX): High

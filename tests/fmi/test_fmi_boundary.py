@@ -191,8 +191,10 @@ class Driver:
                       culprits=culprits)
 
     def step(self, fmu, t: float, h: float, initialized: bool) -> bool:
-        # The step size is a culprit unless it is a plain one in (0, 1] s.
+        # The step size is a culprit unless it is a plain one in (0, 1] s; the time is
+        # one once it is not finite (a native FMU's clock, past an overflow, refuses it).
         bad_h = () if math.isfinite(h) and 0.0 < h <= 1.0 else ("step size",)
+        bad_h += () if math.isfinite(t) else ("currentCommunicationPoint",)
         ok = self.call(fmu, f"doStep(t = {t!r}, h = {h!r})", fmu.doStep, t, h,
                        culprits=tuple(fmu._culprits) + bad_h,
                        allow_unnamed=None if initialized else "before a successful "
@@ -207,10 +209,16 @@ class Driver:
                 self.stats["ok_steps_with_non_finite_outputs"] += 1
         return ok
 
-    def close(self, fmu) -> None:
-        """terminate and free, which must work whatever happened before."""
+    def close(self, fmu, initialized: bool = True) -> None:
+        """terminate and free, which must work whatever happened before: terminate of an
+        initialized instance must succeed; of one that is not (a refused
+        initialization), the FMI 2.0 state machine refuses it (native; the message
+        names the state) and freeInstance is allowed in every state."""
         try:
-            if not self.call(fmu, "terminate", fmu.terminate, culprits=tuple(fmu._culprits)):
+            if not self.call(fmu, "terminate", fmu.terminate, culprits=tuple(fmu._culprits),
+                             allow_unnamed=None if initialized else "not allowed in the "
+                                                                    "state") \
+                    and initialized:
                 raise BoundaryViolation("terminate failed")
         finally:
             self.watchdog.current = ("freeInstance", time.monotonic())
@@ -221,9 +229,12 @@ class Driver:
     def program(self, parameters: dict, init_inputs: dict, steps: list, start_time: float,
                 reset_after: bool) -> None:
         fmu = self.instantiate()
+        initialized = False
         try:
-            self.call(fmu, f"setupExperiment(startTime = {start_time!r})",
-                      fmu.setupExperiment, None, start_time)
+            # A start time that is not finite is refused by the native FMUs (their clock
+            # then starts at 0); pythonfmu's runtime takes it.
+            set_up = self.call(fmu, f"setupExperiment(startTime = {start_time!r})",
+                               fmu.setupExperiment, None, start_time, culprits=("startTime",))
             self.call(fmu, "enterInitializationMode", fmu.enterInitializationMode)
             for name, value in {**parameters, **init_inputs}.items():
                 self.set(fmu, name, value)
@@ -231,12 +242,12 @@ class Driver:
                                     fmu.exitInitializationMode,
                                     culprits=tuple(fmu._culprits))
             self.read_all(fmu)
-            t = start_time
+            t = start_time if set_up else 0.0
             for inputs, h in steps:
                 for name, value in inputs.items():
                     self.set(fmu, name, value)
-                if self.step(fmu, t, h, initialized) and math.isfinite(t + h):
-                    t += h
+                if self.step(fmu, t, h, initialized):
+                    t += h                  # where the FMU's clock is now
                 self.read_all(fmu)
             if reset_after:
                 # After whatever went wrong: reset, and the defaults work again.
@@ -247,10 +258,11 @@ class Driver:
                 if not self.call(fmu, "exitInitializationMode (defaults)",
                                  fmu.exitInitializationMode):
                     raise BoundaryViolation("the defaults fail after a reset")
+                initialized = True
                 if not self.step(fmu, 0.0, 0.01, True):
                     raise BoundaryViolation("a step with the defaults fails after a reset")
         finally:
-            self.close(fmu)
+            self.close(fmu, initialized)
 
     def sweep(self) -> list[str]:
         """Every input and every parameter alone at each special value; every special step.

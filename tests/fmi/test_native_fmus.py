@@ -99,7 +99,8 @@ def test_native_fmu_declares_the_log_categories_of_the_pythonfmu_fmu(native_fmus
 
 def _logged_kinds(path, logging_on, debug_logging=None):
     """The kinds of message the BL2 controller FMU logs ("debug": its held first step,
-    status OK; "warning": a parameter set after initialization; "error": a NaN input),
+    status OK; "warning": none comes after instantiation, so none is expected; "error":
+    a parameter set after initialization, and a NaN input),
     created with ``logging_on`` and then, if given, fmi2SetDebugLogging(*debug_logging).
     Also returns what fmi2SetDebugLogging raised, if it did."""
     from fmpy import calloc, extract, free, read_model_description
@@ -132,7 +133,8 @@ def _logged_kinds(path, logging_on, debug_logging=None):
         fmu.setInteger([vr["linear_model"]], [2])
         fmu.exitInitializationMode()
         fmu.doStep(0.0, 0.01)                         # BL2 at hover: F singular, held
-        fmu.setReal([vr["m"]], [1.0])                  # ignored, with a warning
+        with pytest.raises(Exception):
+            fmu.setReal([vr["m"]], [1.0])              # fixed: fmi2Error
         fmu.setReal([vr["theta"]], [float("nan")])
         with pytest.raises(Exception):
             fmu.doStep(0.01, 0.01)
@@ -153,15 +155,15 @@ def _logged_kinds(path, logging_on, debug_logging=None):
 
 
 @pytest.mark.parametrize("logging_on,debug_logging,expected", [
-    (False, None, {"warning", "error"}),
-    (True, None, {"debug", "warning", "error"}),
-    (False, (True, []), {"debug", "warning", "error"}),
+    (False, None, {"error"}),
+    (True, None, {"debug", "error"}),
+    (False, (True, []), {"debug", "error"}),
     (True, (False, []), {"error"}),
     (True, (True, ["logStatusError"]), {"error"}),
-    (True, (True, ["logStatusWarning"]), {"warning", "error"}),
-    (False, (True, ["logAll"]), {"debug", "warning", "error"}),
-    (True, (False, ["logAll"]), {"warning", "error"}),
-    (True, (False, ["logStatusWarning"]), {"debug", "warning", "error"}),  # logAll: all
+    (True, (True, ["logStatusWarning"]), {"error"}),                 # not debug
+    (False, (True, ["logAll"]), {"debug", "error"}),
+    (True, (False, ["logAll"]), {"error"}),
+    (True, (False, ["logStatusWarning"]), {"debug", "error"}),        # logAll stays on
     (True, (False, ["logStatusWarning", "logAll"]), {"error"}),
 ])
 def test_native_log_categories_filter_the_messages(native_fmus, logging_on, debug_logging,
@@ -180,7 +182,7 @@ def test_native_unknown_log_category_is_refused_and_changes_nothing(native_fmus)
     assert any("log category 1 (logEverything) is not one of logStatusWarning, "
                "logStatusDiscard, logStatusError, logStatusFatal, logAll" in m
                for m in refused[1]), refused[1]
-    assert kinds == {"debug", "warning", "error"}                  # logAll still on
+    assert kinds == {"debug", "error"}                             # logAll still on
 
 
 NAMED = list(SCENARIOS)
@@ -928,3 +930,111 @@ def test_a_serialized_state_has_one_layout_on_every_platform(role, tmp_path):
                                 *sizes, str(probe), "-o", str(tmp_path / f"{target}.o")],
                                capture_output=True, text=True)
         assert check.returncode == 0, f"{target}:\n{check.stderr}"
+
+
+_TWO_SOURCE_FMUS = r"""
+/* Both FMUs' sources linked into this one program, each with its FMI2_FUNCTION_PREFIX:
+ * the paper's Fig. 3 loop (Jacobi, 2000 steps of 0.01 s), the final state printed. */
+#include <stdio.h>
+#include <stdlib.h>
+#include "fmi2Functions.h"
+
+#define DECLARE(P) \
+    fmi2Component P##fmi2Instantiate(fmi2String, fmi2Type, fmi2String, fmi2String, \
+                                     const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean); \
+    fmi2Status P##fmi2SetupExperiment(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, \
+                                      fmi2Boolean, fmi2Real); \
+    fmi2Status P##fmi2EnterInitializationMode(fmi2Component); \
+    fmi2Status P##fmi2ExitInitializationMode(fmi2Component); \
+    fmi2Status P##fmi2GetReal(fmi2Component, const fmi2ValueReference[], size_t, fmi2Real[]); \
+    fmi2Status P##fmi2SetReal(fmi2Component, const fmi2ValueReference[], size_t, \
+                              const fmi2Real[]); \
+    fmi2Status P##fmi2DoStep(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean); \
+    void P##fmi2FreeInstance(fmi2Component);
+DECLARE(QuadrotorPlant_)
+DECLARE(RHCController_)
+
+static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c,
+                   fmi2String m, ...)
+{ (void)e; (void)c; fprintf(stderr, "[%s %d] %s\n", n, (int)s, m); }
+
+int main(int argc, char **argv)
+{
+    const fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
+    fmi2Component p, c;
+    (void)argc;
+    p = QuadrotorPlant_fmi2Instantiate("plant", fmi2CoSimulation, argv[1], NULL, &cb, 0, 0);
+    c = RHCController_fmi2Instantiate("controller", fmi2CoSimulation, argv[2], NULL, &cb, 0, 0);
+    if (!p || !c) return 2;
+    QuadrotorPlant_fmi2SetupExperiment(p, 0, 0.0, 0.0, 0, 0.0);
+    RHCController_fmi2SetupExperiment(c, 0, 0.0, 0.0, 0, 0.0);
+    QuadrotorPlant_fmi2EnterInitializationMode(p);
+    RHCController_fmi2EnterInitializationMode(c);
+    if (QuadrotorPlant_fmi2ExitInitializationMode(p) || RHCController_fmi2ExitInitializationMode(c))
+        return 3;
+    fmi2ValueReference p_u[4] = {0, 1, 2, 3}, p_x[12], c_x[16], c_u[4] = {16, 17, 18, 19};
+    for (int i = 0; i < 12; ++i) p_x[i] = 7 + i;
+    for (int i = 0; i < 16; ++i) c_x[i] = i;
+    double x[16], u[4];
+    for (int k = 0; k < 2000; ++k) {
+        double t = k * 0.01;
+        QuadrotorPlant_fmi2GetReal(p, p_x, 12, x);
+        RHCController_fmi2GetReal(c, c_u, 4, u);
+        x[12] = t >= 1.0; x[13] = t >= 2.0; x[14] = t >= 3.0; x[15] = t >= 4.0 ? 0.8 : 0.0;
+        if (QuadrotorPlant_fmi2SetReal(p, p_u, 4, u) || RHCController_fmi2SetReal(c, c_x, 16, x)
+            || RHCController_fmi2DoStep(c, t, 0.01, 1) || QuadrotorPlant_fmi2DoStep(p, t, 0.01, 1))
+            return 4;
+    }
+    QuadrotorPlant_fmi2GetReal(p, p_x, 12, x);
+    for (int i = 0; i < 12; ++i) printf("%.17g\n", x[i]);
+    QuadrotorPlant_fmi2FreeInstance(p);
+    RHCController_fmi2FreeInstance(c);
+    return 0;
+}
+"""
+
+
+def test_both_source_fmus_link_into_one_program_with_their_prefixes(native_fmus, tmp_path):
+    """A tool importing source FMUs may compile several into one program, each with
+    FMI2_FUNCTION_PREFIX set to its model identifier (FMI 2.0, section 2.1.1). Both
+    FMUs' sources/ folders, compiled so (each with its own config.h) and linked with a
+    host that calls QuadrotorPlant_fmi2DoStep and RHCController_fmi2DoStep, make one
+    program without a clash of names, and it flies the paper's Fig. 3 loop to the
+    final state of the shipped binaries flown by the master (same compiler flags:
+    the same to the bit). The sources compile with ``-std=c99 -pedantic -Wall -Wextra``
+    without a warning, with clang and with gcc."""
+    from quad_fmu.fmi.native import CFLAGS
+
+    objects, guids = [], []
+    for role in ("plant", "controller"):
+        folder = tmp_path / role
+        with zipfile.ZipFile(native_fmus[role]) as zf:
+            zf.extractall(folder)
+            guids.append(ET.fromstring(zf.read("modelDescription.xml")).get("guid"))
+        for source in ("linalg.c", "model.c", "fmi2Functions.c"):
+            obj = tmp_path / f"{role}_{source}.o"
+            flags = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2",
+                     "-ffp-contract=off", "-fno-math-errno", "-c", "-fno-common",
+                     f"-DFMI2_FUNCTION_PREFIX={MODEL_IDENTIFIERS[role]}_",
+                     f"-I{folder / 'sources'}", str(folder / "sources" / source)]
+            # clang (zig's) makes the objects linked; gcc, where installed, must take the
+            # sources without a warning too.
+            for cc, out in [(compiler(), obj)] + ([(["gcc"], tmp_path / "gcc.o")]
+                                                  if shutil.which("gcc") else []):
+                proc = subprocess.run([*cc, *flags, "-o", str(out)], capture_output=True,
+                                      text=True)
+                assert proc.returncode == 0, f"{cc[-1]} {source}:\n{proc.stderr}"
+            objects.append(str(obj))
+    main = tmp_path / "main.c"
+    main.write_text(_TWO_SOURCE_FMUS)
+    exe = tmp_path / "both"
+    link = subprocess.run([*compiler(), *CFLAGS, f"-I{NATIVE_SOURCES / 'fmi2'}", str(main),
+                           *objects, "-o", str(exe), "-lm"], capture_output=True, text=True)
+    assert link.returncode == 0, link.stderr
+    run = subprocess.run([str(exe), *guids], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    final = np.array([float(v) for v in run.stdout.split()])
+    with CoSimulation(native_fmus["plant"], native_fmus["controller"]) as cs:
+        res = cs.run("vcca2015-fig3", algorithm="jacobi", record_every=100, progress=False)
+    want = np.array([res.result[n][-1] for n in STATE_NAMES])
+    assert np.array_equal(final, want), np.abs(final - want).max()

@@ -17,13 +17,14 @@ these rules, checked call by call:
 
 - every status is one of fmi2OK .. fmi2Fatal, and a refusal (fmi2Error) logs a message;
 - fmi2DoStep refuses (fmi2Error) on an instance that is not initialized (after
-  fmi2Instantiate, fmi2Reset or a failed fmi2ExitInitializationMode; fmi2SetFMUstate
-  brings the initialization of the state it sets) and for a step size that is not
-  finite or is negative;
+  fmi2Instantiate, fmi2Reset or a refused fmi2ExitInitializationMode in initialization
+  mode; fmi2SetFMUstate brings the initialization of the state it sets) and for a step
+  size that is not finite or is negative;
 - a state of the other FMU is refused (fmi2Error) by fmi2SetFMUstate, fmi2FreeFMUstate,
   fmi2SerializeFMUstate and by fmi2GetFMUstate asked to overwrite it;
 - bytes changed after fmi2SerializeFMUstate wrote them, or cut short, are refused;
-- after any program every instance terminates and is freed, and every state is freed.
+- after any program every instance is freed (fmi2Terminate asked first, refused where
+  the instance is not in the state StepComplete), and every state is freed.
 
 The pythonfmu FMUs (``pythonfmu``) get the calls a host may make of pythonfmu 0.7.0's
 runtime, and these rules: no crash, no hang, every status an fmi2Status; no step of an
@@ -213,24 +214,39 @@ class Program:
         r = rng.random()
         V, D, N = ctypes.c_void_p, ctypes.c_double, ctypes.c_size_t
         if r < 0.04:
-            self.call(fmu, "fmi2SetupExperiment", c, rng.choice((0, 1)), D(1e-6),
-                      D(rng.choice((0.0, -1.0, math.nan, 1e300))), rng.choice((0, 1)),
-                      D(rng.choice((20.0, -1.0, math.nan))))
+            start = rng.choice((0.0, -1.0, math.nan, 1e300))
+            status = self.call(fmu, "fmi2SetupExperiment", c, rng.choice((0, 1)), D(1e-6),
+                               D(start), rng.choice((0, 1)),
+                               D(rng.choice((20.0, -1.0, math.nan))))
+            if status <= WARNING:
+                inst["start"] = start
         elif r < 0.09:
             self.call(fmu, "fmi2EnterInitializationMode", c)
         elif r < 0.17:
             status = self.call(fmu, "fmi2ExitInitializationMode", c)
-            inst["initialized"] = status <= WARNING
+            if status <= WARNING:
+                inst["initialized"] = True
+                inst["time"] = inst.get("start", 0.0)
+            elif not fmu.native:
+                # pythonfmu: a failed initialization leaves the instance uninitialized;
+                # native: a refused call leaves it in its state (FMI 2.0 state machine:
+                # not in InitializationMode, or its parameters refused there)
+                inst["initialized"] = False
         elif r < 0.19:
             self.call(fmu, "fmi2Terminate", c)
         elif r < 0.23:
             status = self.call(fmu, "fmi2Reset", c)
             if status <= WARNING:
                 inst["initialized"] = False
+                inst["start"] = 0.0
         elif r < 0.40:
             h = rng.choice(STEP_SIZES)
-            status = self.call(fmu, "fmi2DoStep", c, D(rng.choice((0.0, 1.0, -5.0, math.nan))),
-                               D(h), rng.choice((0, 1)))
+            # Mostly the FMU's own time (a step the clock allows), else any time.
+            t = inst.get("time", 0.0) if rng.random() < 0.7 else \
+                rng.choice((0.0, 1.0, -5.0, math.nan))
+            status = self.call(fmu, "fmi2DoStep", c, D(t), D(h), rng.choice((0, 1)))
+            if status <= WARNING:
+                inst["time"] = t + h
             if status <= WARNING and not inst["initialized"]:
                 self.violate(fmu, "fmi2DoStep", "stepped an instance that is not initialized")
             if status <= WARNING and not (math.isfinite(h) and h >= 0.0):
@@ -261,7 +277,7 @@ class Program:
                     self.violate(fmu, "fmi2GetFMUstate", "overwrote the other FMU's state")
             elif status <= WARNING:
                 got = {"ptr": state.value, "initialized": inst["initialized"],
-                       "damaged": False}
+                       "damaged": False, "time": inst.get("time", 0.0)}
                 if before is None:
                     fmu.states.append(got)
                 else:                       # the same state, possibly moved
@@ -278,6 +294,7 @@ class Program:
                              f"{state['damaged']} bytes")
             if own and status <= WARNING:
                 inst["initialized"] = state["initialized"]
+                inst["time"] = state.get("time", 0.0)
         elif r < 0.74:
             own, state = self.pick_state(fmu, other, 0.8)
             if state is None:
@@ -392,9 +409,10 @@ class Program:
         inst["initialized"] = status <= WARNING
 
     def free_instance(self, fmu: Fmu, inst: dict) -> None:
-        status = self.call(fmu, "fmi2Terminate", inst["c"])
-        if status > WARNING:
-            self.violate(fmu, "fmi2Terminate", f"returned {status} before freeing")
+        # fmi2Terminate is allowed only in the state StepComplete (FMI 2.0 4.2.4): the
+        # random calls may have left the instance in any state, so its status is
+        # only checked to be one (in call); fmi2FreeInstance is allowed in all.
+        self.call(fmu, "fmi2Terminate", inst["c"])
         fmu.lib.fmi2FreeInstance(inst["c"])
         fmu.instances.remove(inst)
 
