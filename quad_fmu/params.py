@@ -102,8 +102,15 @@ class VehicleParams:
 
     @property
     def max_rotor_speed(self) -> float:
-        """The rotor-speed limit [rad/s]: w_max, or W_MAX_HOVER_RATIO x hover if None."""
-        return W_MAX_HOVER_RATIO * self.hover_speed if self.w_max is None else self.w_max
+        """The rotor-speed limit [rad/s]: w_max, or W_MAX_HOVER_RATIO x hover if None
+        (ParameterError naming g where there is no hover, g <= 0, to take it from)."""
+        if self.w_max is not None:
+            return self.w_max
+        if self.g <= 0.0:
+            raise ParameterError(f"g must be positive for the default rotor-speed limit "
+                                 f"w_max = {W_MAX_HOVER_RATIO:g} x the hover speed "
+                                 f"sqrt(m g / (4 b)), got g = {self.g!r}; give w_max")
+        return W_MAX_HOVER_RATIO * self.hover_speed
 
     def replace(self, **changes: float) -> "VehicleParams":
         """A copy with some values changed (validated again)."""

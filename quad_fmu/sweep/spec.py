@@ -408,6 +408,9 @@ def _range_values(where: str, d: dict) -> tuple[float, ...]:
     _count(where, "count", count)
     if count > 1 and a == b:
         raise SweepSpecError(f"{where}: empty range (start == stop with count {count})")
+    if a > b:
+        raise SweepSpecError(f"{where}: start {a:g} > stop {b:g} (a range runs from start "
+                             f"up to stop: swap them)")
     spacing = d.get("spacing", "linear")
     if spacing == "linear":
         values = np.linspace(a, b, count)
@@ -533,6 +536,9 @@ def _base(sw: dict, sc_name: str, overrides: dict) -> tuple[Scenario, str | None
         base = SCENARIOS[sc_name].with_overrides(**overrides)
     except QuadFmuError as exc:
         raise SweepSpecError(f"[sweep]: {exc}") from None
+    if base.delta > base.stop:
+        raise SweepSpecError(f"[sweep]: delta = {base.delta:g} s is longer than stop = "
+                             f"{base.stop:g} s: not one period to run")
     vehicle_name = sw.get("vehicle")
     if vehicle_name is not None:
         if not isinstance(vehicle_name, str) or vehicle_name not in VEHICLES:

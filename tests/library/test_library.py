@@ -60,6 +60,17 @@ def test_non_finite_parameter_is_refused_by_name(name, value):
         P.replace(**{name: value})
 
 
+def test_no_gravity_needs_a_rotor_limit_of_its_own():
+    """g <= 0 is a vehicle with no hover: a zero-gravity plant flies with its w_max given,
+    and the default limit (2 x the hover speed, then 0) is refused naming g."""
+    for g in (0.0, -9.81):
+        with pytest.raises(ParameterError, match=r"^g must be positive for the default "
+                                                 r"rotor-speed limit w_max = 2 x the hover"):
+            Plant(P.replace(g=g))
+    plant = Plant(P.replace(g=0.0, w_max=400.0))
+    assert plant.actuator.w_max.tolist() == [400.0] * 4
+
+
 def test_w_max_must_exceed_hover_speed():
     with pytest.raises(ParameterError, match="w_max must exceed the hover rotor speed 202.853"):
         P.replace(w_max=150.0)

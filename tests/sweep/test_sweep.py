@@ -66,6 +66,9 @@ def test_a_spec_is_parsed_into_grid_and_random_dimensions_with_stable_run_ids():
     ({"plant.m": {"values": []}}, {}, "empty values"),
     ({"q": {"start": 1.0, "stop": 2.0, "count": 0}}, {}, "empty range"),
     ({"q": {"start": 1.0, "stop": 1.0, "count": 3}}, {}, "empty range"),
+    ({"q": {"start": 2.0, "stop": 1.0, "count": 3}}, {}, "'q': start 2 > stop 1"),
+    ({"q": {"values": [1.0]}}, {"delta": 30.0, "stop": 5.0},
+     "delta = 30 s is longer than stop = 5 s"),
     ({"q": {"distribution": "cauchy", "low": 0, "high": 1}}, {"samples": 2}, "cauchy"),
     ({"q": {"distribution": "normal", "mean": 1.0, "std": -1.0}}, {"samples": 2}, "std > 0"),
     ({"q": {"distribution": "uniform", "low": 1.0}}, {"samples": 2}, "high"),
@@ -162,6 +165,18 @@ def test_a_vehicle_dimension_flies_each_preset_as_on_vehicle(tmp_path):
     assert sc.preset == "crazyflie2" and sc.rotor_limits and sc.tau_motor == 0.072
     with pytest.raises(SweepSpecError, match="unknown vehicle 'bebop'"):
         _spec({"q": {"values": [1.0]}}, vehicle="bebop")
+
+
+def test_a_weightless_plant_row_names_g(tmp_path):
+    """plant.g = 0 in a sweep: that row is an error naming g (the default rotor limit is
+    a multiple of the hover speed, which g = 0 does not have); the other row runs."""
+    spec = parse_spec({"sweep": {"scenario": "hover", "stop": 0.1, "in_process": True,
+                                 "metrics": ["rmse"]},
+                       "parameters": {"plant.g": {"values": [0.0, 9.81]}}})
+    outcome = run_sweep(spec, tmp_path / "out", workers=0)
+    rows = {r["plant.g"]: r for r in read_results(tmp_path / "out").to_pylist()}
+    assert outcome.errors == 1 and rows[9.81]["status"] == "ok"
+    assert rows[0.0]["status"] == "error" and "g must be positive" in rows[0.0]["error"]
 
 
 def test_a_refused_spec_starts_no_run(tmp_path, capsys):
