@@ -1005,6 +1005,11 @@ static int check_clock(const qf_instance *inst, double t, double h)
                 inst->s.time);
         return -1;
     }
+    if (!isfinite(t + h)) {             /* the clock stays finite: a state keeps it */
+        log_msg(inst, fmi2Error, "fmi2DoStep: the step from %.17g by the step size %.17g "
+                "ends at a time that is not finite", t, h);
+        return -1;
+    }
     if (inst->stop_defined && t + h > inst->stop_time
             && !same_time(t + h, inst->stop_time, h)) {
         log_msg(inst, fmi2Error, "fmi2DoStep: the step from %.17g by %.17g ends past the "

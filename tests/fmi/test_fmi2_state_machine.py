@@ -155,6 +155,9 @@ def test_the_first_step_starts_at_start_time_and_none_passes_stop_time(fmu):
     assert [b.step(k * 0.01) for k in range(5)] == [OK] * 5        # ends at 0.05 exactly
     assert b.step(0.05) == ERROR
     assert "past the stopTime 0.05" in b.last_error()
+    big = make()                                   # the clock stays finite
+    big.initialize(start=1.7e308)
+    assert big.step(1.7e308, 1e308) == ERROR and "not finite" in big.last_error()
     c = make()
     assert c.setup(start=1.0, stop=0.5) == ERROR                   # stop before start
     assert c.setup(start=float("nan")) == ERROR
