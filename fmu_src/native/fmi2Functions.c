@@ -30,7 +30,8 @@
  *   (same build; one layout on every platform) that carries their checksum: bytes
  *   changed on the way back are refused, never read.
  * Every refused call logs through the host's logger and returns fmi2Error; the
- * instance stays usable for fmi2Terminate, fmi2Reset and fmi2FreeInstance.
+ * instance stays in its state (fmi2Reset and fmi2FreeInstance work in every state,
+ * fmi2Terminate in StepComplete).
  */
 #include <math.h>
 #include <stdarg.h>
