@@ -172,6 +172,35 @@ def _native_rows(speed: dict) -> list[list[str]]:
                      "report", "—"])
     elif nat:
         rows.append(["6", "native FMUs", "not done", nat.get("error", ""), "", "—"])
+    return rows + _master_rows(speed)
+
+
+def _master_rows(speed: dict) -> list[list[str]]:
+    """Rows of part 7: the master's own cost, its native loop beside the C host."""
+    m = speed.get("master")
+    if not m:
+        return []
+    if "error" in m:
+        return [["7", "the master beside the C host", "not done", m["error"], "", "—"]]
+    us, ratio, targets = m["us"], m["over_host"], m["targets"]
+    rows = []
+    med, spr = _spread(us["C host"], " us")
+    rows.append(["7", f"the native FMUs' {m['scenario']} loop ({m['steps']} periods) in the "
+                 "plain C host (bench/host.c, the same FMI calls a period): a period",
+                 med, spr, "report", "—"])
+    for name, label, target in (
+            ("lean", "through the master (a row every 100 periods) / the C host, same repeat",
+             "master_over_host"),
+            ("generic", "the generic loop over the FMUs as units (the lean path's "
+                        "reference, a row every 100 periods) / the C host", None),
+            ("lean, a row every period", "through the master, a row every period / the "
+                                         "C host", None),
+            ("lean, a CSV row every period", "through the master, a row every period and "
+                                             "the CSV / the C host", "master_csv_over_host")):
+        med, spr = _spread(ratio[name], "x", target=targets.get(target))
+        rows.append(["7", label + f" ({_spread(us[name], ' us')[0]} a period)", med, spr,
+                     "report" if target is None else f"<= {targets[target]:g}x",
+                     "—" if target is None else _met(m["met"][target])])
     return rows
 
 

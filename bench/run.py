@@ -133,6 +133,16 @@ def _fmu_speed(sp: dict, plant: Path, ctrl: Path, native_fmus, size: dict, out_d
             f"python {rt['python']['median']:.0f}x")
     except Exception as exc:          # report, never fake a number
         sp["native"] = {"error": f"{type(exc).__name__}: {exc}"}
+    log("speed 7: the master's own cost, the native loop beside the C host")
+    try:
+        if native_fmus is None:
+            from quad_fmu.fmi.build import ensure
+            native_fmus = ensure(out_dir / "fmus", "native", log)
+        sp["master"] = speed.master_floor(tuple(native_fmus), size["fmu_repeats"],
+                                          out_dir=out_dir)
+        log(f"  master / C host {sp['master']['over_host']['lean']['median']:.2f}")
+    except Exception as exc:          # report, never fake a number
+        sp["master"] = {"error": f"{type(exc).__name__}: {exc}"}
     log(f"speed 5: memory over {size['memory_runs']} runs (subprocess)")
     try:
         sp["memory"] = memory.memory_bench(plant, ctrl, size["memory_runs"])

@@ -47,6 +47,8 @@ TARGETS = {
     "python_real_time_factor": 55.0,     # pythonfmu FMUs through the same master, at least
     "tuned_step_us": 200.0,              # Python controller step, every addition on, at most
     "tuned_over_paper_step": 1.5,        # tuned step / the paper's step, same run, at most
+    "master_over_host": 1.3,             # native loop through the master / C host, at most
+    "master_csv_over_host": 2.0,         # the same with a CSV row every period, at most
 }
 
 POSITIONS = ("x", "y", "z")
@@ -531,6 +533,54 @@ def fmu_kinds_speed(native: tuple, python: tuple, repeats: int = 5,
         "python_real_time_factor":
             out["real_time_factor"]["python"]["median"] >= TARGETS["python_real_time_factor"],
     }
+    return out
+
+
+def master_floor(native: tuple, repeats: int = 3, out_dir=None) -> dict:
+    """The master's own cost: the native FMUs' Fig. 3 loop (the paper's parameters,
+    Jacobi, 2000 periods) flown by the plain C host (:mod:`bench.host`, the same seven
+    FMI calls a period) and by the FMPy master, interleaved in one run: the lean path
+    with a row every 100 periods, the generic loop over the FMUs as units (the lean
+    path's reference) likewise, the lean path with a row every period, and with a CSV
+    row every period. Microseconds a period, and each master's ratio to the host of
+    the same repeat (medians)."""
+    import tempfile
+    from pathlib import Path
+
+    from quad_fmu.fmi.master import CoSimulation
+
+    from .host import HOST_DELTA, HOST_STEPS, compile_host, host_arguments, host_period_us
+
+    plant, ctrl = native
+    sc = dataclasses.replace(_scenario("vcca2015-fig3"), stop=HOST_STEPS * HOST_DELTA)
+    with tempfile.TemporaryDirectory(prefix="quadfmu_host_", dir=out_dir) as tmp:
+        tmp = Path(tmp)
+        command = [str(compile_host(tmp)),
+                   *host_arguments({"plant": plant, "controller": ctrl}, tmp)]
+        runs = {"lean": {"record_every": 100}, "generic": {"record_every": 100, "lean": False},
+                "lean, a row every period": {"record_every": 1},
+                "lean, a CSV row every period": {"record_every": 1,
+                                                 "csv_path": tmp / "rows.csv"}}
+        us = {name: [] for name in ("C host", *runs)}
+        with CoSimulation(plant, ctrl) as cs:
+            for rep in range(repeats):
+                gc.collect()
+                order = ["C host", *runs]
+                for name in (order if rep % 2 == 0 else order[::-1]):
+                    if name == "C host":
+                        us[name].append(host_period_us(command))
+                    else:
+                        run = cs.run(sc, **runs[name])
+                        us[name].append(run.wall_time / run.steps * 1e6)
+    host = us["C host"]
+    ratios = {name: spread([a / b for a, b in zip(us[name], host)]) for name in runs}
+    out = {"scenario": sc.name, "steps": HOST_STEPS, "repeats": repeats,
+           "us": {name: spread(v) for name, v in us.items()}, "over_host": ratios,
+           "targets": {k: TARGETS[k] for k in ("master_over_host", "master_csv_over_host")}}
+    out["met"] = {
+        "master_over_host": ratios["lean"]["median"] <= TARGETS["master_over_host"],
+        "master_csv_over_host":
+            ratios["lean, a CSV row every period"]["median"] <= TARGETS["master_csv_over_host"]}
     return out
 
 

@@ -304,6 +304,21 @@ def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
     ``interrupted()`` is asked between steps (raises KeyboardInterrupt if true).
     """
     check_algorithm(algorithm)
+    floats, force = loop_signals(reference, force, t0)
+    loop = _Loop(plant, controller, floats, force, measure, abort_distance)
+    # The controller first: under Jacobi it steps from x(t_k) before the plant moves.
+    return run_units(
+        (loop.controller_unit, loop.plant_unit), signals=loop.signals,
+        record=lambda t, s, out: record((t, *out[1], *s[0], *s[1], *out[0])), t0=t0,
+        delta=delta, n=n, algorithm=algorithm, order=(0, 1), after=(True, False),
+        record_every=record_every, stop=loop.lost, interrupted=interrupted)
+
+
+def loop_signals(reference: Callable[[float], Sequence[float]],
+                 force: Callable[[float], Sequence[float]] | None, t0: float):
+    """(floats, force) of a closed loop: ``floats(t)`` the reference at t as four
+    Python floats, ``force(t)`` the force as three (None for no force or the zero
+    force); InputError unless both give that many numbers at t0."""
     if force is _zero_force:
         force = None                        # the same zeros, without a call a period
     # A Reference gives its values as floats directly; any other callable is converted.
@@ -312,15 +327,13 @@ def run_closed_loop(plant: PlantUnit, controller: ControllerUnit, *,
         def floats(t: float) -> list:
             return _floats(reference(t))
     check_signal(f"reference({t0!r})", reference(t0), OUTPUT_NAMES)
-    if force is not None:
-        check_signal(f"force({t0!r})", force(t0), FORCE_NAMES)
-    loop = _Loop(plant, controller, floats, force, measure, abort_distance)
-    # The controller first: under Jacobi it steps from x(t_k) before the plant moves.
-    return run_units(
-        (loop.controller_unit, loop.plant_unit), signals=loop.signals,
-        record=lambda t, s, out: record((t, *out[1], *s[0], *s[1], *out[0])), t0=t0,
-        delta=delta, n=n, algorithm=algorithm, order=(0, 1), after=(True, False),
-        record_every=record_every, stop=loop.lost, interrupted=interrupted)
+    if force is None:
+        return floats, None
+    check_signal(f"force({t0!r})", force(t0), FORCE_NAMES)
+
+    def force_floats(t: float) -> list:
+        return _floats(force(t))
+    return floats, force_floats
 
 
 class _Bound:
@@ -346,7 +359,7 @@ class _Loop:
 
         def signals(t: float):
             values.r = r = floats(t)
-            values.f = f = no_force if force is None else _floats(force(t))
+            values.f = f = no_force if force is None else force(t)
             return r, f
 
         def read_plant(record: bool):

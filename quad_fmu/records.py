@@ -107,7 +107,8 @@ class Recorder:
         self._rows[self.n] = row
         self.n += 1
         if self._file is not None:
-            self._writer.writerow([repr(v) if isinstance(v, float) else v for v in row])
+            # csv writes a float as its shortest repr, a NumPy scalar as its value
+            self._writer.writerow(row)
             if self.n % self._flush_every == 0:
                 self._file.flush()
 

@@ -34,13 +34,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..closed_loop import ALGORITHMS, check_run, run_closed_loop
+from ..closed_loop import ALGORITHMS, check_run, loop_signals, run_closed_loop
 from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_DERIVATIVE_NAMES, REFERENCE_NAMES,
                      STATE_NAMES)
 from ..records import Recorder, RunResult, result_columns, result_dtype
 from ..scenarios import Scenario, scenario as named_scenario
 from .errors import CosimError, CosimInterrupted
 from .instance import FmuInstance
+from .lean import lean_closed_loop, period_library
 from .slaves.variables import (CONTROLLER_VARIABLES, PLANT_VARIABLES, controller_parameters,
                                names, plant_parameters)
 
@@ -268,7 +269,7 @@ class CoSimulation:
             record_every: int = 1, csv_path=None, progress: bool | None = None,
             plant_parameters_extra: dict | None = None,
             controller_parameters_extra: dict | None = None,
-            abort_distance: float = 1e3, t0: float = 0.0) -> RunResult:
+            abort_distance: float = 1e3, t0: float = 0.0, lean: bool = True) -> RunResult:
         """Initialize both FMUs for the scenario and co-simulate it.
 
         Parameters
@@ -287,6 +288,13 @@ class CoSimulation:
         abort_distance : float
             Stop (keeping the record) once the vehicle is this far [m] from the
             reference or its state is not finite, as the in-process simulator does.
+        t0 : float
+            Start time [s].
+        lean : bool
+            The per-period path with a period's FMI calls made in C
+            (:func:`quad_fmu.fmi.lean.lean_closed_loop`, where its library compiles);
+            False runs :func:`quad_fmu.closed_loop.run_closed_loop` over the two FMUs
+            as units, the reference it equals to the bit.
 
         Raises
         ------
@@ -311,14 +319,8 @@ class CoSimulation:
         ctrl_c = _CtrlC(bar)
         try:
             with ctrl_c:
-                steps = run_closed_loop(
-                    _PlantUnit(self.plant, with_force),
-                    _ControllerUnit(self.controller, derivatives), reference=sc.ref,
-                    force=sc.force if with_force else None,
-                    measure=None if sc.sensor is None else sc.sensor.make(),
-                    record=recorder.add, t0=t0, delta=sc.delta, n=n, algorithm=algorithm,
-                    record_every=record_every, abort_distance=abort_distance,
-                    interrupted=ctrl_c)
+                steps = self._fly(sc, with_force, derivatives, recorder.add, t0, n,
+                                  algorithm, record_every, abort_distance, ctrl_c, lean)
         except KeyboardInterrupt:
             result = recorder.close()
             k = ctrl_c.steps - 1            # the step that was about to start
@@ -337,6 +339,27 @@ class CoSimulation:
         return RunResult(recorder.close(), algorithm, steps, wall, sc.delta, sc,
                          None if csv_path is None else Path(csv_path),
                          stopped_early=steps < n, load_time=self.load_time)
+
+    def _fly(self, sc: Scenario, with_force: bool, derivatives, record, t0: float, n: int,
+             algorithm: str, record_every: int, abort_distance: float, interrupted,
+             lean: bool) -> int:
+        """The closed loop of the two initialized FMUs (:meth:`run`): the per-period
+        path where its library compiles and ``lean``, else the generic loop."""
+        measure = None if sc.sensor is None else sc.sensor.make()
+        force = sc.force if with_force else None
+        lib = period_library() if lean else None
+        if lib is None:
+            return run_closed_loop(
+                _PlantUnit(self.plant, with_force), _ControllerUnit(self.controller, derivatives),
+                reference=sc.ref, force=force, measure=measure, record=record, t0=t0,
+                delta=sc.delta, n=n, algorithm=algorithm, record_every=record_every,
+                abort_distance=abort_distance, interrupted=interrupted)
+        floats, force = loop_signals(sc.ref, force, t0)
+        return lean_closed_loop(
+            lib, self.plant, self.controller, with_force=with_force, floats=floats,
+            force=force, derivatives=derivatives, measure=measure, record=record, t0=t0,
+            delta=sc.delta, n=n, algorithm=algorithm, record_every=record_every,
+            abort_distance=abort_distance, interrupted=interrupted)
 
     def _connections(self, sc: Scenario, t0: float, n: int):
         """(with_force, derivatives): whether the plant takes the force inputs, and the

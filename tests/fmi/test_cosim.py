@@ -13,13 +13,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from bad_signals import steps_with_nan_x_ref
 from quad_fmu.cli import main
 from quad_fmu.fmi.errors import CosimError
 from quad_fmu.fmi.master import CoSimulation, cosimulate
 from quad_fmu.metrics import tracking_metrics
 from quad_fmu.names import INPUT_NAMES, STATE_NAMES
 from quad_fmu.records import RESULT_COLUMNS
-from quad_fmu.references import Reference, reference
 from quad_fmu.scenarios import SCENARIOS, scenario
 
 pytestmark = pytest.mark.integration
@@ -75,16 +75,8 @@ def test_records_every_nth_point_and_writes_csv(cosim, tmp_path):
 
 
 def test_fmu_error_mid_run_names_variable_and_time_and_keeps_rows(cosim, tmp_path):
-    steps = reference("steps")
-
-    def bad(t):
-        y = steps(t)
-        if t >= 0.5:
-            y[0] = math.nan
-        return y
-
-    sc = scenario("vcca2015-fig3").with_overrides(
-        reference=Reference("nan-at-half", "x_ref NaN from 0.5 s", bad), stop=2.0)
+    sc = scenario("vcca2015-fig3").with_overrides(reference=steps_with_nan_x_ref(0.5),
+                                                  stop=2.0)
     path = tmp_path / "partial.csv"
     with pytest.raises(CosimError, match=r"RHCController.*t = 0\.5 s.*x_ref") as info:
         cosim.run(sc, csv_path=path)

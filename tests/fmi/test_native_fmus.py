@@ -34,12 +34,12 @@ from quad_fmu.fmi.slaves.variables import CONTROLLER_VARIABLES, PLANT_VARIABLES 
 from quad_fmu.names import STATE_NAMES  # noqa: E402
 from quad_fmu.scenarios import FAULTS, SCENARIOS, scenario, with_fault, with_variant  # noqa
 
+from bench.host import compile_host, host_arguments  # noqa: E402
 from binaries import read_macho, read_pe  # noqa: E402
 from call_sequences import run_programs  # noqa: E402
 
 pytestmark = pytest.mark.integration
 
-HOST = Path(__file__).resolve().parents[1] / "helpers" / "native" / "host.c"
 FLIGHTS = Path(__file__).resolve().parents[1] / "helpers" / "native" / "sanitized_flights.py"
 
 
@@ -521,37 +521,13 @@ def test_native_invalid_parameter_fails_initialization(native_fmus, role, parame
 
 
 def _host(native_fmus, tmp_path, platform="linux64"):
-    """The command running tests/helpers/native/host.c, compiled for ``platform``, on the
+    """The command running the C host (bench/host.c), compiled for ``platform``, on the
     native FMUs' binaries of that platform."""
-    if platform == "linux64":
-        exe, flags = tmp_path / "host", ["-mcpu=baseline", "-ldl", "-lm"]
-    else:
-        exe, flags = tmp_path / "host.exe", ["-target", PLATFORMS[platform][0]]
-    proc = subprocess.run([*compiler(), "-std=c99", "-D_POSIX_C_SOURCE=199309L", "-Wall",
-                           "-Wextra", "-Werror", "-O2", f"-I{NATIVE_SOURCES / 'fmi2'}",
-                           str(HOST), "-o", str(exe), *flags],
-                          capture_output=True, text=True)
-    assert proc.returncode == 0, proc.stderr
-    return [str(exe), *_host_arguments(native_fmus, tmp_path, platform)]
-
-
-def _host_arguments(native_fmus, tmp_path, platform="linux64"):
-    """The host's arguments for the FMUs (extracted under tmp_path): their binaries of
-    ``platform``, their GUIDs and the plant's resource URI."""
-    dirs = {}
-    for role, fmu in native_fmus.items():
-        dirs[role] = tmp_path / role
-        zipfile.ZipFile(fmu).extractall(dirs[role])
-    guids = [ET.fromstring((dirs[r] / "modelDescription.xml").read_bytes()).get("guid")
-             for r in ("plant", "controller")]
-    suffix = PLATFORMS[platform][1]
-    binary = {r: dirs[r] / "binaries" / platform / (MODEL_IDENTIFIERS[r] + suffix)
-              for r in ("plant", "controller")}
-    uri = (dirs["plant"] / "resources").as_uri()
-    if platform == "win64":     # Wine maps the Linux root to drive Z:
-        binary = {r: "Z:" + str(b).replace("/", "\\") for r, b in binary.items()}
-        uri = "file:///Z:" + str(dirs["plant"] / "resources")
-    return [str(binary["plant"]), str(binary["controller"]), *guids, uri]
+    try:
+        exe = compile_host(tmp_path, platform)
+    except RuntimeError as exc:
+        pytest.fail(str(exc))
+    return [str(exe), *host_arguments(native_fmus, tmp_path, platform)]
 
 
 def _wine():
@@ -775,12 +751,11 @@ def test_native_fmus_fly_clean_under_address_and_undefined_behaviour_sanitizers(
     spec.loader.exec_module(flights)
     assert proc.stdout.strip().splitlines()[-1] == f"flights: {len(list(flights.flights()))}"
 
-    host = tmp_path / "host"
-    built = subprocess.run([cc, "-std=c99", "-D_POSIX_C_SOURCE=199309L", *SANITIZE,
-                            f"-I{NATIVE_SOURCES / 'fmi2'}", str(HOST), "-o", str(host),
-                            "-ldl", "-lm"], capture_output=True, text=True)
-    assert built.returncode == 0, built.stderr
-    proc = subprocess.run([str(host), *_host_arguments(fmus, tmp_path / "host-run")],
+    try:
+        host = compile_host(tmp_path, cc=[cc], flags=SANITIZE)
+    except RuntimeError as exc:
+        pytest.fail(str(exc))
+    proc = subprocess.run([str(host), *host_arguments(fmus, tmp_path / "host-run")],
                           capture_output=True, text=True, timeout=600,
                           env={**os.environ, **SANITIZER_OPTIONS})
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-6000:]
