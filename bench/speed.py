@@ -554,7 +554,7 @@ def master_floor(native: tuple, repeats: int = 3, out_dir=None) -> dict:
     plant, ctrl = native
     sc = dataclasses.replace(_scenario("vcca2015-fig3"), stop=HOST_STEPS * HOST_DELTA)
     with tempfile.TemporaryDirectory(prefix="quadfmu_host_", dir=out_dir) as tmp:
-        tmp = Path(tmp)
+        tmp = Path(tmp).resolve()
         command = [str(compile_host(tmp)),
                    *host_arguments({"plant": plant, "controller": ctrl}, tmp)]
         runs = {"lean": {"record_every": 100}, "generic": {"record_every": 100, "lean": False},

@@ -135,3 +135,21 @@ def test_without_the_period_library_the_generic_loop_runs(master, monkeypatch):
     lean = cs.run(sc)
     monkeypatch.setattr("quad_fmu.fmi.master.period_library", lambda: None)
     assert _same_rows(cs.run(sc).result, lean.result)
+
+
+def test_the_bench_flies_the_master_beside_the_c_host(native_fmus, tmp_path, monkeypatch):
+    """Bench part 7 (bench.speed.master_floor): the C host and the master's four
+    settings each fly the loop, and the report gives each ratio with its target."""
+    from bench.report import _master_rows
+    from bench.speed import master_floor
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "out").mkdir()
+    m = master_floor((native_fmus["plant"], native_fmus["controller"]), repeats=1,
+                     out_dir="out")                      # a relative folder, as the CLI's
+    assert set(m["us"]) == {"C host", "lean", "generic", "lean, a row every period",
+                            "lean, a CSV row every period"}
+    assert all(s["n"] == 1 and s["median"] > 0 for s in m["us"].values())
+    rows = _master_rows({"master": m})
+    assert len(rows) == 5 and [r[4] for r in rows[1:]] == ["<= 1.3x", "report", "report",
+                                                             "<= 2x"]
