@@ -315,12 +315,13 @@ class CoSimulation:
                          controller_parameters_extra)
         recorder = Recorder(self.dtype, n // record_every + 2, csv_path)
         bar = self._progress(n, progress)
+        lib = period_library() if lean else None       # compiled before the clock starts
         start = time.perf_counter()
         ctrl_c = _CtrlC(bar)
         try:
             with ctrl_c:
                 steps = self._fly(sc, with_force, derivatives, recorder.add, t0, n,
-                                  algorithm, record_every, abort_distance, ctrl_c, lean)
+                                  algorithm, record_every, abort_distance, ctrl_c, lib)
         except KeyboardInterrupt:
             result = recorder.close()
             k = ctrl_c.steps - 1            # the step that was about to start
@@ -342,12 +343,11 @@ class CoSimulation:
 
     def _fly(self, sc: Scenario, with_force: bool, derivatives, record, t0: float, n: int,
              algorithm: str, record_every: int, abort_distance: float, interrupted,
-             lean: bool) -> int:
+             lib) -> int:
         """The closed loop of the two initialized FMUs (:meth:`run`): the per-period
-        path where its library compiles and ``lean``, else the generic loop."""
+        path with the period library ``lib``, or the generic loop if it is None."""
         measure = None if sc.sensor is None else sc.sensor.make()
         force = sc.force if with_force else None
-        lib = period_library() if lean else None
         if lib is None:
             return run_closed_loop(
                 _PlantUnit(self.plant, with_force), _ControllerUnit(self.controller, derivatives),
