@@ -12,7 +12,10 @@ runs. The parts, in FMPy's style:
 - the **loop**: :func:`quad_fmu.closed_loop.run_closed_loop`, the one definition
   of the two master algorithms (``jacobi``, the paper's one-period computation
   delay and the default; ``gauss-seidel``, an instantaneous controller), shared
-  with the in-process simulator, over the two FMU instances wrapped as units;
+  with the in-process simulator, over the two FMU instances wrapped as units; and
+  its per-period path, :func:`quad_fmu.fmi.lean.lean_closed_loop`, which makes a
+  period's FMI calls in C with the same results to the bit (the default where its
+  library compiles);
 - the **recorder**: :class:`quad_fmu.records.Recorder`, a structured array with
   the columns of :mod:`quad_fmu.records` (FMPy's result shape) and, with
   ``csv_path``, a CSV written as the run goes, so an FMU error or Ctrl-C keeps
