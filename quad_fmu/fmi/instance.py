@@ -34,6 +34,16 @@ _STATUS_LABELS = ("ok", "warning", "discard", "error", "fatal", "pending")
 _KEEP_MESSAGES = 200
 
 
+def picker(indices: list[int]):
+    """A function taking the entries ``indices`` of a list: a slice where they are
+    consecutive (the variable table's order), else an index list."""
+    first = indices[0] if indices else 0
+    if indices == list(range(first, first + len(indices))):
+        part = slice(first, first + len(indices))
+        return lambda values: values[part]
+    return lambda values: [values[i] for i in indices]
+
+
 class FmuInstance:
     """One instance of an FMI 2.0 co-simulation FMU through FMPy.
 

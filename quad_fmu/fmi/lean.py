@@ -33,7 +33,7 @@ import numpy as np
 from ..closed_loop import lost
 from ..names import FORCE_NAMES, INPUT_NAMES, REFERENCE_DERIVATIVE_NAMES, REFERENCE_NAMES, \
     STATE_NAMES
-from .instance import FmuInstance, _refused
+from .instance import FmuInstance, _refused, picker
 
 #: The C source of the period.
 PERIOD_SOURCE = Path(__file__).resolve().parent / "period.c"
@@ -184,8 +184,8 @@ def lean_closed_loop(lib, plant: FmuInstance, controller: FmuInstance, *, with_f
     p_view, c_view, c_row = p.out_view, c.out_view, c.row
     p_in, c_in = p.in_buf, c.in_buf
     n_x, n_u = len(STATE_NAMES), len(INPUT_NAMES)
-    x_end, r_end = n_x, n_x + len(REFERENCE_NAMES)
-    state = slice(0, n_x) if list(state_at) == list(range(n_x)) else list(state_at)
+    r_end = n_x + len(REFERENCE_NAMES)
+    state = picker(list(state_at))
     no_force = (0.0, 0.0, 0.0)
 
     def failed(code: int, marks: dict, t: float):
@@ -205,7 +205,7 @@ def lean_closed_loop(lib, plant: FmuInstance, controller: FmuInstance, *, with_f
         f = no_force if force is None else force(t)
         rec = k % record_every == 0 or k == n
         y = p_view.tolist()
-        x = y[state] if type(state) is slice else [y[i] for i in state]
+        x = state(y)
         if k == n or lost(x, r, abort_distance):
             record((t, *y, *r, *f, *c_row(c_view.tolist())))
             break
@@ -214,8 +214,8 @@ def lean_closed_loop(lib, plant: FmuInstance, controller: FmuInstance, *, with_f
         marks["plant"], marks["controller"] = plant.logged, controller.logged
         try:
             if measure is not None:
-                c_in[:x_end] = measure(t, np.asarray(x, dtype=float)).tolist()
-            c_in[x_end:r_end] = r
+                c_in[:n_x] = measure(t, np.asarray(x, dtype=float)).tolist()
+            c_in[n_x:r_end] = r
             if derivatives is not None:
                 rate, accel = derivatives(t)
                 c_in[r_end:] = [*rate, *accel]
@@ -224,7 +224,7 @@ def lean_closed_loop(lib, plant: FmuInstance, controller: FmuInstance, *, with_f
         except (TypeError, ValueError) as exc:
             raise controller.error(exc, marks["controller"], t) from None
         code = advance(ref, c_double(t))
-        if gauss_seidel and rec and (code == 0 or code in (1, 2, 3)):
+        if gauss_seidel and rec and code in (0, 1, 2, 3):
             # the row at t: the plant at t, the controller after its step from t
             record((t, *y, *r, *f, *c_row(c_view.tolist())))
         if code:

@@ -43,7 +43,7 @@ from ..names import (FORCE_NAMES, INPUT_NAMES, REFERENCE_DERIVATIVE_NAMES, REFER
 from ..records import Recorder, RunResult, result_columns, result_dtype
 from ..scenarios import Scenario, scenario as named_scenario
 from .errors import CosimError, CosimInterrupted
-from .instance import FmuInstance
+from .instance import FmuInstance, picker
 from .lean import lean_closed_loop, period_library
 from .slaves.variables import (CONTROLLER_VARIABLES, PLANT_VARIABLES, controller_parameters,
                                names, plant_parameters)
@@ -91,16 +91,6 @@ def scenario_controller_parameters(sc: Scenario, algorithm: str | None = None) -
     return values
 
 
-def _picker(indices: list[int]):
-    """A function taking the entries ``indices`` of a list: a slice where they are
-    consecutive (the variable table's order), else an index list."""
-    first = indices[0] if indices else 0
-    if indices == list(range(first, first + len(indices))):
-        part = slice(first, first + len(indices))
-        return lambda values: values[part]
-    return lambda values: [values[i] for i in indices]
-
-
 class _PlantUnit:
     """The plant FMU as a unit of the closed loop (:class:`quad_fmu.closed_loop.PlantUnit`).
 
@@ -112,7 +102,7 @@ class _PlantUnit:
     def __init__(self, fmu: FmuInstance, with_force: bool) -> None:
         self.fmu = fmu
         read = fmu.reader(fmu.outputs)
-        state = _picker([fmu.outputs.index(n) for n in STATE_NAMES])
+        state = picker([fmu.outputs.index(n) for n in STATE_NAMES])
 
         def read_outputs():
             y = read()
@@ -138,7 +128,7 @@ class _ControllerUnit:
         integer = [n for n in fmu.outputs if fmu.vars[n].type != "Real"]
         read_real = fmu.reader(real)
         read_integer = fmu.reader(integer, "Integer")
-        pick_u = _picker([real.index(n) for n in INPUT_NAMES])
+        pick_u = picker([real.index(n) for n in INPUT_NAMES])
         if list(fmu.outputs) == real + integer:
             # All Real outputs in one call every step; the Integer ones (status,
             # held_steps) only for a recorded row.
